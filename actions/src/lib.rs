@@ -1,0 +1,1 @@
+//! Leaf plugins of catena's mission executive, one file each

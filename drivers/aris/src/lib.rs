@@ -1,0 +1,1 @@
+//! Reader and replay driver for SoundMetrics .aris recordings

@@ -1,0 +1,1 @@
+//! High-level and cascade control, thruster allocation, safety limits

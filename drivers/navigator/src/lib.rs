@@ -1,0 +1,1 @@
+//! Vehicle navigation filter (EKF over DVL, depth and AHRS)

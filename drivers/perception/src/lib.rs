@@ -1,0 +1,1 @@
+//! FLS chain-link detector and multibeam blob detector

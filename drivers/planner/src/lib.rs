@@ -1,0 +1,1 @@
+//! Mean-shift link clustering and chain-following waypoints

@@ -1,0 +1,1 @@
+//! Simulated world, Girona 500-class vehicle, ARIS-like FLS, DeltaT-like multibeam and navigation sensors

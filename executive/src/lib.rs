@@ -1,0 +1,1 @@
+//! Behaviour-tree mission engine.
