@@ -1,1 +1,2 @@
-//! Simulated world, Girona 500-class vehicle, ARIS-like FLS, DeltaT-like multibeam and navigation sensors
+//! Under construction.
+pub mod scene;
