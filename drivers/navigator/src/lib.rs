@@ -1,1 +1,6 @@
-//! Vehicle navigation filter (EKF over DVL, depth and AHRS)
+//! Vehicle navigation filter: an EKF over DVL, depth and AHRS in the style of COLA2's
+//! navigator (see [`filter`] for the model). The core ([`Navigator`]) is pure and testable
+//! with synthetic data; `node` wires it to the bus (`catena node navigator`).
+pub mod filter;
+
+pub use filter::{ConfigError, Counters, Navigator, NavigatorConfig, Outcome, Rejection};

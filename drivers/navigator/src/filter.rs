@@ -1,0 +1,667 @@
+//! The navigation filter: an extended Kalman filter in the style of COLA2's navigator.
+//!
+//! State `x = [x y z u v w]`: vehicle origin position in the world NED frame (m) and the
+//! vehicle velocity in the **body** frame (m/s). Orientation is not a state: it is an input
+//! taken from the AHRS, as on the Girona 500.
+//!
+//! - Prediction (constant velocity): `p' = p + R(rpy) v dt`, `v' = v`, with white body-frame
+//!   acceleration noise `a ~ N(0, diag(sigma_a^2))` entering as `p += R a dt^2/2`,
+//!   `v += a dt`. The orientation used over an interval is the latest AHRS reading at its
+//!   start (piecewise constant; every AHRS message first predicts up to its own stamp).
+//! - Updates: depth (`z`), DVL bottom velocity (`u v w`), each checked by a Mahalanobis gate
+//!   (`y^T S^-1 y <= chi2`). DVL readings faster than `dvl_max_speed_m_s` or without bottom
+//!   lock are rejected before the gate. After `reset_after_rejections` consecutive gate
+//!   rejections of one sensor the filter trusts that sensor again and re-initialises the
+//!   corresponding states (a filter that rejects everything forever is worse than a jump).
+//! - Initialisation: once a depth, an AHRS and a valid DVL velocity have been seen. Horizontal
+//!   position starts at [`NavigatorConfig::initial_position_ne_m`] (a surface GPS fix on the
+//!   real vehicle) with [`NavigatorConfig::initial_position_std_m`]. Before that the published
+//!   state has `valid = 0`.
+//! - Altitude: passed through from the DVL. A valid reading fixes the seabed depth
+//!   (`z + altitude`); for `altitude_timeout_s` after it the altitude is derived from that
+//!   seabed depth and the current depth estimate (flat-seabed hold), then it is flagged invalid.
+//!
+//! Invariant: the state and covariance are always finite; every input goes through
+//! [`Validate`] and a rejected input leaves the filter unchanged.
+
+use catena_bus::msg::{Ahrs, Depth, Dvl, Header, NavState, Validate};
+use nalgebra::{Matrix3, Rotation3, SMatrix, SVector, Vector3};
+use serde::{Deserialize, Serialize};
+
+type Vec6 = SVector<f64, 6>;
+type Mat6 = SMatrix<f64, 6, 6>;
+
+/// Upper bound on the substeps of one prediction.
+const MAX_SUBSTEPS: f64 = 1000.0;
+
+/// Chi-square value of 1 degree of freedom at 99.9 %.
+pub const CHI2_1DOF_999: f64 = 10.828;
+/// Chi-square value of 3 degrees of freedom at 99.9 %.
+pub const CHI2_3DOF_999: f64 = 16.266;
+
+/// Filter parameters. Units in the names; defaults documented on [`Default`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct NavigatorConfig {
+    /// Initial horizontal position (north, east), world NED m.
+    pub initial_position_ne_m: [f64; 2],
+    /// Standard deviation of the initial horizontal position, m.
+    pub initial_position_std_m: f64,
+    /// Standard deviation of the white acceleration noise of the prediction, per body axis, m/s^2.
+    pub accel_noise_m_s2: [f64; 3],
+    /// Depth standard deviation used when a message carries none (<= 0), m.
+    pub default_depth_std_m: f64,
+    /// Floor on the depth standard deviation, m.
+    pub min_depth_std_m: f64,
+    /// DVL standard deviation used when a message carries none (<= 0), m/s.
+    pub default_dvl_std_m_s: f64,
+    /// Floor on the DVL standard deviation, m/s.
+    pub min_dvl_std_m_s: f64,
+    /// DVL readings whose speed exceeds this are rejected, m/s (COLA2: 1.2).
+    pub dvl_max_speed_m_s: f64,
+    /// Mahalanobis gate (squared distance) for depth updates (1 dof).
+    pub depth_gate_chi2: f64,
+    /// Mahalanobis gate (squared distance) for DVL updates (3 dof).
+    pub dvl_gate_chi2: f64,
+    /// After this many consecutive gate rejections of one sensor, accept it and reset its states.
+    pub reset_after_rejections: u32,
+    /// Measurements older than the filter time by more than this are dropped, s; younger
+    /// ones are applied at the filter time.
+    pub max_measurement_lag_s: f64,
+    /// A held altitude is flagged invalid this long after the last valid DVL altitude, s.
+    pub altitude_timeout_s: f64,
+    /// A single prediction longer than this is split into steps of at most this length, s.
+    pub max_prediction_step_s: f64,
+}
+
+impl Default for NavigatorConfig {
+    /// Defaults for a Girona 500 with an RDI DVL (5 Hz, ~0.01 m/s), a pressure sensor (5 Hz,
+    /// ~0.01 m) and a Tritech AHRS (20 Hz), see `shared/notes/vehicle-and-sensors.md`.
+    fn default() -> Self {
+        Self {
+            initial_position_ne_m: [0.0, 0.0],
+            initial_position_std_m: 0.01,
+            // The vehicle accelerates at most ~0.7 m/s^2 (100 N on ~150 kg incl. added
+            // mass); manoeuvres at following speed are much gentler.
+            accel_noise_m_s2: [0.1, 0.1, 0.1],
+            default_depth_std_m: 0.02,
+            min_depth_std_m: 0.001,
+            default_dvl_std_m_s: 0.02,
+            min_dvl_std_m_s: 0.001,
+            dvl_max_speed_m_s: 1.2,
+            depth_gate_chi2: CHI2_1DOF_999,
+            dvl_gate_chi2: CHI2_3DOF_999,
+            reset_after_rejections: 10,
+            max_measurement_lag_s: 0.5,
+            altitude_timeout_s: 2.0,
+            max_prediction_step_s: 0.1,
+        }
+    }
+}
+
+/// A problem in a [`NavigatorConfig`].
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    #[error("navigator config `{field}`: {problem}")]
+    Invalid {
+        field: &'static str,
+        problem: String,
+    },
+}
+
+impl NavigatorConfig {
+    /// Checks that every value is finite and in its meaningful range.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        fn positive(field: &'static str, v: f64) -> Result<(), ConfigError> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(ConfigError::Invalid {
+                    field,
+                    problem: format!("expected a finite value > 0, got {v}"),
+                })
+            }
+        }
+        for v in self.initial_position_ne_m {
+            if !v.is_finite() {
+                return Err(ConfigError::Invalid {
+                    field: "initial_position_ne_m",
+                    problem: format!("expected finite values, got {v}"),
+                });
+            }
+        }
+        positive("initial_position_std_m", self.initial_position_std_m)?;
+        for a in self.accel_noise_m_s2 {
+            positive("accel_noise_m_s2", a)?;
+        }
+        positive("default_depth_std_m", self.default_depth_std_m)?;
+        positive("min_depth_std_m", self.min_depth_std_m)?;
+        positive("default_dvl_std_m_s", self.default_dvl_std_m_s)?;
+        positive("min_dvl_std_m_s", self.min_dvl_std_m_s)?;
+        positive("dvl_max_speed_m_s", self.dvl_max_speed_m_s)?;
+        positive("depth_gate_chi2", self.depth_gate_chi2)?;
+        positive("dvl_gate_chi2", self.dvl_gate_chi2)?;
+        positive("max_measurement_lag_s", self.max_measurement_lag_s)?;
+        positive("altitude_timeout_s", self.altitude_timeout_s)?;
+        positive("max_prediction_step_s", self.max_prediction_step_s)?;
+        if self.reset_after_rejections == 0 {
+            return Err(ConfigError::Invalid {
+                field: "reset_after_rejections",
+                problem: "expected at least 1".into(),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// What the filter did with one input.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Outcome {
+    /// Used to update the state (or the orientation input).
+    Accepted,
+    /// Stored; the filter is waiting for the other sensors to initialise.
+    Buffered,
+    /// The filter was initialised with this input.
+    Initialised,
+    /// Accepted after `reset_after_rejections` consecutive rejections: states reset.
+    Reset,
+    /// Not used; the state is unchanged.
+    Rejected(Rejection),
+}
+
+/// Why an input was not used.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Rejection {
+    /// A field was NaN/infinite or a count out of range ([`Validate`]).
+    Invalid,
+    /// DVL without bottom lock.
+    Dropout,
+    /// DVL speed above `dvl_max_speed_m_s`.
+    TooFast { speed_m_s: f64 },
+    /// Outside the Mahalanobis gate.
+    Gated { mahalanobis2: f64 },
+    /// Stamped more than `max_measurement_lag_s` before the filter time.
+    Stale { lag_s: f64 },
+    /// The innovation covariance could not be inverted or the update was not finite.
+    Numerical,
+}
+
+/// Counters of what happened to the inputs, for the node's status line and tests.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Counters {
+    pub dvl_accepted: u64,
+    pub dvl_rejected: u64,
+    pub depth_accepted: u64,
+    pub depth_rejected: u64,
+    pub ahrs_accepted: u64,
+    pub ahrs_rejected: u64,
+    pub resets: u64,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Orientation {
+    rpy: [f64; 3],
+    rate: [f64; 3],
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Filter {
+    x: Vec6,
+    p: Mat6,
+    t_ns: u64,
+}
+
+/// The vehicle navigator. Feed it sensor messages in stamp order and ask for the state.
+#[derive(Debug, Clone)]
+pub struct Navigator {
+    cfg: NavigatorConfig,
+    filter: Option<Filter>,
+    orientation: Option<Orientation>,
+    /// Latest depth (value, std, stamp) seen before initialisation.
+    first_depth: Option<(f64, f64, u64)>,
+    /// Latest valid DVL (velocity, std, stamp) seen before initialisation.
+    first_dvl: Option<([f64; 3], [f64; 3], u64)>,
+    /// Seabed depth from the last valid DVL altitude (m) and its stamp.
+    seabed: Option<(f64, u64)>,
+    depth_rejections_in_row: u32,
+    dvl_rejections_in_row: u32,
+    counters: Counters,
+}
+
+fn stamp_s(ns: u64) -> f64 {
+    ns as f64 * 1e-9
+}
+
+fn rotation(rpy: [f64; 3]) -> Matrix3<f64> {
+    *Rotation3::from_euler_angles(rpy[0], rpy[1], rpy[2]).matrix()
+}
+
+fn wrap_pi(a: f64) -> f64 {
+    let w = (a + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI;
+    if w <= -std::f64::consts::PI {
+        w + 2.0 * std::f64::consts::PI
+    } else {
+        w
+    }
+}
+
+impl Navigator {
+    /// A navigator waiting for its first depth, AHRS and DVL readings.
+    pub fn new(cfg: NavigatorConfig) -> Result<Self, ConfigError> {
+        cfg.validate()?;
+        Ok(Self {
+            cfg,
+            filter: None,
+            orientation: None,
+            first_depth: None,
+            first_dvl: None,
+            seabed: None,
+            depth_rejections_in_row: 0,
+            dvl_rejections_in_row: 0,
+            counters: Counters::default(),
+        })
+    }
+
+    pub fn config(&self) -> &NavigatorConfig {
+        &self.cfg
+    }
+
+    /// True once depth, AHRS and DVL have initialised the filter.
+    pub fn is_initialised(&self) -> bool {
+        self.filter.is_some()
+    }
+
+    pub fn counters(&self) -> Counters {
+        self.counters
+    }
+
+    /// Filter time, ns (None before initialisation).
+    pub fn time_ns(&self) -> Option<u64> {
+        self.filter.map(|f| f.t_ns)
+    }
+
+    /// State vector `[x y z u v w]` (None before initialisation).
+    pub fn state_vector(&self) -> Option<[f64; 6]> {
+        self.filter.map(|f| {
+            let mut out = [0.0; 6];
+            out.copy_from_slice(f.x.as_slice());
+            out
+        })
+    }
+
+    /// Covariance, row-major (None before initialisation).
+    pub fn covariance(&self) -> Option<[[f64; 6]; 6]> {
+        self.filter.map(|f| {
+            let mut out = [[0.0; 6]; 6];
+            for (i, row) in out.iter_mut().enumerate() {
+                for (j, v) in row.iter_mut().enumerate() {
+                    *v = f.p[(i, j)];
+                }
+            }
+            out
+        })
+    }
+
+    /// Predicts the state forward to `t_ns` (no-op when `t_ns` is not after the filter time
+    /// or before initialisation).
+    pub fn predict_to(&mut self, t_ns: u64) {
+        let Some(o) = self.orientation else { return };
+        let Some(f) = self.filter.as_mut() else {
+            return;
+        };
+        if t_ns <= f.t_ns {
+            return;
+        }
+        let total = stamp_s(t_ns - f.t_ns);
+        // Substeps of at most max_prediction_step_s, but never more than MAX_SUBSTEPS (a long
+        // gap is then predicted with longer substeps rather than stalling the process).
+        let steps = (total / self.cfg.max_prediction_step_s)
+            .ceil()
+            .clamp(1.0, MAX_SUBSTEPS);
+        let dt = total / steps;
+        let r = rotation(o.rpy);
+        let qa = Matrix3::from_diagonal(&Vector3::from(self.cfg.accel_noise_m_s2).map(|s| s * s));
+        let mut fm = Mat6::identity();
+        fm.fixed_view_mut::<3, 3>(0, 3).copy_from(&(r * dt));
+        let mut g = SMatrix::<f64, 6, 3>::zeros();
+        g.fixed_view_mut::<3, 3>(0, 0)
+            .copy_from(&(r * (0.5 * dt * dt)));
+        g.fixed_view_mut::<3, 3>(3, 0)
+            .copy_from(&(Matrix3::identity() * dt));
+        let q = g * qa * g.transpose();
+        let (mut x, mut p) = (f.x, f.p);
+        for _ in 0..steps as u64 {
+            x = fm * x;
+            p = fm * p * fm.transpose() + q;
+        }
+        p = (p + p.transpose()) * 0.5;
+        if x.iter().all(|v| v.is_finite()) && p.iter().all(|v| v.is_finite()) {
+            f.x = x;
+            f.p = p;
+        } else {
+            tracing::error!("navigator: prediction produced a non-finite state; kept the previous one");
+        }
+        f.t_ns = t_ns;
+    }
+
+    /// Brings the filter to a measurement stamp: predicts forward, or accepts a small lag.
+    fn align(&mut self, stamp_ns: u64) -> Result<(), Rejection> {
+        if let Some(f) = self.filter {
+            if stamp_ns < f.t_ns {
+                let lag_s = stamp_s(f.t_ns - stamp_ns);
+                if lag_s > self.cfg.max_measurement_lag_s {
+                    return Err(Rejection::Stale { lag_s });
+                }
+            } else {
+                self.predict_to(stamp_ns);
+            }
+        }
+        Ok(())
+    }
+
+    /// AHRS reading: the orientation input of the prediction.
+    pub fn on_ahrs(&mut self, m: &Ahrs) -> Outcome {
+        if m.validate().is_err() {
+            self.counters.ahrs_rejected += 1;
+            return Outcome::Rejected(Rejection::Invalid);
+        }
+        if let Err(r) = self.align(m.header.stamp_ns) {
+            self.counters.ahrs_rejected += 1;
+            return Outcome::Rejected(r);
+        }
+        self.orientation = Some(Orientation {
+            rpy: [wrap_pi(m.roll_rad), wrap_pi(m.pitch_rad), wrap_pi(m.yaw_rad)],
+            rate: m.rate_body_rad_s,
+        });
+        self.counters.ahrs_accepted += 1;
+        if self.filter.is_none() {
+            return self.try_initialise(m.header.stamp_ns);
+        }
+        Outcome::Accepted
+    }
+
+    /// Pressure depth: updates `z`.
+    pub fn on_depth(&mut self, m: &Depth) -> Outcome {
+        if m.validate().is_err() {
+            self.counters.depth_rejected += 1;
+            return Outcome::Rejected(Rejection::Invalid);
+        }
+        let std = if m.depth_std_m > 0.0 {
+            m.depth_std_m.max(self.cfg.min_depth_std_m)
+        } else {
+            self.cfg.default_depth_std_m
+        };
+        if self.filter.is_none() {
+            self.first_depth = Some((m.depth_m, std, m.header.stamp_ns));
+            self.counters.depth_accepted += 1;
+            return self.try_initialise(m.header.stamp_ns);
+        }
+        if let Err(r) = self.align(m.header.stamp_ns) {
+            self.counters.depth_rejected += 1;
+            return Outcome::Rejected(r);
+        }
+        let mut h = SMatrix::<f64, 1, 6>::zeros();
+        h[(0, 2)] = 1.0;
+        let z = SVector::<f64, 1>::new(m.depth_m);
+        let r = SMatrix::<f64, 1, 1>::new(std * std);
+        let out = self.update(&h, &z, &r, self.cfg.depth_gate_chi2, |nav| {
+            &mut nav.depth_rejections_in_row
+        });
+        self.count(out, true);
+        out
+    }
+
+    /// DVL reading: updates the body velocity; the altitude feeds the seabed-depth hold.
+    pub fn on_dvl(&mut self, m: &Dvl) -> Outcome {
+        if m.validate().is_err() {
+            self.counters.dvl_rejected += 1;
+            return Outcome::Rejected(Rejection::Invalid);
+        }
+        let out = self.dvl_velocity(m);
+        if m.altitude_valid == 1 && m.altitude_m > 0.0 {
+            // After the velocity update, so that the held seabed depth uses the newest depth.
+            let z = match (self.filter, self.first_depth) {
+                (Some(f), _) => Some(f.x[2]),
+                (None, Some((d, _, _))) => Some(d),
+                _ => None,
+            };
+            if let Some(z) = z {
+                self.seabed = Some((z + m.altitude_m, m.header.stamp_ns));
+            }
+        }
+        out
+    }
+
+    fn dvl_velocity(&mut self, m: &Dvl) -> Outcome {
+        if m.velocity_valid != 1 {
+            self.counters.dvl_rejected += 1;
+            return Outcome::Rejected(Rejection::Dropout);
+        }
+        let v = Vector3::from(m.velocity_body_m_s);
+        let speed = v.norm();
+        if speed > self.cfg.dvl_max_speed_m_s {
+            self.counters.dvl_rejected += 1;
+            return Outcome::Rejected(Rejection::TooFast { speed_m_s: speed });
+        }
+        let mut std = [0.0; 3];
+        for (s, &ms) in std.iter_mut().zip(&m.velocity_std_m_s) {
+            *s = if ms > 0.0 {
+                ms.max(self.cfg.min_dvl_std_m_s)
+            } else {
+                self.cfg.default_dvl_std_m_s
+            };
+        }
+        if self.filter.is_none() {
+            self.first_dvl = Some((m.velocity_body_m_s, std, m.header.stamp_ns));
+            self.counters.dvl_accepted += 1;
+            return self.try_initialise(m.header.stamp_ns);
+        }
+        if let Err(r) = self.align(m.header.stamp_ns) {
+            self.counters.dvl_rejected += 1;
+            return Outcome::Rejected(r);
+        }
+        let mut h = SMatrix::<f64, 3, 6>::zeros();
+        h[(0, 3)] = 1.0;
+        h[(1, 4)] = 1.0;
+        h[(2, 5)] = 1.0;
+        let r = SMatrix::<f64, 3, 3>::from_diagonal(&Vector3::from(std).map(|s| s * s));
+        let out = self.update(&h, &v, &r, self.cfg.dvl_gate_chi2, |nav| {
+            &mut nav.dvl_rejections_in_row
+        });
+        self.count(out, false);
+        out
+    }
+
+    fn count(&mut self, out: Outcome, depth: bool) {
+        let accepted = matches!(out, Outcome::Accepted | Outcome::Reset);
+        match (depth, accepted) {
+            (true, true) => self.counters.depth_accepted += 1,
+            (true, false) => self.counters.depth_rejected += 1,
+            (false, true) => self.counters.dvl_accepted += 1,
+            (false, false) => self.counters.dvl_rejected += 1,
+        }
+        if out == Outcome::Reset {
+            self.counters.resets += 1;
+        }
+    }
+
+    /// Gated linear update of a measurement that observes states directly (`h` is a selector).
+    fn update<const M: usize>(
+        &mut self,
+        h: &SMatrix<f64, M, 6>,
+        z: &SVector<f64, M>,
+        r: &SMatrix<f64, M, M>,
+        gate: f64,
+        in_row: impl Fn(&mut Self) -> &mut u32,
+    ) -> Outcome {
+        let Some(f) = self.filter else {
+            return Outcome::Rejected(Rejection::Numerical);
+        };
+        let y = z - h * f.x;
+        let s = h * f.p * h.transpose() + r;
+        let Some(s_inv) = s.try_inverse() else {
+            return Outcome::Rejected(Rejection::Numerical);
+        };
+        let d2 = (y.transpose() * s_inv * y)[(0, 0)];
+        if !d2.is_finite() {
+            return Outcome::Rejected(Rejection::Numerical);
+        }
+        if d2 > gate {
+            let limit = self.cfg.reset_after_rejections;
+            let n = in_row(self);
+            *n += 1;
+            if *n < limit {
+                return Outcome::Rejected(Rejection::Gated { mahalanobis2: d2 });
+            }
+            *n = 0;
+            // Persistent disagreement: the filter, not the sensor, is wrong. Take the
+            // measurement as the new value of the observed states.
+            tracing::warn!(
+                mahalanobis2 = d2,
+                "navigator: {limit} consecutive gate rejections; resetting the observed states"
+            );
+            let mut fnew = f;
+            let obs = h.transpose() * z;
+            for i in 0..6 {
+                let selected = (0..M).find(|&k| h[(k, i)] != 0.0);
+                if let Some(k) = selected {
+                    fnew.x[i] = obs[i];
+                    for j in 0..6 {
+                        fnew.p[(i, j)] = 0.0;
+                        fnew.p[(j, i)] = 0.0;
+                    }
+                    fnew.p[(i, i)] = r[(k, k)];
+                }
+            }
+            self.filter = Some(fnew);
+            return Outcome::Reset;
+        }
+        *in_row(self) = 0;
+        let k = f.p * h.transpose() * s_inv;
+        let x = f.x + k * y;
+        let ikh = Mat6::identity() - k * h;
+        // Joseph form keeps P symmetric positive semi-definite.
+        let p = ikh * f.p * ikh.transpose() + k * r * k.transpose();
+        let p = (p + p.transpose()) * 0.5;
+        if !(x.iter().all(|v| v.is_finite()) && p.iter().all(|v| v.is_finite())) {
+            return Outcome::Rejected(Rejection::Numerical);
+        }
+        self.filter = Some(Filter { x, p, t_ns: f.t_ns });
+        Outcome::Accepted
+    }
+
+    fn try_initialise(&mut self, stamp_ns: u64) -> Outcome {
+        let (Some(_), Some((z, z_std, tz)), Some((v, v_std, tv))) =
+            (self.orientation, self.first_depth, self.first_dvl)
+        else {
+            return Outcome::Buffered;
+        };
+        let mut x = Vec6::zeros();
+        x[0] = self.cfg.initial_position_ne_m[0];
+        x[1] = self.cfg.initial_position_ne_m[1];
+        x[2] = z;
+        x[3] = v[0];
+        x[4] = v[1];
+        x[5] = v[2];
+        let ps = self.cfg.initial_position_std_m;
+        let p = Mat6::from_diagonal(&Vec6::from([
+            ps * ps,
+            ps * ps,
+            z_std * z_std,
+            v_std[0] * v_std[0],
+            v_std[1] * v_std[1],
+            v_std[2] * v_std[2],
+        ]));
+        let t_ns = stamp_ns.max(tz).max(tv);
+        self.filter = Some(Filter { x, p, t_ns });
+        tracing::info!(
+            north_m = x[0],
+            east_m = x[1],
+            depth_m = z,
+            "navigator initialised"
+        );
+        Outcome::Initialised
+    }
+
+    /// The navigation estimate at the filter time (`valid = 0` before initialisation; then
+    /// the position holds the configured initial position and the last depth, if any).
+    /// `header` is left at its default except `stamp_ns` (the filter time).
+    pub fn state(&self) -> NavState {
+        let mut s = NavState::default();
+        if let Some(o) = self.orientation {
+            s.orientation_rad = o.rpy;
+            s.rate_body_rad_s = o.rate;
+        }
+        match self.filter {
+            Some(f) => {
+                s.header = Header {
+                    stamp_ns: f.t_ns,
+                    ..Header::default()
+                };
+                s.position_ned_m = [f.x[0], f.x[1], f.x[2]];
+                s.velocity_body_m_s = [f.x[3], f.x[4], f.x[5]];
+                for i in 0..3 {
+                    s.position_std_m[i] = f.p[(i, i)].max(0.0).sqrt();
+                }
+                s.valid = 1;
+                if let Some((seabed_m, t_alt)) = self.seabed {
+                    let age_s = stamp_s(f.t_ns.saturating_sub(t_alt));
+                    s.altitude_m = (seabed_m - f.x[2]).max(0.0);
+                    s.altitude_valid = u8::from(age_s <= self.cfg.altitude_timeout_s);
+                }
+            }
+            None => {
+                s.position_ned_m[0] = self.cfg.initial_position_ne_m[0];
+                s.position_ned_m[1] = self.cfg.initial_position_ne_m[1];
+                if let Some((z, z_std, t)) = self.first_depth {
+                    s.position_ned_m[2] = z;
+                    s.position_std_m[2] = z_std;
+                    s.header.stamp_ns = t;
+                }
+                s.position_std_m[0] = self.cfg.initial_position_std_m;
+                s.position_std_m[1] = self.cfg.initial_position_std_m;
+                if let (Some((seabed_m, _)), Some((z, _, _))) = (self.seabed, self.first_depth) {
+                    s.altitude_m = (seabed_m - z).max(0.0);
+                }
+                s.valid = 0;
+            }
+        }
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wrap_keeps_angles_in_half_open_interval() {
+        use std::f64::consts::PI;
+        assert!((wrap_pi(3.0 * PI) - PI).abs() < 1e-12);
+        assert!((wrap_pi(-PI) - PI).abs() < 1e-12);
+        assert!((wrap_pi(0.5) - 0.5).abs() < 1e-12);
+        assert!((wrap_pi(-7.0) - (-7.0 + 2.0 * PI)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn rotation_matches_ned_yaw_convention() {
+        // Yaw +90 deg (facing east): body forward maps to world east.
+        let r = rotation([0.0, 0.0, std::f64::consts::FRAC_PI_2]);
+        let v = r * Vector3::new(1.0, 0.0, 0.0);
+        assert!((v - Vector3::new(0.0, 1.0, 0.0)).norm() < 1e-12);
+        // Positive pitch (nose up): forward motion goes up, i.e. negative z (down is +z).
+        let r = rotation([0.0, 0.2, 0.0]);
+        let v = r * Vector3::new(1.0, 0.0, 0.0);
+        assert!(v.z < 0.0);
+    }
+
+    #[test]
+    fn invalid_config_is_refused_with_the_field_named() {
+        let cfg = NavigatorConfig {
+            dvl_gate_chi2: f64::NAN,
+            ..Default::default()
+        };
+        let err = Navigator::new(cfg).unwrap_err();
+        assert!(err.to_string().contains("dvl_gate_chi2"), "{err}");
+    }
+}
