@@ -2,3 +2,4 @@
 
 // PERC-REG modules (polar -> Cartesian, FFT, registration, enhancement).
 pub mod fft;
+pub mod polar;
