@@ -452,6 +452,66 @@ impl ControllerConfig {
         Self::from_yaml_str(&text, &path.display().to_string())
     }
 
+    /// The configuration of `catena node controller`: the file given as `config` (or the
+    /// defaults), then every other `key=value` as an override of one field, addressed by its
+    /// dotted path and parsed as YAML (`safety.max_depth_m=20`,
+    /// `safety.geofence={min_ned_m: [-50, -50, 0], max_ned_m: [50, 50, 30]}`,
+    /// `look_at.fls_mounting.orientation_rad=[0, 0.26, 0]`). Keys in `ignore` are skipped
+    /// (node-level parameters).
+    pub fn from_params<'a>(
+        entries: impl IntoIterator<Item = (&'a str, &'a str)>,
+        ignore: &[&str],
+    ) -> Result<Self, ConfigError> {
+        let entries: Vec<(&str, &str)> = entries.into_iter().collect();
+        let file = entries.iter().find(|(k, _)| *k == "config").map(|(_, v)| *v);
+        let base = match file {
+            Some(path) => Self::load(Path::new(path))?,
+            None => Self::default(),
+        };
+        let overrides: Vec<(&str, &str)> = entries
+            .iter()
+            .copied()
+            .filter(|(k, _)| *k != "config" && !ignore.contains(k))
+            .collect();
+        if overrides.is_empty() {
+            return Ok(base);
+        }
+        let origin = match file {
+            Some(p) => format!("{p} with --param overrides"),
+            None => "--param overrides".to_string(),
+        };
+        let mut doc = serde_yaml::to_value(&base).map_err(|e| ConfigError::Parse {
+            origin: origin.clone(),
+            message: e.to_string(),
+        })?;
+        for (key, text) in overrides {
+            let value: serde_yaml::Value =
+                serde_yaml::from_str(text).map_err(|e| ConfigError::Parse {
+                    origin: format!("param '{key}'"),
+                    message: format!("value \"{text}\" is not YAML: {}", located_message(&e)),
+                })?;
+            set_path(&mut doc, key, value).map_err(|message| ConfigError::Parse {
+                origin: format!("param '{key}'"),
+                message,
+            })?;
+            // Type-check after each override so that the error names its parameter.
+            serde_yaml::from_value::<ControllerConfig>(doc.clone()).map_err(|e| {
+                ConfigError::Parse {
+                    origin: format!("param '{key}'"),
+                    message: format!("value \"{text}\": {e}"),
+                }
+            })?;
+        }
+        let cfg: ControllerConfig =
+            serde_yaml::from_value(doc).map_err(|e| ConfigError::Parse {
+                origin: origin.clone(),
+                message: e.to_string(),
+            })?;
+        cfg.validate()
+            .map_err(|problems| ConfigError::Invalid { origin, problems })?;
+        Ok(cfg)
+    }
+
     /// The default configuration as YAML (the documented template).
     pub fn default_yaml() -> String {
         // Serialising plain structs of numbers, strings and vectors cannot fail.
@@ -617,6 +677,49 @@ impl ControllerConfig {
     }
 }
 
+/// Replaces the field at a dotted path of an existing document; every segment must name an
+/// existing field (so a misspelt key is an error, not a silently ignored new field), except
+/// inside a field that is currently null (an optional section such as the geofence).
+fn set_path(doc: &mut serde_yaml::Value, path: &str, value: serde_yaml::Value) -> Result<(), String> {
+    let mut node = doc;
+    let parts: Vec<&str> = path.split('.').collect();
+    for (i, part) in parts.iter().enumerate() {
+        let last = i + 1 == parts.len();
+        if node.is_null() {
+            *node = serde_yaml::Value::Mapping(serde_yaml::Mapping::new());
+        }
+        let serde_yaml::Value::Mapping(map) = node else {
+            return Err(format!(
+                "'{}' is not a section (no field '{part}' inside it)",
+                parts[..i].join(".")
+            ));
+        };
+        let key = serde_yaml::Value::String(part.to_string());
+        if !map.contains_key(&key) {
+            let known: Vec<String> = map
+                .keys()
+                .filter_map(|k| k.as_str().map(str::to_string))
+                .collect();
+            let fresh_section = known.is_empty() && i > 0;
+            if !fresh_section {
+                return Err(format!(
+                    "no field '{}' (known here: {})",
+                    parts[..=i].join("."),
+                    known.join(", ")
+                ));
+            }
+        }
+        if last {
+            map.insert(key, value);
+            return Ok(());
+        }
+        node = map
+            .entry(key)
+            .or_insert(serde_yaml::Value::Null);
+    }
+    Err("empty parameter name".to_string())
+}
+
 /// serde_yaml's message already carries "at line L column C"; keep it on one line.
 fn located_message(e: &serde_yaml::Error) -> String {
     match e.location() {
@@ -676,6 +779,45 @@ mod tests {
         assert!(e.contains("safety.min_altitude_m"), "{e}");
         assert!(e.contains("geofence: axis y"), "{e}");
         assert!(e.contains("\"surge\" given twice"), "{e}");
+    }
+
+    #[test]
+    fn params_load_a_file_and_override_fields() {
+        let dir = std::env::temp_dir().join(format!("catena-controller-cfg-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("c.yaml");
+        std::fs::write(&file, "safety:\n  max_depth_m: 12\nlook_at:\n  mid_range_m: 3.0\n").unwrap();
+        let path = file.display().to_string();
+        let cfg = ControllerConfig::from_params(
+            [
+                ("config", path.as_str()),
+                ("safety.min_altitude_m", "1.2"),
+                ("safety.geofence", "{min_ned_m: [-5, -5, 0], max_ned_m: [5, 5, 20]}"),
+                ("look_at.fls_mounting.orientation_rad", "[0, 0.3, 0]"),
+                ("rate_hz", "20"),
+            ],
+            &["rate_hz"],
+        )
+        .unwrap();
+        assert_eq!(cfg.safety.max_depth_m, 12.0);
+        assert_eq!(cfg.safety.min_altitude_m, 1.2);
+        assert_eq!(cfg.look_at.mid_range_m, 3.0);
+        assert_eq!(cfg.look_at.fls_mounting.orientation_rad, [0.0, 0.3, 0.0]);
+        assert_eq!(cfg.safety.geofence.unwrap().max_ned_m, [5.0, 5.0, 20.0]);
+
+        let e = ControllerConfig::from_params([("safety.max_dept_m", "3")], &[])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("param 'safety.max_dept_m'") && e.contains("max_depth_m"), "{e}");
+        let e = ControllerConfig::from_params([("safety.max_depth_m", "deep")], &[])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("param 'safety.max_depth_m'") && e.contains("deep"), "{e}");
+        let e = ControllerConfig::from_params([("config", "/nonexistent/c.yaml")], &[])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("/nonexistent/c.yaml: cannot read"), "{e}");
+        std::fs::remove_dir_all(&dir).ok();
     }
 
     #[test]

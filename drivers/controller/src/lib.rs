@@ -17,6 +17,7 @@ pub mod config;
 pub mod controller;
 pub mod error;
 pub mod guidance;
+pub mod node;
 pub mod pid;
 pub mod safety;
 
