@@ -191,7 +191,10 @@ impl NodeState {
     }
 }
 
-/// Published by every process at 10 Hz of wall time. Service [`crate::services::HEARTBEAT`].
+/// Published by every process at 10 Hz of wall time (from a thread of its own, so it keeps
+/// beating while the node computes or waits for a step), and at once on every state change.
+/// Service [`crate::services::HEARTBEAT`]. `header.stamp_ns` is wall time (ns since the UNIX
+/// epoch): liveness is a wall-clock matter even in simulation. Not recorded in `log.mcap`.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
 #[type_name("catena::Heartbeat")]
@@ -208,6 +211,15 @@ pub struct Heartbeat {
     pub handled_messages: u64,
     /// Short status text (last problem), NUL-padded UTF-8.
     pub status: [u8; TEXT_LEN],
+    /// Messages known to be lost since start: sequence gaps seen by this node's subscribers plus
+    /// sends that reached fewer subscribers than were registered. 0 in a healthy lockstep run.
+    pub dropped_messages: u64,
+    /// Last lockstep step this node finished (0 before the first).
+    pub last_step: u64,
+    /// Wall time since the node's main thread last called into the bus, ms. A node that computes
+    /// (or hangs) without calling `next_step`/`publish`/`take` lets this grow while its
+    /// heartbeat thread keeps beating.
+    pub idle_ms: u64,
 }
 
 impl Default for Heartbeat {
@@ -220,6 +232,9 @@ impl Default for Heartbeat {
             rejected_messages: 0,
             handled_messages: 0,
             status: [0; TEXT_LEN],
+            dropped_messages: 0,
+            last_step: 0,
+            idle_ms: 0,
         }
     }
 }
@@ -430,6 +445,13 @@ pub enum SafetyFlag {
 ///
 /// Thruster order (Girona 500): surge port, surge starboard, heave bow, heave stern, sway.
 /// The vehicle side zeroes thrust when setpoints stop for 0.5 s.
+///
+/// Sign convention: setpoint `u` in [-1, 1] gives the thrust `f = f_max * u * |u|` along the
+/// thruster's direction, and a positive `u` pushes the vehicle along that direction. Directions
+/// (body frame): surge port and surge starboard +x (forward), heave bow and heave stern +z
+/// (pushes the vehicle down), sway +y (to starboard). So forward thrust on the port surge
+/// thruster alone turns the vehicle to starboard (positive yaw rate in NED). `f_max` and the
+/// thruster positions are the controller's and simulator's configuration (100 N by default).
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
 #[type_name("catena::ThrusterSetpoints")]
@@ -485,6 +507,11 @@ pub struct FlsFrameHeader {
     pub nav_orientation_rad: [f64; 3],
     /// 1 when the navigation estimate above was valid at ping time.
     pub nav_valid: u8,
+    /// Altitude above the seabed from the navigation estimate at ping time, m
+    /// (valid when `nav_altitude_valid == 1`): with slant range and bearing it places an echo
+    /// on the seabed.
+    pub nav_altitude_m: f64,
+    pub nav_altitude_valid: u8,
 }
 
 impl Default for FlsFrameHeader {
@@ -503,6 +530,8 @@ impl Default for FlsFrameHeader {
             nav_position_ned_m: [0.0; 3],
             nav_orientation_rad: [0.0; 3],
             nav_valid: 0,
+            nav_altitude_m: 0.0,
+            nav_altitude_valid: 0,
         }
     }
 }
@@ -812,6 +841,13 @@ impl Default for SimTruth {
 
 impl Validate for ClockStep {
     fn validate(&self) -> Result<(), InvalidMessage> {
+        if self.shutdown > 1 {
+            return Err(InvalidMessage::OutOfRange {
+                field: "shutdown",
+                value: self.shutdown as u64,
+                max: 1,
+            });
+        }
         Ok(())
     }
 }
@@ -822,6 +858,13 @@ impl Validate for StepDone {
 }
 impl Validate for Heartbeat {
     fn validate(&self) -> Result<(), InvalidMessage> {
+        if NodeState::from_u8(self.state).is_none() {
+            return Err(InvalidMessage::OutOfRange {
+                field: "state",
+                value: self.state as u64,
+                max: NodeState::Failed as u64,
+            });
+        }
         Ok(())
     }
 }
@@ -910,6 +953,9 @@ impl Validate for FlsFrameHeader {
         if self.nav_valid == 1 {
             finite("nav_position_ned_m", &self.nav_position_ned_m)?;
             finite("nav_orientation_rad", &self.nav_orientation_rad)?;
+        }
+        if self.nav_altitude_valid == 1 {
+            finite("nav_altitude_m", &[self.nav_altitude_m])?;
         }
         Ok(())
     }

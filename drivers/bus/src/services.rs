@@ -41,3 +41,70 @@ pub const PLANNER_COMMAND: &str = "planner/command";
 pub const MISSION_STATUS: &str = "mission/status";
 /// Simulator ground truth: evaluation only, never read by vehicle software.
 pub const SIM_TRUTH: &str = "sim/truth";
+
+/// Diagnostic: FLS frames re-published by the `fls-echo` node (same type as [`FLS`]).
+pub const DIAG_FLS_ECHO: &str = "diag/fls_echo";
+
+/// Explicit quality of service of a service. Every process opens a service with the values
+/// from [`qos`], so they never conflict. The subscriber buffers are sized so that a lockstep
+/// participant that drains its subscribers every step (or every 10 steps, like the executive)
+/// never loses a message; overflow is "newest wins" (safe overflow), so a subscriber that
+/// falls behind never blocks a publisher (no deadlock of the lockstep), and what it loses is
+/// counted from the sequence gaps and reported in its heartbeat.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Qos {
+    pub max_publishers: usize,
+    pub max_subscribers: usize,
+    /// Processes (iceoryx2 nodes) that may open the service at once.
+    pub max_nodes: usize,
+    /// Samples queued per publisher-subscriber connection.
+    pub subscriber_buffer: usize,
+    /// Samples a subscriber may hold at once (FLS frames are read in place).
+    pub max_borrowed: usize,
+}
+
+/// The QoS of `service` (a name relative to the namespace).
+pub fn qos(service: &str) -> Qos {
+    let base = Qos {
+        max_publishers: 8,
+        max_subscribers: 16,
+        max_nodes: 64,
+        subscriber_buffer: 64,
+        max_borrowed: 2,
+    };
+    match service {
+        // One publisher per process (from its heartbeat thread).
+        HEARTBEAT => Qos {
+            max_publishers: 64,
+            max_subscribers: 8,
+            max_nodes: 160,
+            subscriber_buffer: 64,
+            max_borrowed: 2,
+        },
+        // One StepDone publisher per participant; the clock owner (and the launcher) listen.
+        CLOCK_DONE => Qos {
+            max_publishers: 64,
+            max_subscribers: 4,
+            max_nodes: 96,
+            subscriber_buffer: 256,
+            max_borrowed: 2,
+        },
+        // Every participant subscribes.
+        CLOCK => Qos {
+            max_publishers: 2,
+            max_subscribers: 64,
+            max_nodes: 96,
+            subscriber_buffer: 16,
+            max_borrowed: 2,
+        },
+        // Large frames: at most one per step in lockstep (15 fps at 100 Hz).
+        FLS | DIAG_FLS_ECHO => Qos {
+            max_publishers: 2,
+            max_subscribers: 6,
+            max_nodes: 32,
+            subscriber_buffer: 8,
+            max_borrowed: 4,
+        },
+        _ => base,
+    }
+}

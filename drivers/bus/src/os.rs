@@ -1,0 +1,122 @@
+//! The few operating-system services the runtime and the launcher need: termination signals,
+//! clocks, and child-process control (process group, parent-death signal, SIGTERM).
+//!
+//! Linux only (like iceoryx2's shared-memory layout used here).
+
+use std::os::unix::process::CommandExt;
+use std::process::Command;
+use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
+use std::sync::Once;
+
+static SHUTDOWN: AtomicBool = AtomicBool::new(false);
+static LAST_SIGNAL: AtomicI32 = AtomicI32::new(0);
+static INSTALL: Once = Once::new();
+
+extern "C" fn on_signal(sig: libc::c_int) {
+    // Only async-signal-safe work: two atomic stores.
+    LAST_SIGNAL.store(sig, Ordering::SeqCst);
+    SHUTDOWN.store(true, Ordering::SeqCst);
+}
+
+/// Installs SIGINT/SIGTERM handlers (once per process) that only raise the shutdown flag, so
+/// every wait in the runtime returns and the process can clean up its shared memory.
+/// iceoryx2's own signal handling is disabled on every node this crate creates.
+pub fn install_signal_handlers() {
+    INSTALL.call_once(|| {
+        for sig in [libc::SIGINT, libc::SIGTERM] {
+            // SAFETY: a zeroed sigaction with a plain handler and an empty mask is valid; the
+            // handler only touches atomics.
+            unsafe {
+                let mut action: libc::sigaction = std::mem::zeroed();
+                action.sa_sigaction = on_signal as *const () as libc::sighandler_t;
+                action.sa_flags = libc::SA_RESTART;
+                libc::sigemptyset(&mut action.sa_mask);
+                if libc::sigaction(sig, &action, std::ptr::null_mut()) != 0 {
+                    tracing::warn!(
+                        "could not install the handler for signal {sig}: {}",
+                        std::io::Error::last_os_error()
+                    );
+                }
+            }
+        }
+    });
+}
+
+/// True once SIGINT/SIGTERM arrived or [`request_shutdown`] was called.
+pub fn shutdown_requested() -> bool {
+    SHUTDOWN.load(Ordering::SeqCst)
+}
+
+/// The signal that raised the shutdown flag (0 = none or programmatic).
+pub fn shutdown_signal() -> i32 {
+    LAST_SIGNAL.load(Ordering::SeqCst)
+}
+
+/// Raises the shutdown flag from code (every bus wait in this process returns).
+pub fn request_shutdown() {
+    SHUTDOWN.store(true, Ordering::SeqCst);
+}
+
+/// CLOCK_MONOTONIC in ns: system-wide, so usable to measure latency between processes.
+pub fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: valid pointer to a timespec.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// Wall time, ns since the UNIX epoch (heartbeats, wall-clock nodes). 0 if the clock is before 1970.
+pub fn wall_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos() as u64)
+        .unwrap_or(0)
+}
+
+/// Prepares `cmd` to run as a launched child: in a process group of its own (a terminal Ctrl-C
+/// reaches only the launcher, which stops the children in order) and with SIGTERM as its
+/// parent-death signal (a launcher killed with SIGKILL still takes its children down).
+///
+/// The parent-death signal fires when the *thread* that spawned the child exits: spawn from a
+/// thread that lives as long as the children (the main thread).
+pub fn configure_child(cmd: &mut Command) {
+    let parent = std::process::id() as libc::pid_t;
+    // SAFETY: the closure runs between fork and exec and only calls async-signal-safe
+    // functions (setpgid, prctl, getppid).
+    unsafe {
+        cmd.pre_exec(move || {
+            if libc::setpgid(0, 0) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM as libc::c_ulong, 0, 0, 0) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            // The parent may already be gone (race between fork and prctl).
+            if libc::getppid() != parent {
+                return Err(std::io::Error::other("launcher exited during spawn"));
+            }
+            Ok(())
+        });
+    }
+}
+
+/// Sends `signal` to process `pid`. Errors (e.g. the process is gone) are returned, not logged.
+pub fn send_signal(pid: u32, signal: i32) -> std::io::Result<()> {
+    // SAFETY: plain syscall.
+    let r = unsafe { libc::kill(pid as libc::pid_t, signal) };
+    if r == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error())
+    }
+}
+
+/// SIGTERM, as a number for [`send_signal`].
+pub const SIGTERM: i32 = libc::SIGTERM;
+/// SIGKILL, as a number for [`send_signal`].
+pub const SIGKILL: i32 = libc::SIGKILL;
+/// SIGINT, as a number for [`send_signal`].
+pub const SIGINT: i32 = libc::SIGINT;

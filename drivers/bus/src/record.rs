@@ -1,0 +1,664 @@
+//! MCAP recording of a run ([`Recorder`]) and reading a log back ([`read_log_info`]).
+//!
+//! The recorder subscribes to every recorded service of its node's namespace and, on each
+//! step, writes what became consumable in that step, in a fixed order (the topic table
+//! below, then by `header.step`, `stamp_ns`, `seq`). `log_time` is the bus time of the step,
+//! `publish_time` the message stamp; nothing from the wall clock goes into the file, so two
+//! lockstep runs with one seed give byte-identical logs. Chunks are closed every
+//! `flush_every_steps` steps (and when they reach `chunk_size`) and written out at once, so a
+//! file cut by `kill -9` is readable up to its last complete chunk.
+//!
+//! Heartbeats (wall-clock liveness) and `StepDone` handshakes are not recorded.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{BufWriter, Read};
+use std::path::{Path, PathBuf};
+use std::sync::mpsc::{Receiver, SyncSender};
+use std::thread::JoinHandle;
+
+use mcap::records::MessageHeader;
+use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader, LinearReaderOptions};
+
+use crate::error::BusError;
+use crate::foxglove;
+use crate::json::{JsonField, JsonMessage};
+use crate::msg::*;
+use crate::node::{BusNode, Step};
+use crate::pubsub::{FlsSubscriber, Message, Subscriber};
+use crate::services;
+
+/// Recording and log-reading errors.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: MCAP: {detail}")]
+    Mcap { path: PathBuf, detail: String },
+    #[error(transparent)]
+    Bus(#[from] BusError),
+}
+
+/// Recorder settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecorderOptions {
+    /// Uncompressed size at which a chunk is closed, bytes.
+    pub chunk_size: u64,
+    /// A chunk is also closed (and the file flushed) every this many steps.
+    pub flush_every_steps: u64,
+    /// zstd level (1 fast .. 19 small).
+    pub zstd_level: u32,
+}
+
+impl Default for RecorderOptions {
+    fn default() -> Self {
+        Self {
+            chunk_size: 4 << 20,
+            flush_every_steps: 50,
+            zstd_level: 1,
+        }
+    }
+}
+
+/// What the recorder wrote.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RecordSummary {
+    pub path: PathBuf,
+    pub messages: u64,
+    pub steps: u64,
+}
+
+enum Cmd {
+    Msg {
+        channel: u16,
+        sequence: u32,
+        log_time: u64,
+        publish_time: u64,
+        data: Vec<u8>,
+    },
+    Flush,
+}
+
+type McapWriter = mcap::Writer<BufWriter<File>>;
+
+/// Registers schemas and channels up front (ids in table order: deterministic).
+struct Channels<'a> {
+    writer: &'a mut McapWriter,
+    schemas: BTreeMap<String, u16>,
+    path: &'a Path,
+}
+
+impl Channels<'_> {
+    fn channel(
+        &mut self,
+        topic: &str,
+        schema_name: &str,
+        schema: serde_json::Value,
+    ) -> Result<u16, RecordError> {
+        let schema_id = match self.schemas.get(schema_name) {
+            Some(id) => *id,
+            None => {
+                let data = serde_json::to_vec(&schema).map_err(|e| mcap_err(self.path, e))?;
+                let id = self
+                    .writer
+                    .add_schema(schema_name, "jsonschema", &data)
+                    .map_err(|e| mcap_err(self.path, e))?;
+                self.schemas.insert(schema_name.to_string(), id);
+                id
+            }
+        };
+        self.writer
+            .add_channel(schema_id, topic, "json", &BTreeMap::new())
+            .map_err(|e| mcap_err(self.path, e))
+    }
+}
+
+fn mcap_err(path: &Path, e: impl std::fmt::Display) -> RecordError {
+    RecordError::Mcap {
+        path: path.to_path_buf(),
+        detail: e.to_string(),
+    }
+}
+
+/// A derived view of a message (a Foxglove type on its own channel).
+type View<T> = fn(&T) -> Vec<u8>;
+
+trait Topic {
+    fn record(&mut self, step: &Step, out: &mut Vec<Cmd>);
+}
+
+struct JsonTopic<T: Message + JsonMessage> {
+    sub: Subscriber<T>,
+    channel: u16,
+    views: Vec<(u16, View<T>)>,
+}
+
+impl<T: Message + JsonMessage> Topic for JsonTopic<T> {
+    fn record(&mut self, step: &Step, out: &mut Vec<Cmd>) {
+        for m in self.sub.take(step) {
+            let h = *m.header();
+            let mut push = |channel: u16, data: Vec<u8>| {
+                out.push(Cmd::Msg {
+                    channel,
+                    sequence: h.seq as u32,
+                    log_time: step.time_ns,
+                    publish_time: h.stamp_ns,
+                    data,
+                })
+            };
+            push(self.channel, m.to_json().to_string().into_bytes());
+            for (ch, view) in &self.views {
+                push(*ch, view(&m));
+            }
+        }
+    }
+}
+
+struct FlsTopic {
+    sub: FlsSubscriber,
+    header_channel: u16,
+    image_channel: u16,
+    tf_channel: u16,
+}
+
+impl Topic for FlsTopic {
+    fn record(&mut self, step: &Step, out: &mut Vec<Cmd>) {
+        let (hc, ic, tc) = (self.header_channel, self.image_channel, self.tf_channel);
+        self.sub.visit(step, |h, samples| {
+            let hh = h.header;
+            let mut push = |channel: u16, data: Vec<u8>| {
+                out.push(Cmd::Msg {
+                    channel,
+                    sequence: hh.seq as u32,
+                    log_time: step.time_ns,
+                    publish_time: hh.stamp_ns,
+                    data,
+                })
+            };
+            push(hc, h.to_json().to_string().into_bytes());
+            push(
+                ic,
+                foxglove::raw_image_mono8(hh.stamp_ns, "fls", h.num_beams, h.num_samples, samples),
+            );
+            push(
+                tc,
+                foxglove::frame_transform(
+                    hh.stamp_ns,
+                    "vehicle",
+                    "fls",
+                    &h.mounting.position_body_m,
+                    &h.mounting.orientation_rad,
+                ),
+            );
+        });
+    }
+}
+
+fn nav_pose(m: &NavState) -> Vec<u8> {
+    foxglove::pose_in_frame(m.header.stamp_ns, "world", &m.position_ned_m, &m.orientation_rad)
+}
+fn nav_tf(m: &NavState) -> Vec<u8> {
+    foxglove::frame_transform(
+        m.header.stamp_ns,
+        "world",
+        "vehicle",
+        &m.position_ned_m,
+        &m.orientation_rad,
+    )
+}
+fn truth_pose(m: &SimTruth) -> Vec<u8> {
+    foxglove::pose_in_frame(m.header.stamp_ns, "world", &m.position_ned_m, &m.orientation_rad)
+}
+fn truth_tf(m: &SimTruth) -> Vec<u8> {
+    foxglove::frame_transform(
+        m.header.stamp_ns,
+        "world",
+        "vehicle_truth",
+        &m.position_ned_m,
+        &m.orientation_rad,
+    )
+}
+fn mb_cloud(m: &MultibeamScan) -> Vec<u8> {
+    let n = (m.num_beams as usize).min(MB_MAX_BEAMS);
+    let points: Vec<foxglove::CloudPoint> = m.beams[..n]
+        .iter()
+        .filter(|b| b.range_m > 0.0)
+        .map(|b| foxglove::CloudPoint {
+            xyz: [b.range_m * b.angle_rad.cos(), b.range_m * b.angle_rad.sin(), 0.0],
+            intensity: b.intensity,
+            angle_rad: b.angle_rad,
+            range_m: b.range_m,
+        })
+        .collect();
+    foxglove::point_cloud(m.header.stamp_ns, "multibeam", &points)
+}
+fn mb_tf(m: &MultibeamScan) -> Vec<u8> {
+    foxglove::frame_transform(
+        m.header.stamp_ns,
+        "vehicle",
+        "multibeam",
+        &m.mounting.position_body_m,
+        &m.mounting.orientation_rad,
+    )
+}
+
+/// Topics written besides the services: `<service>/<view>` for Foxglove types and `tf`.
+pub const TF_TOPIC: &str = "tf";
+
+/// Records every service of a namespace into one MCAP file. Lives on the thread of the
+/// [`BusNode`] it subscribes with; compression and file writes run on a writer thread.
+pub struct Recorder {
+    topics: Vec<Box<dyn Topic>>,
+    tx: Option<SyncSender<Cmd>>,
+    writer: Option<JoinHandle<Result<(), RecordError>>>,
+    path: PathBuf,
+    options: RecorderOptions,
+    steps: u64,
+    messages: u64,
+    batch: Vec<Cmd>,
+}
+
+impl Recorder {
+    /// Creates `path` (parent directories too) and subscribes to every recorded service.
+    /// Create it before the node is ready, so the first step is recorded complete.
+    pub fn create(
+        node: &BusNode,
+        path: &Path,
+        options: RecorderOptions,
+        metadata: &BTreeMap<String, String>,
+    ) -> Result<Recorder, RecordError> {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(|e| RecordError::Io {
+                path: dir.to_path_buf(),
+                source: e,
+            })?;
+        }
+        let file = File::create(path).map_err(|e| RecordError::Io {
+            path: path.to_path_buf(),
+            source: e,
+        })?;
+        let mut writer = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .compression_level(options.zstd_level)
+            .compression_threads(0)
+            .chunk_size(Some(options.chunk_size))
+            .profile("")
+            .library("catena-bus")
+            .create(BufWriter::with_capacity(1 << 20, file))
+            .map_err(|e| mcap_err(path, e))?;
+        if !metadata.is_empty() {
+            writer
+                .write_metadata(&mcap::records::Metadata {
+                    name: "catena".into(),
+                    metadata: metadata.clone(),
+                })
+                .map_err(|e| mcap_err(path, e))?;
+        }
+        let mut ch = Channels {
+            writer: &mut writer,
+            schemas: BTreeMap::new(),
+            path,
+        };
+        let tf = ch.channel(
+            TF_TOPIC,
+            "foxglove.FrameTransform",
+            foxglove::frame_transform_schema(),
+        )?;
+        let mut topics: Vec<Box<dyn Topic>> = Vec::new();
+
+        fn json_topic<T: Message + JsonMessage>(
+            node: &BusNode,
+            ch: &mut Channels,
+            service: &str,
+            views: Vec<(u16, View<T>)>,
+        ) -> Result<Box<dyn Topic>, RecordError> {
+            let channel = ch.channel(service, T::SCHEMA_NAME, T::json_schema())?;
+            Ok(Box::new(JsonTopic::<T> {
+                sub: node.subscriber::<T>(service)?,
+                channel,
+                views,
+            }))
+        }
+        let pose_schema = foxglove::pose_in_frame_schema;
+
+        topics.push(json_topic::<ClockStep>(node, &mut ch, services::CLOCK, vec![])?);
+        let truth_pose_ch = ch.channel("sim/truth/pose", "foxglove.PoseInFrame", pose_schema())?;
+        topics.push(json_topic::<SimTruth>(
+            node,
+            &mut ch,
+            services::SIM_TRUTH,
+            vec![(truth_pose_ch, truth_pose), (tf, truth_tf)],
+        )?);
+        topics.push(json_topic::<Ahrs>(node, &mut ch, services::AHRS, vec![])?);
+        topics.push(json_topic::<Depth>(node, &mut ch, services::DEPTH, vec![])?);
+        topics.push(json_topic::<Dvl>(node, &mut ch, services::DVL, vec![])?);
+        let header_channel = ch.channel(
+            services::FLS,
+            FlsFrameHeader::SCHEMA_NAME,
+            FlsFrameHeader::json_schema(),
+        )?;
+        let image_channel =
+            ch.channel("sensors/fls/image", "foxglove.RawImage", foxglove::raw_image_schema())?;
+        topics.push(Box::new(FlsTopic {
+            sub: node.fls_subscriber()?,
+            header_channel,
+            image_channel,
+            tf_channel: tf,
+        }));
+        let cloud_ch = ch.channel(
+            "sensors/multibeam/cloud",
+            "foxglove.PointCloud",
+            foxglove::point_cloud_schema(),
+        )?;
+        topics.push(json_topic::<MultibeamScan>(
+            node,
+            &mut ch,
+            services::MULTIBEAM,
+            vec![(cloud_ch, mb_cloud), (tf, mb_tf)],
+        )?);
+        let nav_pose_ch = ch.channel("nav/state/pose", "foxglove.PoseInFrame", pose_schema())?;
+        topics.push(json_topic::<NavState>(
+            node,
+            &mut ch,
+            services::NAV,
+            vec![(nav_pose_ch, nav_pose), (tf, nav_tf)],
+        )?);
+        topics.push(json_topic::<LinkDetections>(
+            node,
+            &mut ch,
+            services::LINK_DETECTIONS,
+            vec![],
+        )?);
+        topics.push(json_topic::<BlobHypotheses>(node, &mut ch, services::BLOBS, vec![])?);
+        topics.push(json_topic::<Waypoints>(node, &mut ch, services::WAYPOINTS, vec![])?);
+        topics.push(json_topic::<PlannerCommand>(
+            node,
+            &mut ch,
+            services::PLANNER_COMMAND,
+            vec![],
+        )?);
+        topics.push(json_topic::<ControllerGoal>(
+            node,
+            &mut ch,
+            services::CONTROLLER_GOAL,
+            vec![],
+        )?);
+        topics.push(json_topic::<ControllerStatus>(
+            node,
+            &mut ch,
+            services::CONTROLLER_STATUS,
+            vec![],
+        )?);
+        topics.push(json_topic::<ThrusterSetpoints>(
+            node,
+            &mut ch,
+            services::THRUSTERS,
+            vec![],
+        )?);
+        topics.push(json_topic::<MissionStatus>(
+            node,
+            &mut ch,
+            services::MISSION_STATUS,
+            vec![],
+        )?);
+
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Cmd>(1024);
+        let wpath = path.to_path_buf();
+        let handle = std::thread::Builder::new()
+            .name("mcap-writer".into())
+            .spawn(move || write_loop(writer, rx, &wpath))
+            .map_err(|e| RecordError::Io {
+                path: path.to_path_buf(),
+                source: e,
+            })?;
+        Ok(Recorder {
+            topics,
+            tx: Some(tx),
+            writer: Some(handle),
+            path: path.to_path_buf(),
+            options,
+            steps: 0,
+            messages: 0,
+            batch: Vec::new(),
+        })
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Writes every message consumable in `step`. Call once per step, in step order.
+    pub fn record(&mut self, step: &Step) -> Result<(), RecordError> {
+        let mut batch = std::mem::take(&mut self.batch);
+        for t in &mut self.topics {
+            t.record(step, &mut batch);
+        }
+        self.messages += batch.len() as u64;
+        self.steps += 1;
+        let flush = self.options.flush_every_steps > 0
+            && self.steps % self.options.flush_every_steps == 0;
+        for cmd in batch.drain(..) {
+            self.send(cmd)?;
+        }
+        self.batch = batch;
+        if flush {
+            self.send(Cmd::Flush)?;
+        }
+        Ok(())
+    }
+
+    fn send(&mut self, cmd: Cmd) -> Result<(), RecordError> {
+        let ok = self.tx.as_ref().is_some_and(|tx| tx.send(cmd).is_ok());
+        if ok {
+            Ok(())
+        } else {
+            // The writer thread stopped: report its error.
+            Err(self.join_writer().err().unwrap_or_else(|| {
+                mcap_err(&self.path, "the writer thread stopped")
+            }))
+        }
+    }
+
+    fn join_writer(&mut self) -> Result<(), RecordError> {
+        self.tx = None;
+        match self.writer.take() {
+            Some(h) => match h.join() {
+                Ok(r) => r,
+                Err(_) => Err(mcap_err(&self.path, "the writer thread panicked")),
+            },
+            None => Ok(()),
+        }
+    }
+
+    /// Writes the summary and closes the file.
+    pub fn finish(mut self) -> Result<RecordSummary, RecordError> {
+        self.join_writer()?;
+        Ok(RecordSummary {
+            path: self.path.clone(),
+            messages: self.messages,
+            steps: self.steps,
+        })
+    }
+}
+
+impl Drop for Recorder {
+    fn drop(&mut self) {
+        if let Err(e) = self.join_writer() {
+            tracing::warn!("closing {}: {e}", self.path.display());
+        }
+    }
+}
+
+fn write_loop(mut w: McapWriter, rx: Receiver<Cmd>, path: &Path) -> Result<(), RecordError> {
+    for cmd in rx {
+        match cmd {
+            Cmd::Msg {
+                channel,
+                sequence,
+                log_time,
+                publish_time,
+                data,
+            } => w
+                .write_to_known_channel(
+                    &MessageHeader {
+                        channel_id: channel,
+                        sequence,
+                        log_time,
+                        publish_time,
+                    },
+                    &data,
+                )
+                .map_err(|e| mcap_err(path, e))?,
+            Cmd::Flush => w.flush().map_err(|e| mcap_err(path, e))?,
+        }
+    }
+    w.finish().map_err(|e| mcap_err(path, e))?;
+    let buf = w.into_inner();
+    let file = buf.into_inner().map_err(|e| RecordError::Io {
+        path: path.to_path_buf(),
+        source: e.into_error(),
+    })?;
+    file.sync_all().map_err(|e| RecordError::Io {
+        path: path.to_path_buf(),
+        source: e,
+    })
+}
+
+// ---------------------------------------------------------------------------------------------
+// Reading
+// ---------------------------------------------------------------------------------------------
+
+/// One topic of a log.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TopicInfo {
+    pub topic: String,
+    pub schema: String,
+    pub message_encoding: String,
+    pub messages: u64,
+    /// First and last `log_time`, ns.
+    pub first_ns: u64,
+    pub last_ns: u64,
+}
+
+/// What `catena log info` shows.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LogInfo {
+    pub path: PathBuf,
+    pub file_bytes: u64,
+    /// Topics sorted by name (channels without messages included).
+    pub topics: Vec<TopicInfo>,
+    pub messages: u64,
+    /// Earliest and latest `log_time` over all messages, ns.
+    pub start_ns: Option<u64>,
+    pub end_ns: Option<u64>,
+    /// Metadata records (name -> entries).
+    pub metadata: BTreeMap<String, BTreeMap<String, String>>,
+    /// True when the file ends with its summary and end magic (closed cleanly).
+    pub complete: bool,
+    /// Why reading stopped early (a truncated file): everything up to the last complete
+    /// chunk was read.
+    pub problem: Option<String>,
+}
+
+/// Reads `path` from start to end (streaming, not all in memory), validating each chunk's CRC
+/// before using it. A truncated file yields everything up to its last complete chunk and a
+/// `problem`; only a file that is not MCAP at all is an error.
+pub fn read_log_info(path: &Path) -> Result<LogInfo, RecordError> {
+    let io_err = |e: std::io::Error| RecordError::Io {
+        path: path.to_path_buf(),
+        source: e,
+    };
+    let mut file = File::open(path).map_err(io_err)?;
+    let file_bytes = file.metadata().map_err(io_err)?.len();
+    let mut reader = LinearReader::new_with_options(
+        LinearReaderOptions::default()
+            .with_prevalidate_chunk_crcs(true)
+            .with_record_length_limit(1 << 30),
+    );
+    let mut schemas: BTreeMap<u16, String> = BTreeMap::new();
+    let mut channels: BTreeMap<u16, (String, u16, String)> = BTreeMap::new();
+    let mut stats: BTreeMap<u16, (u64, u64, u64)> = BTreeMap::new();
+    let mut metadata = BTreeMap::new();
+    let mut problem = None;
+    let mut records = 0u64;
+    while let Some(event) = reader.next_event() {
+        match event {
+            Ok(LinearReadEvent::ReadRequest(n)) => {
+                let buf = reader.insert(n);
+                let got = file.read(buf).map_err(io_err)?;
+                reader.notify_read(got);
+            }
+            Ok(LinearReadEvent::Record { opcode, data }) => {
+                records += 1;
+                match mcap::parse_record(opcode, data) {
+                    Ok(mcap::records::Record::Schema { header, .. }) => {
+                        schemas.insert(header.id, header.name);
+                    }
+                    Ok(mcap::records::Record::Channel(c)) => {
+                        channels.insert(c.id, (c.topic, c.schema_id, c.message_encoding));
+                    }
+                    Ok(mcap::records::Record::Message { header, .. }) => {
+                        let e = stats
+                            .entry(header.channel_id)
+                            .or_insert((0, u64::MAX, 0));
+                        e.0 += 1;
+                        e.1 = e.1.min(header.log_time);
+                        e.2 = e.2.max(header.log_time);
+                    }
+                    Ok(mcap::records::Record::Metadata(m)) => {
+                        metadata.insert(m.name, m.metadata);
+                    }
+                    Ok(_) => {}
+                    Err(e) => {
+                        problem = Some(format!("bad record after {records} records: {e}"));
+                        break;
+                    }
+                }
+            }
+            Err(e) => {
+                if records == 0 {
+                    return Err(mcap_err(path, e));
+                }
+                problem = Some(match e {
+                    mcap::McapError::UnexpectedEof => format!(
+                        "file ends early ({file_bytes} bytes): read up to its last complete chunk"
+                    ),
+                    e => format!("{e}: read up to the last complete chunk before it"),
+                });
+                break;
+            }
+        }
+    }
+    let mut topics: Vec<TopicInfo> = channels
+        .iter()
+        .map(|(id, (topic, schema_id, enc))| {
+            let (n, first, last) = stats.get(id).copied().unwrap_or((0, 0, 0));
+            TopicInfo {
+                topic: topic.clone(),
+                schema: schemas.get(schema_id).cloned().unwrap_or_default(),
+                message_encoding: enc.clone(),
+                messages: n,
+                first_ns: if n > 0 { first } else { 0 },
+                last_ns: last,
+            }
+        })
+        .collect();
+    topics.sort_by(|a, b| a.topic.cmp(&b.topic));
+    let messages = topics.iter().map(|t| t.messages).sum();
+    let with = || topics.iter().filter(|t| t.messages > 0);
+    Ok(LogInfo {
+        path: path.to_path_buf(),
+        file_bytes,
+        start_ns: with().map(|t| t.first_ns).min(),
+        end_ns: with().map(|t| t.last_ns).max(),
+        messages,
+        complete: problem.is_none(),
+        problem,
+        metadata,
+        topics,
+    })
+}
