@@ -1,2 +1,18 @@
-//! Under construction.
+//! catena-sim: the simulated site, vehicle and sensors (see `README.md`).
+//!
+//! - [`world`]: world files (YAML, located errors) -> [`scene::Scene`] + settings;
+//!   [`chain`]: studless chain geometry.
+//! - [`vehicle`]: Girona 500-class Fossen model with five thrusters.
+//! - [`sensors`]: DVL, AHRS, depth; [`multibeam`]: DeltaT-like multibeam.
+//! - [`scene`], [`noise`] and `fls`: scene ray casting and the ARIS-like FLS (SIM-FLS).
+//! - [`truth`]: ground truth (`truth.json`, `sim/truth`), evaluation only.
+pub mod chain;
+pub mod multibeam;
+pub mod noise;
 pub mod scene;
+pub mod sensors;
+pub mod truth;
+pub mod vehicle;
+pub mod world;
+pub mod yaml;
+pub mod fls;
