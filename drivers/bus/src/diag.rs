@@ -244,7 +244,6 @@ mod tests {
 
     #[test]
     fn pattern_header_is_valid() {
-        use crate::msg::Validate;
         let h = fls_pattern_header(3, 128, 2000);
         assert!(h.validate_with_payload(128 * 2000).is_ok());
         assert!(h.beam_bearing_rad[0] > h.beam_bearing_rad[127]);

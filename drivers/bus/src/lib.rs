@@ -27,7 +27,7 @@ pub use clock::ClockOwner;
 pub use error::BusError;
 pub use json::{JsonField, JsonMessage};
 pub use msg::{Header, InvalidMessage, Validate};
-pub use node::{BusNode, ClockSource, NodeConfig, Step};
+pub use node::{BusNode, ClockSource, NodeConfig, Step, StepWait};
 pub use params::{ParamError, Params};
 pub use pubsub::{FlsFrame, FlsPublisher, FlsSubscriber, Message, Publisher, Subscriber};
 pub use record::{read_log_info, LogInfo, RecordError, Recorder, RecorderOptions, TopicInfo};

@@ -78,6 +78,17 @@ impl Step {
     }
 }
 
+/// Result of [`BusNode::wait_step`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StepWait {
+    /// The next step.
+    Step(Step),
+    /// No step within the timeout.
+    Timeout,
+    /// Shut down (signal, or the clock owner stopped).
+    Shutdown,
+}
+
 /// What a node is in its clock: decides the `header.step` its publishers stamp.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum Role {
@@ -531,6 +542,19 @@ impl BusNode {
     /// `Ok(None)` means shut down (SIGINT/SIGTERM, or the clock owner stopped): end the loop.
     /// A step not finished with [`BusNode::step_done`] is finished here.
     pub fn next_step(&mut self) -> Result<Option<Step>, BusError> {
+        loop {
+            match self.wait_step(Duration::from_millis(100))? {
+                StepWait::Step(s) => return Ok(Some(s)),
+                StepWait::Shutdown => return Ok(None),
+                StepWait::Timeout => {}
+            }
+        }
+    }
+
+    /// Like [`BusNode::next_step`] but gives up after `timeout` (lockstep; a wall-clock node
+    /// waits for its period): for callers that must look at other things while they wait
+    /// (the launcher watches its children).
+    pub fn wait_step(&mut self, timeout: Duration) -> Result<StepWait, BusError> {
         self.shared.status.touch();
         if !self.ready {
             self.ready()?;
@@ -547,14 +571,17 @@ impl BusNode {
             self.step_done(&step)?;
         }
         if self.ended {
-            return Ok(None);
+            return Ok(StepWait::Shutdown);
         }
         match self.shared.role.get() {
             Role::Owner => Err(BusError::Usage(
                 "the clock owner steps with ClockOwner::begin_step/finish_step, not next_step".into(),
             )),
-            Role::Wall => self.next_wall_step(),
-            Role::Participant => self.next_lockstep_step(),
+            Role::Wall => Ok(match self.next_wall_step()? {
+                Some(s) => StepWait::Step(s),
+                None => StepWait::Shutdown,
+            }),
+            Role::Participant => self.lockstep_wait(timeout),
         }
     }
 
@@ -595,12 +622,13 @@ impl BusNode {
         Ok(Some(step))
     }
 
-    fn next_lockstep_step(&mut self) -> Result<Option<Step>, BusError> {
+    fn lockstep_wait(&mut self, timeout: Duration) -> Result<StepWait, BusError> {
         let spin = self.spin;
+        let deadline = Instant::now() + timeout;
         loop {
             if os::shutdown_requested() {
                 self.end();
-                return Ok(None);
+                return Ok(StepWait::Shutdown);
             }
             self.shared.status.touch();
             let Some(ports) = self.participant.as_ref() else {
@@ -622,7 +650,7 @@ impl BusNode {
                 if cs.shutdown == 1 {
                     tracing::debug!("node '{}': clock owner shut down", self.cfg.name);
                     self.end();
-                    return Ok(None);
+                    return Ok(StepWait::Shutdown);
                 }
                 if cs.step <= self.last_done {
                     continue; // old or repeated
@@ -642,7 +670,7 @@ impl BusNode {
                 };
                 self.current = Some(step);
                 self.shared.status.set_state(NodeState::Running);
-                return Ok(Some(step));
+                return Ok(StepWait::Step(step));
             }
             // Nothing yet: spin briefly (cheap when the owner answers fast), then block on the
             // clock event with a timeout (to look at the shutdown flag).
@@ -660,10 +688,12 @@ impl BusNode {
                     continue;
                 }
             }
-            if let Err(e) = ports
-                .clock_listener
-                .timed_wait(|_| {}, Duration::from_millis(100))
-            {
+            let now = Instant::now();
+            if now >= deadline {
+                return Ok(StepWait::Timeout);
+            }
+            let wait = (deadline - now).min(Duration::from_millis(100));
+            if let Err(e) = ports.clock_listener.timed_wait(|_| {}, wait) {
                 tracing::debug!("clock listener wait: {e:?}");
                 std::thread::sleep(Duration::from_millis(1));
             }
