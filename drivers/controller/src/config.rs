@@ -194,8 +194,10 @@ impl Default for LookAtConfig {
     fn default() -> Self {
         Self {
             gain_rad_s_per_m: 0.5,
+            // As the simulated vehicle carries it (catena-sim world defaults): 0.6 m ahead,
+            // 0.4 m below the origin, tilted 15 deg down (paper).
             fls_mounting: SensorMounting {
-                position_body_m: [0.6, 0.0, 0.2],
+                position_body_m: [0.6, 0.0, 0.4],
                 orientation_rad: [0.0, 15f64.to_radians(), 0.0],
             },
             mid_range_m: 2.25,
@@ -829,5 +831,18 @@ mod tests {
         assert!(g.contains(&[0.0, 0.0, 5.0]));
         assert!(!g.contains(&[12.0, 0.0, 5.0]));
         assert_eq!(g.clamp(&[12.0, -7.0, 5.0]), [10.0, -5.0, 5.0]);
+    }
+}
+
+#[cfg(test)]
+mod shipped {
+    use super::*;
+
+    /// The documented template next to the crate must be the defaults, field for field.
+    #[test]
+    fn the_shipped_default_file_is_the_default_configuration() {
+        let path = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/controller.default.yaml"));
+        let cfg = ControllerConfig::load(path).unwrap();
+        assert_eq!(cfg, ControllerConfig::default());
     }
 }

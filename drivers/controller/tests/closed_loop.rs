@@ -179,13 +179,13 @@ fn waypoint_converges_with_navigation_noise() {
 
 #[test]
 fn waypoint_converges_on_a_mismatched_vehicle_in_a_current() {
-    // 30% more drag than the controller's model, the larger yaw inertia the notes suggest,
-    // and a 5 cm/s cross current.
+    // 30% more drag than the controller's model, the simulators' low yaw inertia (8 kg m^2 plus
+    // 50% added), and a 5 cm/s cross current.
     let mut p = PlantParams::default();
     for d in p.linear_damping.iter_mut().chain(p.quadratic_damping.iter_mut()) {
         *d *= 1.3;
     }
-    p.izz_kg_m2 = 38.0;
+    p.izz_kg_m2 = 12.0;
     p.current_ned_m_s = [0.0, 0.05, 0.0];
     // 3 kg positive instead of the 2 kg the trim assumes: the heave integral takes up 10 N.
     p.buoyancy_kg = 101.0;
@@ -476,4 +476,53 @@ fn a_silent_executive_makes_the_vehicle_hold() {
     assert_eq!(out.status.goal_id, 0);
     assert_eq!(out.status.stopped, 1);
     assert!(drift < 0.05);
+}
+
+#[test]
+fn a_turn_on_the_spot_settles_without_large_overshoot() {
+    // The turn-around manoeuvre: stop, then yaw 45 deg to one side and to the other in pose mode.
+    let mut lp = Loop::new(
+        ControllerConfig::default(),
+        PlantParams::default(),
+        [2.0, 1.0, 15.0, 0.3],
+    );
+    let mut id = 1;
+    for target_yaw in [0.3 + 45f64.to_radians(), 0.3 - 45f64.to_radians()] {
+        let goal = ControllerGoal {
+            goal_id: id,
+            mode: ControlMode::Pose as u8,
+            yaw_mode: YawMode::Absolute as u8,
+            pose: [2.0, 1.0, 15.0, target_yaw],
+            tolerance_m: 0.3,
+            ..Default::default()
+        };
+        id += 1;
+        let start_yaw = lp.plant.eta[3];
+        let dir = (target_yaw - start_yaw).signum();
+        let t0 = lp.time_s();
+        let mut overshoot: f64 = 0.0;
+        let mut max_rate: f64 = 0.0;
+        let mut max_drift: f64 = 0.0;
+        let mut reached = None;
+        while lp.time_s() - t0 < 30.0 {
+            let out = lp.step(Some(&goal));
+            overshoot = overshoot.max(dir * (lp.plant.eta[3] - target_yaw));
+            max_rate = max_rate.max(lp.plant.nu[3].abs());
+            max_drift = max_drift.max(hdist(&lp.pos(), &[2.0, 1.0, 15.0]));
+            if reached.is_none() && out.status.reached == 1 {
+                reached = Some(lp.time_s() - t0);
+            }
+        }
+        eprintln!(
+            "turn {:.0} deg: reached after {reached:?} s, overshoot {:.2} deg, peak rate {:.3} rad/s, drift <= {max_drift:.3} m, final error {:.3} deg",
+            (target_yaw - start_yaw).to_degrees(),
+            overshoot.to_degrees(),
+            max_rate,
+            (lp.plant.eta[3] - target_yaw).to_degrees()
+        );
+        assert!(reached.is_some_and(|t| t < 10.0));
+        assert!(overshoot < 3f64.to_radians());
+        assert!(max_drift < 0.1);
+        assert!((lp.plant.eta[3] - target_yaw).abs() < 0.01);
+    }
 }

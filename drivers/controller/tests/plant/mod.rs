@@ -41,7 +41,9 @@ impl Default for PlantParams {
         Self {
             mass_kg: 98.0,
             added_mass_kg: [49.0, 49.0, 49.0],
-            izz_kg_m2: 8.0 + 4.0,
+            // The notes find the simulators' 8 kg m^2 low: a 98 kg, 1.5 m x 1 m box has
+            // 26.5 kg m^2, plus 50% added inertia.
+            izz_kg_m2: 1.5 * 98.0 * (1.5 * 1.5 + 1.0) / 12.0,
             linear_damping: [0.0, 65.0, 0.0, 130.0],
             quadratic_damping: [148.0, 148.0, 148.0, 180.0],
             buoyancy_kg: 100.0,
