@@ -237,7 +237,8 @@ fn rotation(rpy: [f64; 3]) -> Matrix3<f64> {
 }
 
 fn wrap_pi(a: f64) -> f64 {
-    let w = (a + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI;
+    let w =
+        (a + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI;
     if w <= -std::f64::consts::PI {
         w + 2.0 * std::f64::consts::PI
     } else {
@@ -339,7 +340,9 @@ impl Navigator {
             f.x = x;
             f.p = p;
         } else {
-            tracing::error!("navigator: prediction produced a non-finite state; kept the previous one");
+            tracing::error!(
+                "navigator: prediction produced a non-finite state; kept the previous one"
+            );
         }
         f.t_ns = t_ns;
     }
@@ -370,7 +373,11 @@ impl Navigator {
             return Outcome::Rejected(r);
         }
         self.orientation = Some(Orientation {
-            rpy: [wrap_pi(m.roll_rad), wrap_pi(m.pitch_rad), wrap_pi(m.yaw_rad)],
+            rpy: [
+                wrap_pi(m.roll_rad),
+                wrap_pi(m.pitch_rad),
+                wrap_pi(m.yaw_rad),
+            ],
             rate: m.rate_body_rad_s,
         });
         self.counters.ahrs_accepted += 1;

@@ -2,5 +2,6 @@
 //! navigator (see [`filter`] for the model). The core ([`Navigator`]) is pure and testable
 //! with synthetic data; `node` wires it to the bus (`catena node navigator`).
 pub mod filter;
+pub mod node;
 
 pub use filter::{ConfigError, Counters, Navigator, NavigatorConfig, Outcome, Rejection};

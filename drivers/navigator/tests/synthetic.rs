@@ -232,7 +232,10 @@ fn error_stays_small_and_drifts_like_dead_reckoning() {
             dr_worst = dr_worst.max(dr_error(s));
             ekf_worst = ekf_worst.max(e);
         }
-        eprintln!("seed {seed}: worst EKF {ekf_worst:.3} m, worst DR {dr_worst:.3} m, final std {:.3} m", last.nav.position_std_m[0]);
+        eprintln!(
+            "seed {seed}: worst EKF {ekf_worst:.3} m, worst DR {dr_worst:.3} m, final std {:.3} m",
+            last.nav.position_std_m[0]
+        );
         // 600 s at ~0.3 m/s (180 m) with 1 cm/s DVL noise: decimetres at most.
         assert!(ekf_worst < 0.3, "seed {seed}: worst error {ekf_worst:.3} m");
         // Without absolute position fixes the filter is a dead reckoner: not better than
@@ -309,7 +312,11 @@ fn dropouts_are_bridged_by_the_constant_velocity_model() {
     // ... the estimate coasts on the last body velocity through a 180 deg turn (the surge
     // speed changes by ~0.05 m/s and the sway by ~0.04 m/s over the dropout: ~1 m at most)
     // and the filter takes the DVL back afterwards.
-    assert!(horizontal_error(during) < 1.2, "{}", horizontal_error(during));
+    assert!(
+        horizontal_error(during) < 1.2,
+        "{}",
+        horizontal_error(during)
+    );
     let after = at(140.0);
     let (tv, _) = Truth::controls(after.t_s);
     assert!((after.nav.velocity_body_m_s[0] - tv.x).abs() < 0.02);

@@ -1,0 +1,271 @@
+//! `catena node navigator`: the [`Navigator`] on the bus.
+//!
+//! Every step: take the DVL, AHRS and depth messages of the step, apply them in stamp order
+//! (AHRS, then depth, then DVL on equal stamps, so that the orientation is current for the
+//! prediction), predict to the step time and publish the estimate on [`services::NAV`].
+
+use catena_bus::msg::{Ahrs, Depth, Dvl, NavState};
+use catena_bus::{services, BusError, BusNode, NodeConfig, ParamError, Params};
+
+use crate::filter::{ConfigError, Navigator, NavigatorConfig, Outcome};
+
+/// Inputs stamped further than this after the step time are dropped, ns.
+const MAX_FUTURE_NS: u64 = 1_000_000_000;
+
+/// Why the navigator node stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum NavigatorError {
+    #[error(transparent)]
+    Bus(#[from] BusError),
+    #[error(transparent)]
+    Param(#[from] ParamError),
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+}
+
+/// Builds the filter configuration from `--param` values (see the crate README).
+pub fn config_from_params(p: &Params) -> Result<NavigatorConfig, NavigatorError> {
+    let d = NavigatorConfig::default();
+    let accel = p.get_list("accel_noise_m_s2", &[])?;
+    let accel_noise_m_s2 = match accel.len() {
+        0 => d.accel_noise_m_s2,
+        1 | 3 => {
+            let mut v = [0.0; 3];
+            for (i, slot) in v.iter_mut().enumerate() {
+                let text = &accel[i.min(accel.len() - 1)];
+                *slot = text
+                    .parse::<f64>()
+                    .ok()
+                    .filter(|x| x.is_finite())
+                    .ok_or_else(|| ParamError::Type {
+                        key: "accel_noise_m_s2".into(),
+                        expected: "one or three finite numbers (ax,ay,az)",
+                        value: p.get("accel_noise_m_s2").unwrap_or_default().to_string(),
+                    })?;
+            }
+            v
+        }
+        _ => {
+            return Err(ParamError::Type {
+                key: "accel_noise_m_s2".into(),
+                expected: "one or three finite numbers (ax,ay,az)",
+                value: p.get("accel_noise_m_s2").unwrap_or_default().to_string(),
+            }
+            .into())
+        }
+    };
+    let reset = p.get_u64("reset_after_rejections", d.reset_after_rejections as u64)?;
+    let cfg = NavigatorConfig {
+        initial_position_ne_m: [
+            p.get_f64("initial_north_m", d.initial_position_ne_m[0])?,
+            p.get_f64("initial_east_m", d.initial_position_ne_m[1])?,
+        ],
+        initial_position_std_m: p.get_f64("initial_position_std_m", d.initial_position_std_m)?,
+        accel_noise_m_s2,
+        default_depth_std_m: p.get_f64("default_depth_std_m", d.default_depth_std_m)?,
+        min_depth_std_m: p.get_f64("min_depth_std_m", d.min_depth_std_m)?,
+        default_dvl_std_m_s: p.get_f64("default_dvl_std_m_s", d.default_dvl_std_m_s)?,
+        min_dvl_std_m_s: p.get_f64("min_dvl_std_m_s", d.min_dvl_std_m_s)?,
+        dvl_max_speed_m_s: p.get_f64("dvl_max_speed_m_s", d.dvl_max_speed_m_s)?,
+        depth_gate_chi2: p.get_f64("depth_gate_chi2", d.depth_gate_chi2)?,
+        dvl_gate_chi2: p.get_f64("dvl_gate_chi2", d.dvl_gate_chi2)?,
+        reset_after_rejections: u32::try_from(reset).unwrap_or(u32::MAX),
+        max_measurement_lag_s: p.get_f64("max_measurement_lag_s", d.max_measurement_lag_s)?,
+        altitude_timeout_s: p.get_f64("altitude_timeout_s", d.altitude_timeout_s)?,
+        max_prediction_step_s: p.get_f64("max_prediction_step_s", d.max_prediction_step_s)?,
+    };
+    cfg.validate()?;
+    Ok(cfg)
+}
+
+/// One input of a step, for ordering.
+#[derive(Debug, Clone, Copy)]
+enum Input {
+    Ahrs(Ahrs),
+    Depth(Depth),
+    Dvl(Dvl),
+}
+
+impl Input {
+    fn key(&self) -> (u64, u8, u64) {
+        match self {
+            Input::Ahrs(m) => (m.header.stamp_ns, 0, m.header.seq),
+            Input::Depth(m) => (m.header.stamp_ns, 1, m.header.seq),
+            Input::Dvl(m) => (m.header.stamp_ns, 2, m.header.seq),
+        }
+    }
+}
+
+/// Applies one step's inputs to the filter in stamp order and predicts to `time_ns`.
+/// Inputs stamped more than 1 s after `time_ns` are dropped; returns how many were.
+pub fn apply_step(
+    nav: &mut Navigator,
+    time_ns: u64,
+    ahrs: Vec<Ahrs>,
+    depth: Vec<Depth>,
+    dvl: Vec<Dvl>,
+) -> usize {
+    let mut inputs: Vec<Input> = ahrs
+        .into_iter()
+        .map(Input::Ahrs)
+        .chain(depth.into_iter().map(Input::Depth))
+        .chain(dvl.into_iter().map(Input::Dvl))
+        .collect();
+    inputs.sort_by_key(Input::key);
+    let mut dropped = 0;
+    for input in inputs {
+        if input.key().0 > time_ns.saturating_add(MAX_FUTURE_NS) {
+            dropped += 1;
+            continue;
+        }
+        let out = match input {
+            Input::Ahrs(m) => nav.on_ahrs(&m),
+            Input::Depth(m) => nav.on_depth(&m),
+            Input::Dvl(m) => nav.on_dvl(&m),
+        };
+        match out {
+            Outcome::Rejected(r) => tracing::debug!(?r, ?input, "navigator: input rejected"),
+            Outcome::Initialised => tracing::info!(time_ns, "navigator: filter initialised"),
+            Outcome::Reset => tracing::warn!(?input, "navigator: states reset"),
+            Outcome::Accepted | Outcome::Buffered => {}
+        }
+    }
+    nav.predict_to(time_ns);
+    dropped
+}
+
+/// The estimate as published: the filter state, stamped with the filter time (or the step
+/// time before initialisation).
+pub fn estimate(nav: &Navigator) -> NavState {
+    let mut s = nav.state();
+    s.header.step = 0;
+    s.header.seq = 0;
+    if s.valid == 0 {
+        s.header.stamp_ns = 0; // the publisher stamps it with the step time
+    }
+    s
+}
+
+/// Runs the navigator node until the bus shuts down.
+pub fn run_node(cfg: &NodeConfig, params: &Params) -> Result<(), NavigatorError> {
+    let mut nav = Navigator::new(config_from_params(params)?)?;
+    let mut node = BusNode::open(cfg)?;
+    let mut dvl_sub = node.subscriber::<Dvl>(services::DVL)?;
+    let mut ahrs_sub = node.subscriber::<Ahrs>(services::AHRS)?;
+    let mut depth_sub = node.subscriber::<Depth>(services::DEPTH)?;
+    let mut nav_pub = node.publisher::<NavState>(services::NAV)?;
+    node.ready()?;
+    let mut dropped_future = 0usize;
+    let mut last_status = String::new();
+    loop {
+        let step = match node.next_step() {
+            Ok(Some(step)) => step,
+            Ok(None) => break,
+            Err(e) if e.is_shutdown() => break,
+            Err(e) => return Err(e.into()),
+        };
+        let ahrs = ahrs_sub.take(&step);
+        let depth = depth_sub.take(&step);
+        let dvl = dvl_sub.take(&step);
+        dropped_future += apply_step(&mut nav, step.time_ns, ahrs, depth, dvl);
+        nav_pub.publish(&step, &estimate(&nav))?;
+        let c = nav.counters();
+        let status = if nav.is_initialised() {
+            format!(
+                "dvl {}/{} depth {}/{} resets {} future {}",
+                c.dvl_accepted,
+                c.dvl_accepted + c.dvl_rejected,
+                c.depth_accepted,
+                c.depth_accepted + c.depth_rejected,
+                c.resets,
+                dropped_future
+            )
+        } else {
+            "waiting for depth, AHRS and DVL".to_string()
+        };
+        if status != last_status {
+            node.set_status(&status);
+            last_status = status;
+        }
+        node.step_done(&step)?;
+    }
+    tracing::info!(counters = ?nav.counters(), "navigator: stopped");
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use catena_bus::msg::Header;
+
+    #[test]
+    fn params_build_the_config_and_name_bad_values() {
+        let p =
+            Params::parse(["initial_north_m=10", "accel_noise_m_s2=0.2,0.3,0.4"]).expect("params");
+        let c = config_from_params(&p).expect("config");
+        assert_eq!(c.initial_position_ne_m, [10.0, 0.0]);
+        assert_eq!(c.accel_noise_m_s2, [0.2, 0.3, 0.4]);
+        let p = Params::parse(["accel_noise_m_s2=0.5"]).expect("params");
+        assert_eq!(
+            config_from_params(&p).expect("config").accel_noise_m_s2,
+            [0.5; 3]
+        );
+        for bad in [
+            "accel_noise_m_s2=1,2",
+            "accel_noise_m_s2=x",
+            "dvl_gate_chi2=abc",
+        ] {
+            let p = Params::parse([bad]).expect("params");
+            let key = bad.split('=').next().unwrap_or_default();
+            let err = config_from_params(&p).expect_err(bad).to_string();
+            assert!(err.contains(key), "{err}");
+        }
+        let p = Params::parse(["altitude_timeout_s=-1"]).expect("params");
+        assert!(config_from_params(&p)
+            .expect_err("negative")
+            .to_string()
+            .contains("altitude_timeout_s"));
+    }
+
+    #[test]
+    fn a_step_applies_inputs_in_stamp_order_and_drops_future_ones() {
+        let mut nav = Navigator::new(NavigatorConfig::default()).expect("config");
+        let h = |ns| Header {
+            step: 1,
+            stamp_ns: ns,
+            seq: 0,
+        };
+        let ahrs = vec![Ahrs {
+            header: h(10),
+            yaw_rad: 0.5,
+            ..Default::default()
+        }];
+        let depth = vec![
+            Depth {
+                header: h(10),
+                depth_m: 3.0,
+                depth_std_m: 0.01,
+            },
+            Depth {
+                header: h(5_000_000_000),
+                depth_m: 99.0,
+                depth_std_m: 0.01,
+            },
+        ];
+        let dvl = vec![Dvl {
+            header: h(10),
+            velocity_body_m_s: [0.1, 0.0, 0.0],
+            velocity_valid: 1,
+            ..Default::default()
+        }];
+        let dropped = apply_step(&mut nav, 100_000_000, ahrs, depth, dvl);
+        assert_eq!(dropped, 1);
+        let s = estimate(&nav);
+        assert_eq!(s.valid, 1);
+        assert_eq!(s.header.stamp_ns, 100_000_000);
+        assert!((s.position_ned_m[2] - 3.0).abs() < 1e-9);
+        // Moved 0.1 m/s for ~0.1 s along yaw 0.5.
+        assert!((s.position_ned_m[0] - 0.01 * 0.5f64.cos()).abs() < 1e-4);
+        assert!((s.position_ned_m[1] - 0.01 * 0.5f64.sin()).abs() < 1e-4);
+    }
+}

@@ -1,0 +1,539 @@
+//! The chain-follow trajectory planner of the paper (section 2.2): *clustering* of link
+//! detections into link waypoints and *sorting* of the waypoints for the vehicle.
+//!
+//! - **Clustering.** Every link detection (world NED, placed by the detector with the
+//!   navigation estimate at ping time) is kept. On every new detection message all of them are
+//!   clustered again with mean shift ([`crate::meanshift`]) on their horizontal position (x, y);
+//!   a cluster's waypoint is its centroid, with z the mean depth of its detections. Clusters
+//!   with fewer than `min_support` detections are outliers and give no waypoint.
+//! - **Bandwidth.** Consecutive link centres of a studless chain are one *pitch* apart (the
+//!   inner length, ~4 d for bar diameter d; the paper's mock-up: 13 links over ~7 m, ~0.40 m
+//!   wide, so d ~ 0.12 m and pitch ~ 0.48 m). The flat-kernel radius is half the pitch: a
+//!   window centred on one link reaches halfway to its neighbours, so detections are
+//!   attributed to the nearest link centre and two links never share a window, while
+//!   detection scatter (a few cm of detector error plus navigation drift) stays well inside
+//!   it. `bandwidth_m` overrides the derivation.
+//! - **Identity across recomputations.** Recomputed centroids are matched one-to-one to the
+//!   previous waypoints (closest pairs first, within `match_radius_m`, by default the
+//!   bandwidth); a matched waypoint keeps its id and visited flag. A visited waypoint that
+//!   disappears (its detections merged elsewhere) is remembered, and a new centroid that
+//!   appears where it was is born visited, so the vehicle is not sent back to a link it has
+//!   already passed.
+//! - **Sorting.** Visited waypoints come first, in the order they were visited; then the
+//!   unvisited ones by horizontal distance from the vehicle (nearest first). The current
+//!   waypoint is the first unvisited one (`current == count` when all are visited). It is
+//!   marked visited when the vehicle's horizontal distance to it is within
+//!   `arrival_tolerance_m` (horizontal, because the vehicle flies at altitude above the links).
+//! - **Farthest perceivable link** (the target of the paper's yaw controller, which keeps it
+//!   in the middle of the sonar's view): the waypoint farthest from the vehicle among those
+//!   with a detection in the last `recent_detection_s` — the links the sonar sees now, the
+//!   farthest of which best shows where the chain goes; when no waypoint was seen recently,
+//!   the farthest unvisited waypoint; none when everything is visited and nothing is in view.
+
+use std::collections::VecDeque;
+
+use catena_bus::msg::{
+    InvalidMessage, LinkDetections, NavState, PlannerCommand, Validate, Waypoint, Waypoints,
+    MAX_WAYPOINTS,
+};
+use serde::{Deserialize, Serialize};
+
+use crate::meanshift::MeanShift;
+
+/// Planner parameters. Defaults documented on [`Default`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PlannerConfig {
+    /// Distance between consecutive link centres (inner link length, ~4 bar diameters), m.
+    pub link_pitch_m: f64,
+    /// Mean-shift kernel radius, m; `None` = `link_pitch_m / 2`.
+    pub bandwidth_m: Option<f64>,
+    /// Horizontal distance at which a waypoint counts as reached, m.
+    pub arrival_tolerance_m: f64,
+    /// Clusters with fewer detections are outliers and give no waypoint.
+    pub min_support: u32,
+    /// A waypoint is "perceived now" when one of its detections is at most this old, s.
+    pub recent_detection_s: f64,
+    /// Recomputed centroids inherit a previous waypoint within this distance, m;
+    /// `None` = the bandwidth.
+    pub match_radius_m: Option<f64>,
+    /// Detections kept; beyond this the oldest are forgotten.
+    pub max_detections: usize,
+    /// Mean-shift iterations per seed.
+    pub max_iterations: u32,
+}
+
+impl Default for PlannerConfig {
+    /// The paper's chain mock-up (pitch 0.48 m, bandwidth 0.24 m), its 0.3 m arrival
+    /// tolerance (section 4.3.1), and outliers = clusters of fewer than 3 detections.
+    fn default() -> Self {
+        Self {
+            link_pitch_m: 0.48,
+            bandwidth_m: None,
+            arrival_tolerance_m: 0.3,
+            min_support: 3,
+            recent_detection_s: 2.0,
+            match_radius_m: None,
+            max_detections: 20_000,
+            max_iterations: 300,
+        }
+    }
+}
+
+/// A problem in a [`PlannerConfig`].
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    #[error("planner config `{field}`: {problem}")]
+    Invalid {
+        field: &'static str,
+        problem: String,
+    },
+}
+
+fn positive(field: &'static str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::Invalid {
+            field,
+            problem: format!("expected a finite value > 0, got {v}"),
+        })
+    }
+}
+
+impl PlannerConfig {
+    /// The mean-shift kernel radius actually used, m.
+    pub fn bandwidth(&self) -> f64 {
+        self.bandwidth_m.unwrap_or(self.link_pitch_m * 0.5)
+    }
+
+    /// The matching radius actually used, m.
+    pub fn match_radius(&self) -> f64 {
+        self.match_radius_m.unwrap_or_else(|| self.bandwidth())
+    }
+
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        positive("link_pitch_m", self.link_pitch_m)?;
+        if let Some(b) = self.bandwidth_m {
+            positive("bandwidth_m", b)?;
+        }
+        if let Some(r) = self.match_radius_m {
+            positive("match_radius_m", r)?;
+        }
+        positive("arrival_tolerance_m", self.arrival_tolerance_m)?;
+        positive("recent_detection_s", self.recent_detection_s)?;
+        if self.min_support == 0 {
+            return Err(ConfigError::Invalid {
+                field: "min_support",
+                problem: "expected at least 1".into(),
+            });
+        }
+        if self.max_detections == 0 {
+            return Err(ConfigError::Invalid {
+                field: "max_detections",
+                problem: "expected at least 1".into(),
+            });
+        }
+        if self.max_iterations == 0 {
+            return Err(ConfigError::Invalid {
+                field: "max_iterations",
+                problem: "expected at least 1".into(),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// One stored link detection.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StoredDetection {
+    /// Link centre, world NED m.
+    pub position_ned_m: [f64; 3],
+    /// Stamp of the detection message, ns.
+    pub stamp_ns: u64,
+}
+
+/// A link waypoint with its identity across recomputations.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LinkWaypoint {
+    /// Stable id (unique since the planner was created).
+    pub id: u64,
+    /// Cluster centroid (x, y) and mean depth (z), world NED m.
+    pub position_ned_m: [f64; 3],
+    /// Detections in the cluster.
+    pub support: u32,
+    /// Stamp of the newest detection in the cluster, ns.
+    pub last_detection_ns: u64,
+    /// Order of the visit (0 for the first waypoint visited), `None` while unvisited.
+    pub visit: Option<u64>,
+}
+
+impl LinkWaypoint {
+    pub fn visited(&self) -> bool {
+        self.visit.is_some()
+    }
+}
+
+/// What a [`PlannerCommand`] asked for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Command {
+    None,
+    /// Forget every detection and waypoint.
+    Reset,
+    /// Mark the current waypoint visited.
+    Advance,
+}
+
+fn horizontal_distance(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+}
+
+/// The trajectory planner.
+#[derive(Debug, Clone)]
+pub struct Planner {
+    cfg: PlannerConfig,
+    shift: MeanShift,
+    detections: VecDeque<StoredDetection>,
+    /// Ordered: visited (by visit), then unvisited (nearest first).
+    waypoints: Vec<LinkWaypoint>,
+    /// Last positions of visited waypoints that vanished in a recomputation, with their visit.
+    retired_visited: Vec<([f64; 3], u64)>,
+    next_id: u64,
+    visits: u64,
+    vehicle_ned_m: Option<[f64; 3]>,
+    last_detection_ns: u64,
+    now_ns: u64,
+    recomputations: u64,
+}
+
+impl Planner {
+    pub fn new(cfg: PlannerConfig) -> Result<Self, ConfigError> {
+        cfg.validate()?;
+        let mut shift = MeanShift::new(cfg.bandwidth());
+        shift.max_iterations = cfg.max_iterations;
+        Ok(Self {
+            cfg,
+            shift,
+            detections: VecDeque::new(),
+            waypoints: Vec::new(),
+            retired_visited: Vec::new(),
+            next_id: 0,
+            visits: 0,
+            vehicle_ned_m: None,
+            last_detection_ns: 0,
+            now_ns: 0,
+            recomputations: 0,
+        })
+    }
+
+    pub fn config(&self) -> &PlannerConfig {
+        &self.cfg
+    }
+
+    /// Waypoints in order: visited first (in visit order), then unvisited, nearest first.
+    pub fn waypoints(&self) -> &[LinkWaypoint] {
+        &self.waypoints
+    }
+
+    /// The waypoint to go to now.
+    pub fn current(&self) -> Option<&LinkWaypoint> {
+        self.waypoints.iter().find(|w| !w.visited())
+    }
+
+    /// Index of [`Self::current`] in [`Self::waypoints`] (== len when all are visited).
+    pub fn current_index(&self) -> usize {
+        self.waypoints
+            .iter()
+            .position(|w| !w.visited())
+            .unwrap_or(self.waypoints.len())
+    }
+
+    pub fn detections(&self) -> impl ExactSizeIterator<Item = &StoredDetection> {
+        self.detections.iter()
+    }
+
+    /// Stamp of the newest message that held at least one detection, ns (0 = none).
+    pub fn last_detection_ns(&self) -> u64 {
+        self.last_detection_ns
+    }
+
+    /// Number of recomputations so far.
+    pub fn recomputations(&self) -> u64 {
+        self.recomputations
+    }
+
+    /// Latest planner time, ns (the newest of the clock and of the input stamps).
+    pub fn now_ns(&self) -> u64 {
+        self.now_ns
+    }
+
+    /// Advances the planner clock (never backwards).
+    pub fn set_time(&mut self, now_ns: u64) {
+        self.now_ns = self.now_ns.max(now_ns);
+    }
+
+    /// Stores a detection without recomputing (see [`Self::recompute`]).
+    pub fn insert(&mut self, position_ned_m: [f64; 3], stamp_ns: u64) {
+        if !position_ned_m.iter().all(|v| v.is_finite()) {
+            return;
+        }
+        if self.detections.len() >= self.cfg.max_detections {
+            self.detections.pop_front();
+            tracing::warn!(
+                max = self.cfg.max_detections,
+                "planner: detection store full, forgetting the oldest"
+            );
+        }
+        self.detections.push_back(StoredDetection {
+            position_ned_m,
+            stamp_ns,
+        });
+        self.last_detection_ns = self.last_detection_ns.max(stamp_ns);
+        self.set_time(stamp_ns);
+    }
+
+    /// Handles a detection message: stores its links and recomputes the waypoints.
+    /// Returns whether a recomputation happened (false for an empty message).
+    pub fn on_detections(&mut self, m: &LinkDetections) -> Result<bool, InvalidMessage> {
+        m.validate()?;
+        self.set_time(m.header.stamp_ns);
+        if m.count == 0 {
+            return Ok(false);
+        }
+        for d in m.as_slice() {
+            self.insert(d.center_world_ned_m, m.header.stamp_ns);
+        }
+        self.recompute();
+        Ok(true)
+    }
+
+    /// Handles a navigation estimate: sorting and arrival. Invalid estimates are ignored.
+    /// Returns whether the waypoint order or a visited flag changed.
+    pub fn on_nav(&mut self, m: &NavState) -> Result<bool, InvalidMessage> {
+        m.validate()?;
+        self.set_time(m.header.stamp_ns);
+        if m.valid != 1 {
+            return Ok(false);
+        }
+        self.vehicle_ned_m = Some(m.position_ned_m);
+        let before: Vec<(u64, bool)> = self.waypoints.iter().map(|w| (w.id, w.visited())).collect();
+        self.sort_and_arrive();
+        let after: Vec<(u64, bool)> = self.waypoints.iter().map(|w| (w.id, w.visited())).collect();
+        Ok(before != after)
+    }
+
+    /// Handles a command. Returns what it was.
+    pub fn on_command(&mut self, m: &PlannerCommand) -> Result<Command, InvalidMessage> {
+        m.validate()?;
+        Ok(match m.command {
+            1 => {
+                self.reset();
+                Command::Reset
+            }
+            2 => {
+                self.advance();
+                Command::Advance
+            }
+            _ => Command::None,
+        })
+    }
+
+    /// Forgets every detection and waypoint (the vehicle position and the clock stay).
+    pub fn reset(&mut self) {
+        self.detections.clear();
+        self.waypoints.clear();
+        self.retired_visited.clear();
+        self.last_detection_ns = 0;
+        tracing::info!("planner: reset");
+    }
+
+    /// Marks the current waypoint visited (a skip requested by the executive).
+    pub fn advance(&mut self) {
+        let visit = self.visits;
+        if let Some(w) = self.waypoints.iter_mut().find(|w| !w.visited()) {
+            w.visit = Some(visit);
+            self.visits += 1;
+            tracing::info!(id = w.id, "planner: waypoint skipped by command");
+        }
+        self.sort_and_arrive();
+    }
+
+    /// Clusters all stored detections again and updates the waypoints.
+    pub fn recompute(&mut self) {
+        self.recomputations += 1;
+        let pts: Vec<[f64; 2]> = self
+            .detections
+            .iter()
+            .map(|d| [d.position_ned_m[0], d.position_ned_m[1]])
+            .collect();
+        let clustering = self.shift.cluster(&pts);
+        let fresh: Vec<([f64; 3], u32, u64)> = clustering
+            .clusters
+            .iter()
+            .filter(|c| c.members.len() >= self.cfg.min_support as usize)
+            .map(|c| {
+                let mut z = 0.0;
+                let mut last = 0u64;
+                for &i in &c.members {
+                    z += self.detections[i].position_ned_m[2];
+                    last = last.max(self.detections[i].stamp_ns);
+                }
+                z /= c.members.len() as f64;
+                (
+                    [c.centroid[0], c.centroid[1], z],
+                    u32::try_from(c.members.len()).unwrap_or(u32::MAX),
+                    last,
+                )
+            })
+            .collect();
+        self.match_and_replace(fresh);
+        self.sort_and_arrive();
+    }
+
+    /// One-to-one matching of new centroids to the previous waypoints, closest pairs first.
+    fn match_and_replace(&mut self, fresh: Vec<([f64; 3], u32, u64)>) {
+        let radius = self.cfg.match_radius();
+        let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
+        for (i, f) in fresh.iter().enumerate() {
+            for (j, w) in self.waypoints.iter().enumerate() {
+                let d = horizontal_distance(f.0, w.position_ned_m);
+                if d <= radius {
+                    pairs.push((d, i, j));
+                }
+            }
+        }
+        pairs.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
+        let mut new_of_old: Vec<Option<usize>> = vec![None; self.waypoints.len()];
+        let mut old_of_new: Vec<Option<usize>> = vec![None; fresh.len()];
+        for (_, i, j) in pairs {
+            if old_of_new[i].is_none() && new_of_old[j].is_none() {
+                old_of_new[i] = Some(j);
+                new_of_old[j] = Some(i);
+            }
+        }
+        // Visited waypoints that vanish are remembered where they were last.
+        for (j, w) in self.waypoints.iter().enumerate() {
+            if let (None, Some(v)) = (new_of_old[j], w.visit) {
+                self.retired_visited.push((w.position_ned_m, v));
+            }
+        }
+        let mut next = Vec::with_capacity(fresh.len());
+        for (i, (pos, support, last)) in fresh.into_iter().enumerate() {
+            let (id, visit) = match old_of_new[i] {
+                Some(j) => (self.waypoints[j].id, self.waypoints[j].visit),
+                None => {
+                    let id = self.next_id;
+                    self.next_id += 1;
+                    // Born where a visited waypoint vanished: it was visited.
+                    let revived = self
+                        .retired_visited
+                        .iter()
+                        .enumerate()
+                        .filter(|(_, (p, _))| horizontal_distance(*p, pos) <= radius)
+                        .min_by(|a, b| {
+                            horizontal_distance(a.1 .0, pos)
+                                .total_cmp(&horizontal_distance(b.1 .0, pos))
+                        })
+                        .map(|(k, &(_, v))| (k, v));
+                    let visit = revived.map(|(k, v)| {
+                        self.retired_visited.swap_remove(k);
+                        v
+                    });
+                    (id, visit)
+                }
+            };
+            next.push(LinkWaypoint {
+                id,
+                position_ned_m: pos,
+                support,
+                last_detection_ns: last,
+                visit,
+            });
+        }
+        self.waypoints = next;
+    }
+
+    /// Sorts (visited by visit, unvisited by distance from the vehicle, ties by id) and marks
+    /// the current waypoint visited while the vehicle is within the arrival tolerance.
+    fn sort_and_arrive(&mut self) {
+        loop {
+            let vehicle = self.vehicle_ned_m;
+            self.waypoints.sort_by(|a, b| match (a.visit, b.visit) {
+                (Some(x), Some(y)) => x.cmp(&y).then(a.id.cmp(&b.id)),
+                (Some(_), None) => std::cmp::Ordering::Less,
+                (None, Some(_)) => std::cmp::Ordering::Greater,
+                (None, None) => match vehicle {
+                    Some(v) => horizontal_distance(a.position_ned_m, v)
+                        .total_cmp(&horizontal_distance(b.position_ned_m, v))
+                        .then(a.id.cmp(&b.id)),
+                    None => a.id.cmp(&b.id),
+                },
+            });
+            let Some(v) = vehicle else { return };
+            let tol = self.cfg.arrival_tolerance_m;
+            let visit = self.visits;
+            match self.waypoints.iter_mut().find(|w| !w.visited()) {
+                Some(w) if horizontal_distance(w.position_ned_m, v) <= tol => {
+                    w.visit = Some(visit);
+                    self.visits += 1;
+                    tracing::info!(id = w.id, "planner: waypoint reached");
+                }
+                _ => return,
+            }
+        }
+    }
+
+    /// The farthest perceivable link (see the module documentation), world NED m.
+    pub fn farthest(&self) -> Option<[f64; 3]> {
+        let v = self.vehicle_ned_m?;
+        let window_ns = (self.cfg.recent_detection_s * 1e9) as u64;
+        let since = self.now_ns.saturating_sub(window_ns);
+        let farthest_of = |it: &mut dyn Iterator<Item = &LinkWaypoint>| {
+            it.max_by(|a, b| {
+                horizontal_distance(a.position_ned_m, v)
+                    .total_cmp(&horizontal_distance(b.position_ned_m, v))
+                    .then(b.id.cmp(&a.id))
+            })
+            .map(|w| w.position_ned_m)
+        };
+        let mut recent = self
+            .waypoints
+            .iter()
+            .filter(|w| w.last_detection_ns >= since);
+        let mut unvisited = self.waypoints.iter().filter(|w| !w.visited());
+        farthest_of(&mut recent).or_else(|| farthest_of(&mut unvisited))
+    }
+
+    /// The bus message (header left default: the publisher fills it).
+    ///
+    /// More than [`MAX_WAYPOINTS`] waypoints: the oldest visited ones are left out first,
+    /// then the farthest unvisited ones.
+    pub fn message(&self) -> Waypoints {
+        let mut out = Waypoints::default();
+        let visited = self.current_index();
+        let skip = self
+            .waypoints
+            .len()
+            .saturating_sub(MAX_WAYPOINTS)
+            .min(visited);
+        let shown = self.waypoints.iter().skip(skip).take(MAX_WAYPOINTS);
+        let mut n = 0usize;
+        for (slot, w) in out.waypoints.iter_mut().zip(shown) {
+            *slot = Waypoint {
+                position_ned_m: w.position_ned_m,
+                support: w.support,
+                visited: u8::from(w.visited()),
+            };
+            n += 1;
+        }
+        out.count = n as u32;
+        out.current = (visited - skip).min(n) as u32;
+        if let Some(f) = self.farthest() {
+            out.farthest_ned_m = f;
+            out.has_farthest = 1;
+        }
+        out.detections_total = u32::try_from(self.detections.len()).unwrap_or(u32::MAX);
+        out.last_detection_ns = self.last_detection_ns;
+        out
+    }
+}

@@ -1,0 +1,606 @@
+//! The planner on synthetic chains: link centres on a known line, detections scattered around
+//! them with noise, plus isolated outliers.
+
+use catena_bus::msg::{
+    Header, LinkDetection, LinkDetections, NavState, PlannerCommand, Validate, MAX_DETECTIONS,
+    MAX_WAYPOINTS,
+};
+use catena_planner::{Command, MeanShift, Planner, PlannerConfig};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+
+const PITCH: f64 = 0.48;
+const SEABED_Z: f64 = 15.0;
+
+/// Link centres of a chain starting at `start`, heading `heading_rad`, turning by `bend_rad`
+/// after `bend_after` links.
+fn chain(
+    n: usize,
+    start: [f64; 2],
+    heading_rad: f64,
+    bend_after: usize,
+    bend_rad: f64,
+) -> Vec<[f64; 3]> {
+    let mut out = Vec::new();
+    let (mut x, mut y, mut h) = (start[0], start[1], heading_rad);
+    for i in 0..n {
+        out.push([x, y, SEABED_Z]);
+        if i + 1 == bend_after {
+            h += bend_rad;
+        }
+        x += PITCH * h.cos();
+        y += PITCH * h.sin();
+    }
+    out
+}
+
+/// `per_link` detections around each centre (std `sigma` horizontally, 2 cm vertically) and
+/// `outliers` isolated detections in the box around the chain, at least 1 m from every link
+/// and from each other, in a shuffled order.
+fn scatter(
+    links: &[[f64; 3]],
+    per_link: usize,
+    sigma: f64,
+    outliers: usize,
+    rng: &mut ChaCha8Rng,
+) -> Vec<[f64; 3]> {
+    let n = Normal::new(0.0, sigma).expect("sigma");
+    let nz = Normal::new(0.0, 0.02).expect("sigma");
+    let mut pts = Vec::new();
+    for c in links {
+        for _ in 0..per_link {
+            pts.push([
+                c[0] + n.sample(rng),
+                c[1] + n.sample(rng),
+                c[2] + nz.sample(rng),
+            ]);
+        }
+    }
+    let (x0, x1) = links
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(a, b), c| (a.min(c[0]), b.max(c[0])));
+    let (y0, y1) = links
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(a, b), c| (a.min(c[1]), b.max(c[1])));
+    let mut placed: Vec<[f64; 3]> = Vec::new();
+    while placed.len() < outliers {
+        let p = [
+            rng.gen_range(x0 - 5.0..x1 + 5.0),
+            rng.gen_range(y0 - 5.0..y1 + 5.0),
+            SEABED_Z,
+        ];
+        let far = |q: &[f64; 3]| ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt() > 1.0;
+        if links.iter().all(far) && placed.iter().all(far) {
+            placed.push(p);
+        }
+    }
+    pts.extend(placed);
+    // Shuffle (Fisher-Yates with the seeded generator).
+    for i in (1..pts.len()).rev() {
+        let j = rng.gen_range(0..=i);
+        pts.swap(i, j);
+    }
+    pts
+}
+
+fn hdist(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+}
+
+fn header(stamp_ns: u64) -> Header {
+    Header {
+        step: 0,
+        stamp_ns,
+        seq: 0,
+    }
+}
+
+fn detections_msg(pts: &[[f64; 3]], stamp_ns: u64) -> LinkDetections {
+    let mut m = LinkDetections {
+        header: header(stamp_ns),
+        ..Default::default()
+    };
+    for (slot, p) in m.detections.iter_mut().zip(pts) {
+        *slot = LinkDetection {
+            center_world_ned_m: *p,
+            score: 0.8,
+            support: 4,
+            ..Default::default()
+        };
+    }
+    m.count = pts.len().min(MAX_DETECTIONS) as u32;
+    m
+}
+
+fn nav(p: [f64; 3], stamp_ns: u64) -> NavState {
+    NavState {
+        header: header(stamp_ns),
+        position_ned_m: p,
+        valid: 1,
+        ..Default::default()
+    }
+}
+
+/// Feeds the detections in messages of up to 4, one message per 0.1 s.
+fn feed(planner: &mut Planner, pts: &[[f64; 3]], t0_ns: u64) -> u64 {
+    let mut t = t0_ns;
+    for chunk in pts.chunks(4) {
+        t += 100_000_000;
+        planner
+            .on_detections(&detections_msg(chunk, t))
+            .expect("valid message");
+    }
+    t
+}
+
+/// Each true link has exactly one waypoint within `tol` and every waypoint is such a match.
+fn assert_one_waypoint_per_link(planner: &Planner, links: &[[f64; 3]], tol: f64) {
+    let wps = planner.waypoints();
+    assert_eq!(
+        wps.len(),
+        links.len(),
+        "waypoints {:?}",
+        wps.iter().map(|w| w.position_ned_m).collect::<Vec<_>>()
+    );
+    for (k, l) in links.iter().enumerate() {
+        let near: Vec<_> = wps
+            .iter()
+            .filter(|w| hdist(w.position_ned_m, *l) < PITCH / 2.0)
+            .collect();
+        assert_eq!(
+            near.len(),
+            1,
+            "link {k} has {} waypoints near it",
+            near.len()
+        );
+        let e = hdist(near[0].position_ned_m, *l);
+        assert!(e < tol, "link {k}: waypoint {e:.3} m from the centre");
+        assert!(
+            (near[0].position_ned_m[2] - SEABED_Z).abs() < 0.02,
+            "z is the cluster mean"
+        );
+    }
+}
+
+#[test]
+fn straight_chain_gives_one_waypoint_per_link_and_none_from_outliers() {
+    for seed in 0..5 {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let links = chain(13, [10.0, -3.0], 0.4, 0, 0.0);
+        let pts = scatter(&links, 30, 0.04, 40, &mut rng);
+        let mut p = Planner::new(PlannerConfig::default()).expect("config");
+        feed(&mut p, &pts, 0);
+        // 30 detections with 4 cm scatter: the centroid is within ~3 std errors (2 cm).
+        assert_one_waypoint_per_link(&p, &links, 0.03);
+        assert_eq!(p.detections().len(), pts.len());
+        let m = p.message();
+        assert_eq!(m.count, 13);
+        assert_eq!(m.detections_total as usize, pts.len());
+    }
+}
+
+#[test]
+fn chain_with_a_bend_gives_one_waypoint_per_link() {
+    for (seed, bend) in [(10u64, 1.2f64), (11, -0.9), (12, 1.57)] {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let links = chain(14, [0.0, 0.0], 0.0, 7, bend);
+        let pts = scatter(&links, 20, 0.04, 20, &mut rng);
+        let mut p = Planner::new(PlannerConfig::default()).expect("config");
+        feed(&mut p, &pts, 0);
+        assert_one_waypoint_per_link(&p, &links, 0.035);
+    }
+}
+
+#[test]
+fn isolated_outliers_and_small_clusters_give_no_waypoint() {
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let links = chain(5, [0.0, 0.0], 1.0, 0, 0.0);
+    let mut pts = scatter(&links, 10, 0.03, 60, &mut rng);
+    // A pair of spurious detections close together: still below min_support (3).
+    pts.push([20.0, 20.0, SEABED_Z]);
+    pts.push([20.05, 20.0, SEABED_Z]);
+    let mut p = Planner::new(PlannerConfig::default()).expect("config");
+    feed(&mut p, &pts, 0);
+    assert_one_waypoint_per_link(&p, &links, 0.04);
+    // A third one makes it a cluster.
+    let t = feed(&mut p, &[[20.0, 20.05, SEABED_Z]], 1_000_000_000_000);
+    assert_eq!(p.waypoints().len(), 6);
+    // Raising min_support removes it again.
+    let cfg = PlannerConfig {
+        min_support: 4,
+        ..Default::default()
+    };
+    let mut q = Planner::new(cfg).expect("config");
+    feed(&mut q, &pts, 0);
+    feed(&mut q, &[[20.0, 20.05, SEABED_Z]], t);
+    assert_eq!(q.waypoints().len(), 5);
+}
+
+#[test]
+fn waypoints_are_sorted_by_distance_and_advance_on_arrival() {
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    let links = chain(8, [0.0, 0.0], 0.0, 0, 0.0); // along +x
+    let pts = scatter(&links, 15, 0.03, 0, &mut rng);
+    let mut p = Planner::new(PlannerConfig::default()).expect("config");
+    let mut t = feed(&mut p, &pts, 0);
+    // Vehicle behind link 0, 1.5 m above the seabed.
+    t += 1;
+    p.on_nav(&nav([-1.0, 0.1, SEABED_Z - 1.5], t))
+        .expect("valid");
+    // The same estimate again changes nothing.
+    assert!(!p
+        .on_nav(&nav([-1.0, 0.1, SEABED_Z - 1.5], t))
+        .expect("valid"));
+    let order: Vec<f64> = p.waypoints().iter().map(|w| w.position_ned_m[0]).collect();
+    assert!(
+        order.windows(2).all(|w| w[0] < w[1]),
+        "nearest first: {order:?}"
+    );
+    assert_eq!(p.current_index(), 0);
+    // Visit every link: fly to the current waypoint (horizontally), 1.5 m above it.
+    let mut visited_ids = Vec::new();
+    for k in 0..links.len() {
+        let cur = *p.current().expect("a current waypoint");
+        assert!(
+            hdist(cur.position_ned_m, links[k]) < 0.05,
+            "link {k} is current"
+        );
+        // Outside the tolerance: not reached.
+        t += 1;
+        let mut at = cur.position_ned_m;
+        at[0] -= 0.35;
+        at[2] -= 1.5;
+        p.on_nav(&nav(at, t)).expect("valid");
+        assert_eq!(p.current().map(|w| w.id), Some(cur.id));
+        // Within 0.3 m horizontally (despite 1.5 m vertically): reached.
+        at[0] += 0.1;
+        t += 1;
+        assert!(p.on_nav(&nav(at, t)).expect("valid"));
+        assert_eq!(p.current_index(), k + 1);
+        visited_ids.push(cur.id);
+        let m = p.message();
+        assert_eq!(m.current as usize, k + 1);
+        assert!(m.as_slice()[..=k].iter().all(|w| w.visited == 1));
+        assert!(m.as_slice()[k + 1..].iter().all(|w| w.visited == 0));
+    }
+    assert!(p.current().is_none());
+    assert_eq!(p.message().current, p.message().count);
+    // Visited first, in visit order.
+    let ids: Vec<u64> = p.waypoints().iter().map(|w| w.id).collect();
+    assert_eq!(ids, visited_ids);
+}
+
+#[test]
+fn visited_flags_survive_recomputation_with_new_detections() {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let links = chain(10, [0.0, 0.0], 0.3, 0, 0.0);
+    // First only the first 5 links are seen.
+    let pts = scatter(&links[..5], 12, 0.04, 0, &mut rng);
+    let mut p = Planner::new(PlannerConfig::default()).expect("config");
+    let mut t = feed(&mut p, &pts, 0);
+    for l in &links[..3] {
+        t += 1;
+        p.on_nav(&nav([l[0], l[1], SEABED_Z - 1.5], t))
+            .expect("valid");
+    }
+    assert_eq!(p.current_index(), 3);
+    let visited: Vec<u64> = p.waypoints()[..3].iter().map(|w| w.id).collect();
+    // Many more detections of every link (also the visited ones) and of the new links.
+    let more = scatter(&links, 25, 0.04, 10, &mut rng);
+    t = feed(&mut p, &more, t);
+    assert_one_waypoint_per_link(&p, &links, 0.03);
+    let still: Vec<u64> = p.waypoints()[..3].iter().map(|w| w.id).collect();
+    assert_eq!(still, visited, "same waypoints, still visited, still first");
+    assert_eq!(p.current_index(), 3);
+    assert!(p.waypoints()[3..].iter().all(|w| !w.visited()));
+    // The next one is the nearest unvisited (link 3), with the vehicle at link 2.
+    t += 1;
+    p.on_nav(&nav([links[2][0], links[2][1], 13.5], t))
+        .expect("valid");
+    let cur = p.current().expect("current");
+    assert!(hdist(cur.position_ned_m, links[3]) < 0.05);
+}
+
+#[test]
+fn a_visited_waypoint_that_vanishes_and_reappears_stays_visited() {
+    // Two sparse links 0.3 m apart merge into one waypoint; it is visited; detections of the
+    // second link then split it again: the part where the visited one was stays visited.
+    let cfg = PlannerConfig::default();
+    let mut p = Planner::new(cfg).expect("config");
+    let a = [0.0, 0.0, SEABED_Z];
+    let mut t = feed(&mut p, &[a, a, a, [0.1, 0.0, SEABED_Z]], 0);
+    assert_eq!(p.waypoints().len(), 1);
+    t += 1;
+    p.on_nav(&nav([0.0, 0.0, 13.5], t)).expect("valid");
+    assert_eq!(p.current_index(), 1);
+    let b = [0.6, 0.0, SEABED_Z];
+    feed(&mut p, &[b; 12], t);
+    assert_eq!(p.waypoints().len(), 2);
+    let near_a = p
+        .waypoints()
+        .iter()
+        .find(|w| hdist(w.position_ned_m, a) < 0.1)
+        .expect("a");
+    assert!(near_a.visited());
+    let near_b = p
+        .waypoints()
+        .iter()
+        .find(|w| hdist(w.position_ned_m, b) < 0.1)
+        .expect("b");
+    assert!(!near_b.visited());
+}
+
+#[test]
+fn advance_and_reset_commands() {
+    let mut rng = ChaCha8Rng::seed_from_u64(6);
+    let links = chain(4, [0.0, 0.0], 0.0, 0, 0.0);
+    let pts = scatter(&links, 10, 0.03, 0, &mut rng);
+    let mut p = Planner::new(PlannerConfig::default()).expect("config");
+    let t = feed(&mut p, &pts, 0);
+    p.on_nav(&nav([-2.0, 0.0, 13.5], t + 1)).expect("valid");
+    let first = p.current().expect("current").id;
+    let cmd = |c| PlannerCommand {
+        header: header(t + 2),
+        command: c,
+    };
+    assert_eq!(p.on_command(&cmd(2)).expect("valid"), Command::Advance);
+    assert_eq!(p.current_index(), 1);
+    assert_eq!(p.waypoints()[0].id, first);
+    assert!(p.waypoints()[0].visited());
+    assert_eq!(p.on_command(&cmd(0)).expect("valid"), Command::None);
+    assert_eq!(p.current_index(), 1);
+    assert!(p.on_command(&cmd(3)).is_err(), "unknown command refused");
+    assert_eq!(p.on_command(&cmd(1)).expect("valid"), Command::Reset);
+    assert!(p.waypoints().is_empty());
+    let m = p.message();
+    assert_eq!(
+        (m.count, m.current, m.detections_total, m.last_detection_ns),
+        (0, 0, 0, 0)
+    );
+    assert_eq!(m.has_farthest, 0);
+}
+
+#[test]
+fn farthest_perceivable_link_is_the_farthest_recently_detected() {
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let links = chain(6, [0.0, 0.0], 0.0, 0, 0.0);
+    let mut p = Planner::new(PlannerConfig::default()).expect("config");
+    // Links 0..6 seen long ago, then links 2 and 3 seen now.
+    let old = scatter(&links, 8, 0.02, 0, &mut rng);
+    let t = feed(&mut p, &old, 0);
+    let recent = scatter(&links[2..4], 4, 0.02, 0, &mut rng);
+    let t = feed(&mut p, &recent, t + 60_000_000_000);
+    p.on_nav(&nav([-1.0, 0.0, 13.5], t)).expect("valid");
+    let f = p.farthest().expect("farthest");
+    assert!(hdist(f, links[3]) < 0.05, "{f:?}");
+    let m = p.message();
+    assert_eq!(m.has_farthest, 1);
+    assert!(hdist(m.farthest_ned_m, links[3]) < 0.05);
+    assert_eq!(m.last_detection_ns, t);
+    // Nothing seen for a while: the farthest unvisited.
+    p.set_time(t + 10_000_000_000);
+    let f = p.farthest().expect("farthest");
+    assert!(hdist(f, links[5]) < 0.05, "{f:?}");
+    // Everything visited and nothing in view: none.
+    for _ in 0..6 {
+        p.advance();
+    }
+    assert_eq!(p.farthest(), None);
+}
+
+#[test]
+fn same_input_gives_the_same_output() {
+    let run = || {
+        let mut rng = ChaCha8Rng::seed_from_u64(8);
+        let links = chain(13, [3.0, 4.0], -0.7, 6, 0.8);
+        let pts = scatter(&links, 25, 0.05, 30, &mut rng);
+        let mut p = Planner::new(PlannerConfig::default()).expect("config");
+        let t = feed(&mut p, &pts, 0);
+        p.on_nav(&nav([3.0, 4.0, 13.5], t + 1)).expect("valid");
+        p.message()
+    };
+    let (a, b) = (run(), run());
+    assert_eq!(a, b);
+    assert_eq!(a.count, 13);
+}
+
+#[test]
+fn invalid_messages_are_refused_and_change_nothing() {
+    let mut p = Planner::new(PlannerConfig::default()).expect("config");
+    let mut m = detections_msg(&[[0.0, 0.0, 1.0]; 3], 1);
+    m.detections[1].center_world_ned_m[0] = f64::NAN;
+    assert!(p.on_detections(&m).is_err());
+    m.detections[1].center_world_ned_m[0] = 0.0;
+    m.count = MAX_DETECTIONS as u32 + 1;
+    assert!(p.on_detections(&m).is_err());
+    assert_eq!(p.detections().len(), 0);
+    let mut n = nav([0.0, 0.0, 0.0], 2);
+    n.position_ned_m[1] = f64::INFINITY;
+    assert!(p.on_nav(&n).is_err());
+    // An invalid nav estimate (filter not initialised) is not used for sorting.
+    let mut n = nav([5.0, 5.0, 0.0], 3);
+    n.valid = 0;
+    assert!(!p.on_nav(&n).expect("well-formed"));
+    assert_eq!(p.farthest(), None);
+    // An empty message records nothing but is not an error.
+    assert!(!p.on_detections(&detections_msg(&[], 4)).expect("valid"));
+    assert_eq!(p.message().last_detection_ns, 0);
+}
+
+#[test]
+fn more_clusters_than_a_message_holds_drop_the_oldest_visited() {
+    let mut p = Planner::new(PlannerConfig::default()).expect("config");
+    // 140 well separated clusters on a line.
+    let mut pts = Vec::new();
+    for i in 0..140 {
+        for _ in 0..3 {
+            pts.push([i as f64, 0.0, SEABED_Z]);
+        }
+    }
+    let mut t = feed(&mut p, &pts, 0);
+    for i in 0..20 {
+        t += 1;
+        p.on_nav(&nav([i as f64, 0.0, 13.5], t)).expect("valid");
+    }
+    assert_eq!(p.waypoints().len(), 140);
+    assert_eq!(p.current_index(), 20);
+    let m = p.message();
+    assert_eq!(m.count as usize, MAX_WAYPOINTS);
+    // 12 oldest visited left out: 8 visited remain, then the current one (x = 20).
+    assert_eq!(m.current, 8);
+    assert_eq!(m.as_slice()[0].position_ned_m[0], 12.0);
+    assert_eq!(m.as_slice()[8].position_ned_m[0], 20.0);
+    assert!(m.validate().is_ok());
+}
+
+/// The paper's loop, kinematically: the vehicle flies to the current waypoint at 0.1 m/s and
+/// the "sonar" detects links 1-3.5 m ahead of it. Every link is visited, in chain order.
+#[test]
+fn following_visits_every_link_in_chain_order() {
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let links = chain(13, [0.0, 0.0], 0.2, 7, 0.5);
+    let noise = Normal::new(0.0, 0.03).expect("sigma");
+    let mut p = Planner::new(PlannerConfig::default()).expect("config");
+    let mut v = [-2.5, -0.5, SEABED_Z - 1.5];
+    let mut heading: f64 = 0.2;
+    let dt: f64 = 0.1;
+    let mut t_ns = 0u64;
+    for step in 0..20_000 {
+        t_ns += 100_000_000;
+        p.on_nav(&nav(v, t_ns)).expect("valid");
+        if step % 2 == 0 {
+            // Links in a 30 deg wedge, 1-3.5 m ahead (the sonar footprint), detected with
+            // probability 0.5 and 3 cm noise.
+            let seen: Vec<[f64; 3]> = links
+                .iter()
+                .filter(|l| {
+                    let (dx, dy) = (l[0] - v[0], l[1] - v[1]);
+                    let r = (dx * dx + dy * dy).sqrt();
+                    let bearing = (dy.atan2(dx) - heading + std::f64::consts::PI)
+                        .rem_euclid(2.0 * std::f64::consts::PI)
+                        - std::f64::consts::PI;
+                    (1.0..3.5).contains(&r) && bearing.abs() < 0.26
+                })
+                .copied()
+                .collect::<Vec<_>>()
+                .into_iter()
+                .filter(|_| rng.gen_bool(0.5))
+                .collect::<Vec<_>>()
+                .into_iter()
+                .map(|l| {
+                    [
+                        l[0] + noise.sample(&mut rng),
+                        l[1] + noise.sample(&mut rng),
+                        l[2],
+                    ]
+                })
+                .collect();
+            p.on_detections(&detections_msg(&seen, t_ns))
+                .expect("valid");
+        }
+        // Yaw towards the farthest perceivable link, move towards the current waypoint.
+        if let Some(f) = p.farthest() {
+            heading = (f[1] - v[1]).atan2(f[0] - v[0]);
+        }
+        let target = match p.current() {
+            Some(w) => w.position_ned_m,
+            None if p.waypoints().is_empty() => {
+                // Survey: straight ahead until the first detection.
+                [v[0] + heading.cos(), v[1] + heading.sin(), v[2]]
+            }
+            None => break,
+        };
+        let (dx, dy) = (target[0] - v[0], target[1] - v[1]);
+        let d = (dx * dx + dy * dy).sqrt().max(1e-9);
+        let s = (0.1 * dt).min(d);
+        v[0] += dx / d * s;
+        v[1] += dy / d * s;
+    }
+    assert!(
+        p.current().is_none(),
+        "the mission ended with every waypoint visited"
+    );
+    assert_one_waypoint_per_link(&p, &links, 0.05);
+    // Visit order (waypoints are listed in visit order) follows the chain.
+    let order: Vec<usize> = p
+        .waypoints()
+        .iter()
+        .map(|w| {
+            (0..links.len())
+                .min_by(|&a, &b| {
+                    hdist(w.position_ned_m, links[a]).total_cmp(&hdist(w.position_ned_m, links[b]))
+                })
+                .expect("links")
+        })
+        .collect();
+    assert_eq!(order, (0..links.len()).collect::<Vec<_>>());
+}
+
+/// An independent, exhaustive flat-kernel mean shift (every point a seed, all pairs), the
+/// textbook algorithm: the grid/binned version must find the same modes.
+fn reference_modes(pts: &[[f64; 2]], h: f64) -> Vec<([f64; 2], usize)> {
+    let mut modes: Vec<([f64; 2], usize)> = Vec::new();
+    for &s in pts {
+        let mut c = s;
+        let mut n = 0;
+        for _ in 0..300 {
+            let inside: Vec<[f64; 2]> = pts
+                .iter()
+                .copied()
+                .filter(|p| (p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2) <= h * h)
+                .collect();
+            n = inside.len();
+            let next = [
+                inside.iter().map(|p| p[0]).sum::<f64>() / n as f64,
+                inside.iter().map(|p| p[1]).sum::<f64>() / n as f64,
+            ];
+            let moved = ((next[0] - c[0]).powi(2) + (next[1] - c[1]).powi(2)).sqrt();
+            c = next;
+            if moved < h * 1e-3 {
+                break;
+            }
+        }
+        modes.push((c, n));
+    }
+    modes.sort_by(|a, b| b.1.cmp(&a.1));
+    let mut kept: Vec<([f64; 2], usize)> = Vec::new();
+    for m in modes {
+        if kept
+            .iter()
+            .all(|k| ((k.0[0] - m.0[0]).powi(2) + (k.0[1] - m.0[1]).powi(2)).sqrt() > h / 2.0)
+        {
+            kept.push(m);
+        }
+    }
+    kept
+}
+
+#[test]
+fn grid_mean_shift_finds_the_modes_of_the_exhaustive_algorithm() {
+    let mut rng = ChaCha8Rng::seed_from_u64(10);
+    let links = chain(10, [0.0, 0.0], 0.9, 5, -0.7);
+    let pts3 = scatter(&links, 15, 0.04, 10, &mut rng);
+    let pts: Vec<[f64; 2]> = pts3.iter().map(|p| [p[0], p[1]]).collect();
+    let h = 0.24;
+    let reference: Vec<[f64; 2]> = reference_modes(&pts, h)
+        .into_iter()
+        .filter(|m| m.1 >= 3)
+        .map(|m| m.0)
+        .collect();
+    let ours = MeanShift::new(h).cluster(&pts);
+    let ours: Vec<[f64; 2]> = ours
+        .clusters
+        .iter()
+        .filter(|c| c.members.len() >= 3)
+        .map(|c| c.mode)
+        .collect();
+    assert_eq!(ours.len(), reference.len());
+    for m in &ours {
+        let d = reference
+            .iter()
+            .map(|r| ((r[0] - m[0]).powi(2) + (r[1] - m[1]).powi(2)).sqrt())
+            .fold(f64::INFINITY, f64::min);
+        assert!(d < 0.005, "mode {m:?} is {d} m from the reference");
+    }
+}
