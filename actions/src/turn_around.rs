@@ -1,0 +1,211 @@
+//! `TurnAround`: stop, rotate 45 deg left and right, and look for new links (paper 2.3: when
+//! the last waypoint is reached and no link is in view).
+//!
+//! Always succeeds once the look-around is over, writing `new_links`: true as soon as the
+//! planner holds a waypoint not yet visited (it then stops turning early), false when the
+//! whole sweep found nothing. Fails `nav_unavailable` if there is no navigation estimate.
+
+use std::f64::consts::PI;
+
+use catena_engine::{Halt, Leaf, LeafCtx, LeafKind, LeafResult, PortSpec, PortType, Status};
+
+use crate::vehicle::{MotionRequest, Shared, StopOnHalt};
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Stage {
+    Stopping,
+    /// Turning to heading `index` of the sweep (left, right, back).
+    Turning(usize),
+    /// Looking at heading `index` since the given time.
+    Dwelling(usize, f64),
+}
+
+struct TurnAround {
+    link: Shared,
+    stage: Stage,
+    stage_since_s: f64,
+    hold_ned_m: [f64; 3],
+    headings_rad: [f64; 3],
+    stop: StopOnHalt,
+}
+
+pub fn kind(link: Shared) -> LeafKind {
+    LeafKind::action(
+        "TurnAround",
+        "Stop, rotate angle_deg left and right looking for new links; writes new_links",
+        move |_| {
+            Ok(Box::new(TurnAround {
+                link: link.clone(),
+                stage: Stage::Stopping,
+                stage_since_s: 0.0,
+                hold_ned_m: [0.0; 3],
+                headings_rad: [0.0; 3],
+                stop: StopOnHalt::default(),
+            }))
+        },
+    )
+    .port(
+        PortSpec::input("angle_deg", PortType::F64, "rotation to each side, deg")
+            .with_default(45.0),
+    )
+    .port(
+        PortSpec::input(
+            "altitude_m",
+            PortType::F64,
+            "altitude kept while turning, m",
+        )
+        .with_default(1.0),
+    )
+    .port(
+        PortSpec::input(
+            "dwell_s",
+            PortType::F64,
+            "time spent looking at each side, s",
+        )
+        .with_default(3.0),
+    )
+    .port(
+        PortSpec::input(
+            "heading_tolerance_deg",
+            PortType::F64,
+            "a heading counts as reached within this, deg",
+        )
+        .with_default(5.0),
+    )
+    .port(
+        PortSpec::input(
+            "stage_timeout_s",
+            PortType::F64,
+            "longest time for one turn, s",
+        )
+        .with_default(30.0),
+    )
+    .port(PortSpec::output(
+        "new_links",
+        PortType::Bool,
+        "true when the look-around found a link not yet visited",
+    ))
+}
+
+fn wrap(a: f64) -> f64 {
+    let mut a = (a + PI) % (2.0 * PI);
+    if a < 0.0 {
+        a += 2.0 * PI;
+    }
+    a - PI
+}
+
+impl TurnAround {
+    fn set_stage(&mut self, stage: Stage, now: f64) {
+        self.stage = stage;
+        self.stage_since_s = now;
+    }
+}
+
+impl Leaf for TurnAround {
+    fn start(&mut self, ctx: &mut LeafCtx<'_>) -> LeafResult {
+        let angle = ctx.input::<f64>("angle_deg")?.to_radians();
+        {
+            let link = self.link.borrow();
+            let Some(nav) = link.nav() else {
+                return Err(ctx.failure(
+                    "nav_unavailable",
+                    "no valid navigation estimate to turn around",
+                ));
+            };
+            self.hold_ned_m = nav.position_ned_m;
+            let yaw0 = nav.orientation_rad[2];
+            // NED yaw grows clockwise seen from above: left is a smaller heading.
+            self.headings_rad = [wrap(yaw0 - angle), wrap(yaw0 + angle), wrap(yaw0)];
+        }
+        self.set_stage(Stage::Stopping, ctx.now_s());
+        self.running(ctx)
+    }
+
+    fn running(&mut self, ctx: &mut LeafCtx<'_>) -> LeafResult {
+        let altitude_m: f64 = ctx.input("altitude_m")?;
+        let dwell_s: f64 = ctx.input("dwell_s")?;
+        let tol = ctx.input::<f64>("heading_tolerance_deg")?.to_radians();
+        let stage_timeout_s: f64 = ctx.input("stage_timeout_s")?;
+        let now = ctx.now_s();
+        let (unvisited, yaw, stopped, has_controller) = {
+            let link = self.link.borrow();
+            let unvisited = link
+                .waypoints()
+                .map(|w| w.current < w.count)
+                .unwrap_or(false);
+            let Some(nav) = link.nav() else {
+                return Err(ctx.failure(
+                    "nav_unavailable",
+                    "navigation estimate lost while turning around",
+                ));
+            };
+            (
+                unvisited,
+                nav.orientation_rad[2],
+                link.stopped(),
+                link.controller().is_some(),
+            )
+        };
+        if unvisited {
+            ctx.output("new_links", true)?;
+            return Ok(Status::Success);
+        }
+        let timed_out = now - self.stage_since_s > stage_timeout_s;
+        match self.stage {
+            Stage::Stopping => {
+                self.link.borrow_mut().request_motion(MotionRequest::Hold);
+                if stopped || !has_controller || timed_out {
+                    self.set_stage(Stage::Turning(0), now);
+                }
+            }
+            Stage::Turning(i) => {
+                if wrap(yaw - self.headings_rad[i]).abs() <= tol || timed_out {
+                    if timed_out {
+                        tracing::warn!(
+                            node = ctx.path(),
+                            "heading {:.1} deg not reached in {stage_timeout_s} s",
+                            self.headings_rad[i].to_degrees()
+                        );
+                    }
+                    self.set_stage(Stage::Dwelling(i, now), now);
+                }
+            }
+            Stage::Dwelling(i, since) => {
+                if now - since >= dwell_s {
+                    if i + 1 == self.headings_rad.len() {
+                        ctx.output("new_links", false)?;
+                        return Ok(Status::Success);
+                    }
+                    self.set_stage(Stage::Turning(i + 1), now);
+                }
+            }
+        }
+        if let Stage::Turning(i) | Stage::Dwelling(i, _) = self.stage {
+            self.link.borrow_mut().request_motion(MotionRequest::Pose {
+                target_ned_m: self.hold_ned_m,
+                altitude_m: Some(altitude_m),
+                yaw_rad: self.headings_rad[i],
+                tolerance_m: 0.2,
+            });
+        }
+        Ok(Status::Running)
+    }
+
+    fn halt(&mut self, ctx: &mut LeafCtx<'_>) -> Halt {
+        self.stop.halt(&mut self.link.borrow_mut(), ctx.path())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::wrap;
+
+    #[test]
+    fn wrap_keeps_angles_in_minus_pi_pi() {
+        assert!(
+            (wrap(3.0 * std::f64::consts::PI / 2.0) + std::f64::consts::PI / 2.0).abs() < 1e-12
+        );
+        assert!((wrap(-0.1) + 0.1).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,72 @@
+mission: horizontal
+description: >
+  Find a chain lying on the seabed and follow it link by link (Hurtós et al. 2017, Fig. 5).
+  Survey a box with a lawnmower pattern at constant altitude while the FLS detector runs. On the
+  first link, detect links, compute waypoints, centre the farthest link in the sonar view and
+  follow the waypoints, all at once. At the last waypoint with no new link in view, turn around
+  (45 deg left and right); go on if that finds links, finish when it finds none.
+
+blackboard:
+  phase: start
+  # Survey box: two opposite corners [north, east] in the navigation frame, m.
+  area: [[0.0, 0.0], [20.0, 12.0]]
+  survey_spacing_m: 2.0
+  survey_speed_m_s: 0.3
+  # At 15 deg FLS tilt and a 1-3.5 m window the seabed is in view below ~1.3 m altitude.
+  altitude_m: 1.0
+  follow_speed_m_s: 0.1
+  arrival_tolerance_m: 0.3
+  turn_angle_deg: 45.0
+  new_links: false
+
+main:
+  Sequence:
+    name: mission
+    children:
+      - WaitForNavigation: { timeout_s: 30.0 }
+      - SetBlackboard: { key: phase, value: survey }
+      - LawnmowerSearch:
+          area: "{area}"
+          spacing_m: "{survey_spacing_m}"
+          altitude_m: "{altitude_m}"
+          speed_m_s: "{survey_speed_m_s}"
+      - SetBlackboard: { key: phase, value: follow }
+      - RetryUntilSuccessful:
+          name: follow-to-the-end
+          num_attempts: 100
+          child:
+            Sequence:
+              name: follow-stage
+              children:
+                - FollowChain: {}
+                # Links still ahead: not the end yet (this failure only restarts the stage).
+                - Inverter:
+                    child: { LinksInView: { window_s: 3.0 } }
+                - SetBlackboard: { key: phase, value: turn-around }
+                - TurnAround:
+                    angle_deg: "{turn_angle_deg}"
+                    altitude_m: "{altitude_m}"
+                    new_links: "{new_links}"
+                - SetBlackboard: { key: phase, value: follow }
+                # New links found: follow them (restart the stage); none: the chain ends here.
+                - CheckBlackboard: { key: "{new_links}", op: "==", value: false }
+      - SetBlackboard: { key: phase, value: done }
+      - Hold: { duration_s: 2.0 }
+
+subtrees:
+  # The four concurrent actions of Fig. 5; succeeds when the last waypoint is reached.
+  FollowChain:
+    ports:
+      speed_m_s: { type: f64, default: "{follow_speed_m_s}" }
+    main:
+      Parallel:
+        success_count: 1
+        failure_count: 1
+        children:
+          - DetectLinks: { timeout_s: 5.0 }
+          - ComputeWaypoints: { timeout_s: 5.0 }
+          - CenterLastLinkInView
+          - FollowLinkWaypoints:
+              speed_m_s: "{speed_m_s}"
+              altitude_m: "{altitude_m}"
+              tolerance_m: "{arrival_tolerance_m}"
