@@ -465,8 +465,10 @@ pub struct ThrusterSetpoints {
 // ---------------------------------------------------------------------------------------------
 
 /// A rigid mounting of a sensor on the vehicle: position of the sensor origin in the body
-/// frame (m) and its orientation (roll, pitch, yaw, rad) relative to the body. For the FLS,
-/// positive pitch tilts it down (the paper's 15 deg tilt is `pitch = +0.26`).
+/// frame (m) and its orientation (roll, pitch, yaw, rad) relative to the body. Positive pitch
+/// tilts the sensor DOWN (the paper's 15 deg FLS tilt is `pitch = +0.26`), so the rotation from
+/// sensor to body axes is `Rz(yaw) * Ry(-pitch) * Rx(roll)` (note the minus: in a z-down frame a
+/// plain `Ry(+pitch)` would tilt the x axis up).
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
 pub struct Mounting {

@@ -57,6 +57,12 @@ pub fn request_shutdown() {
     SHUTDOWN.store(true, Ordering::SeqCst);
 }
 
+/// Lowers the shutdown flag again (a launcher that handles a Ctrl-C by stopping in order
+/// clears it so its last bus waits work; a second Ctrl-C raises it again).
+pub fn clear_shutdown() {
+    SHUTDOWN.store(false, Ordering::SeqCst);
+}
+
 /// CLOCK_MONOTONIC in ns: system-wide, so usable to measure latency between processes.
 pub fn monotonic_ns() -> u64 {
     let mut ts = libc::timespec {
@@ -107,6 +113,18 @@ pub fn configure_child(cmd: &mut Command) {
 pub fn send_signal(pid: u32, signal: i32) -> std::io::Result<()> {
     // SAFETY: plain syscall.
     let r = unsafe { libc::kill(pid as libc::pid_t, signal) };
+    if r == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error())
+    }
+}
+
+/// Sends `signal` to every process of the process group `pgid` (a child started with
+/// [`configure_child`] leads its own group, `pgid` = its pid).
+pub fn signal_group(pgid: u32, signal: i32) -> std::io::Result<()> {
+    // SAFETY: plain syscall; a negative pid addresses the group.
+    let r = unsafe { libc::kill(-(pgid as libc::pid_t), signal) };
     if r == 0 {
         Ok(())
     } else {

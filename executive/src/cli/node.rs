@@ -1,12 +1,126 @@
-//! Under construction (see cli/mod.rs for the owner).
-use std::process::ExitCode;
+//! `catena node NAME`: one vehicle-side process, as launched by `catena run` or by hand on the
+//! vehicle.
+//!
+//! ```text
+//! catena node NAME [--namespace NS] [--clock lockstep|wall] [--period-s X] [--param key=value ...]
+//! ```
+//! Vehicle processes: `sim`, `navigator`, `perception`, `planner`, `controller`.
+//! Diagnostic processes (no vehicle logic; for tests, benchmarks and checking a bus by hand):
+//! `clock` (lockstep clock owner standing in for the simulator), `talker`, `listener`,
+//! `fls-echo` (see `catena_bus::diag`).
+//!
+//! Exit status: 0 when the node returns, or when it ends with an error after a shutdown was
+//! requested (SIGTERM/SIGINT or the clock owner stopping); 1 on any other error.
 
-#[derive(clap::Args)]
-pub struct NodeArgs {
-    /// Everything, until the owner defines the real arguments.
-    pub rest: Vec<String>,
+use std::process::ExitCode;
+use std::time::Duration;
+
+use anyhow::{bail, Context};
+use catena_bus::{diag, os, ClockSource, NodeConfig, Params};
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ClockArg {
+    /// Simulated time from the clock owner (deterministic).
+    Lockstep,
+    /// Wall time, one step every --period-s.
+    Wall,
 }
 
-pub fn run(_a: NodeArgs) -> anyhow::Result<ExitCode> {
-    anyhow::bail!("node: under construction")
+#[derive(clap::Args, Debug)]
+pub struct NodeArgs {
+    /// Process to run: sim, navigator, perception, planner, controller; diagnostic: clock,
+    /// talker, listener, fls-echo.
+    pub name: String,
+    /// Bus namespace (runs in different namespaces never see each other).
+    #[arg(long, default_value = "vehicle")]
+    pub namespace: String,
+    /// Time source.
+    #[arg(long, value_enum, default_value = "wall")]
+    pub clock: ClockArg,
+    /// Step period on the wall clock, s.
+    #[arg(long, default_value_t = 0.01)]
+    pub period_s: f64,
+    /// Node parameter (repeatable).
+    #[arg(long = "param", value_name = "KEY=VALUE")]
+    pub params: Vec<String>,
+    /// Name on the bus, when it differs from the process kind (e.g. two talkers).
+    #[arg(long = "as", value_name = "NAME")]
+    pub bus_name: Option<String>,
+}
+
+/// Every process kind `catena node` knows, for help and error messages.
+pub const NODE_KINDS: &[&str] = &[
+    "sim",
+    "navigator",
+    "perception",
+    "planner",
+    "controller",
+    "clock",
+    "talker",
+    "listener",
+    "fls-echo",
+];
+
+pub fn run(a: NodeArgs) -> anyhow::Result<ExitCode> {
+    let params = Params::parse(&a.params)?;
+    let clock = match a.clock {
+        ClockArg::Lockstep => ClockSource::Lockstep,
+        ClockArg::Wall => {
+            if !(a.period_s.is_finite() && (1e-6..=60.0).contains(&a.period_s)) {
+                bail!("--period-s must be within 1e-6..=60 s, got {}", a.period_s);
+            }
+            ClockSource::Wall {
+                period: Duration::from_secs_f64(a.period_s),
+            }
+        }
+    };
+    let cfg = NodeConfig::new(
+        a.bus_name.clone().unwrap_or_else(|| a.name.clone()),
+        a.namespace.clone(),
+        clock,
+    );
+    let span = tracing::info_span!("node", name = %cfg.name);
+    let _enter = span.enter();
+    let result = dispatch(&a.name, &cfg, &params);
+    match result {
+        Ok(()) => Ok(ExitCode::SUCCESS),
+        Err(e) if os::shutdown_requested() => {
+            tracing::debug!("stopped on request: {e:#}");
+            Ok(ExitCode::SUCCESS)
+        }
+        Err(e) if is_bus_shutdown(&e) => {
+            tracing::debug!("stopped with the clock: {e:#}");
+            Ok(ExitCode::SUCCESS)
+        }
+        Err(e) => Err(e.context(format!("node '{}'", cfg.name))),
+    }
+}
+
+/// The one place that maps a process kind to its crate.
+fn dispatch(name: &str, cfg: &NodeConfig, params: &Params) -> anyhow::Result<()> {
+    match name {
+        "navigator" => catena_navigator::node::run_node(cfg, params).context("navigator")?,
+        "planner" => catena_planner::node::run_node(cfg, params).context("planner")?,
+        "controller" => catena_controller::node::run_node(cfg, params).context("controller")?,
+        // Diagnostic nodes.
+        "clock" => diag::run_clock(cfg, params)?,
+        "talker" => diag::run_talker(cfg, params)?,
+        "listener" => diag::run_listener(cfg, params)?,
+        "fls-echo" => diag::run_fls_echo(cfg, params)?,
+        "sim" | "perception" => bail!(
+            "node '{name}' is not available in this build yet (its crate has no run_node)"
+        ),
+        other => bail!(
+            "unknown node '{other}'; known: {}",
+            NODE_KINDS.join(", ")
+        ),
+    }
+    Ok(())
+}
+
+fn is_bus_shutdown(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        c.downcast_ref::<catena_bus::BusError>()
+            .is_some_and(|b| b.is_shutdown())
+    })
 }

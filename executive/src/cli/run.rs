@@ -1,12 +1,305 @@
-//! Under construction (see cli/mod.rs for the owner).
+//! `catena run MISSION`: start the run's processes (the simulated vehicle by default), step
+//! with them in lockstep, record `RUN_DIR/log.mcap`, and end with an outcome.
+//!
+//! The per-step mission logic is a [`MissionHook`] (the behaviour tree will be one); this
+//! file owns the process side: arguments, session, the step loop, the outcome and exit code.
+//! The first hook, [`TimedHook`], runs for `--set duration_s=S` of simulated time and reports
+//! the phase on `mission/status`.
+
+use std::ops::ControlFlow;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-#[derive(clap::Args)]
+use anyhow::{bail, Context};
+use catena_bus::msg::{fixed_str, MissionStatus};
+use catena_bus::{services, BusNode, Params, Publisher, Step};
+
+use crate::launch::{LaunchError, NodeSpec, Session, SessionConfig};
+
+#[derive(clap::Args, Debug)]
 pub struct RunArgs {
-    /// Everything, until the owner defines the real arguments.
-    pub rest: Vec<String>,
+    /// Mission: a tree file (e.g. trees/horizontal.yaml) or a mission name.
+    pub mission: String,
+    /// World to simulate (built-in name or file).
+    #[arg(long, default_value = "harbor-horizontal")]
+    pub world: String,
+    /// Seed of every random process of the run.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Run directory (default runs/<mission>-<seed>-<n>, first free n).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// A setting: `KEY=VALUE` for the mission and every node, `NODE.KEY=VALUE` for one node
+    /// (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Pace the simulation at wall-clock speed.
+    #[arg(long)]
+    pub realtime: bool,
+    /// Bus namespace (default: unique to this run).
+    #[arg(long)]
+    pub namespace: Option<String>,
+    /// Processes to start.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "sim,navigator,perception,planner,controller"
+    )]
+    pub nodes: Vec<String>,
+    /// The process that owns the lockstep clock (`clock` is the diagnostic stand-in for `sim`).
+    #[arg(long, default_value = "sim")]
+    pub clock_owner: String,
+    /// Simulation step, s.
+    #[arg(long, default_value_t = 0.01)]
+    pub dt_s: f64,
+    /// Do not record log.mcap.
+    #[arg(long)]
+    pub no_record: bool,
 }
 
-pub fn run(_a: RunArgs) -> anyhow::Result<ExitCode> {
-    anyhow::bail!("run: under construction")
+/// How a mission ended.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Outcome {
+    Success,
+    /// With a reason code (`process_lost:NAME`, `interrupted`, a tree's failure reason...).
+    Failure(String),
+}
+
+/// The per-step mission logic, run by the executive process in every lockstep step.
+/// Publishers and subscribers are created when the hook is built (before the first step).
+pub trait MissionHook {
+    /// Handles step `step` (inputs stamped <= k; outputs are consumed in step k + 1).
+    fn on_step(&mut self, step: &Step, node: &mut BusNode) -> anyhow::Result<ControlFlow<Outcome>>;
+}
+
+/// What a hook is built from.
+pub struct MissionContext {
+    pub mission: String,
+    pub seed: u64,
+    pub world: String,
+    pub out_dir: PathBuf,
+    /// Mission-wide `--set` values (not the `NODE.KEY` ones).
+    pub params: Params,
+}
+
+/// First hook: runs `duration_s` (default 60) of simulated time, publishing `mission/status`
+/// at 10 Hz, then succeeds.
+pub struct TimedHook {
+    duration_ns: u64,
+    status: Publisher<MissionStatus>,
+    ticks: u64,
+}
+
+impl TimedHook {
+    pub fn new(ctx: &MissionContext, node: &mut BusNode) -> anyhow::Result<Self> {
+        let duration_s = ctx.params.get_f64("duration_s", 60.0)?;
+        if duration_s <= 0.0 {
+            bail!("--set duration_s must be > 0, got {duration_s}");
+        }
+        Ok(Self {
+            duration_ns: (duration_s * 1e9).round() as u64,
+            status: node.publisher::<MissionStatus>(services::MISSION_STATUS)?,
+            ticks: 0,
+        })
+    }
+}
+
+impl MissionHook for TimedHook {
+    fn on_step(&mut self, step: &Step, _node: &mut BusNode) -> anyhow::Result<ControlFlow<Outcome>> {
+        let done = step.time_ns >= self.duration_ns;
+        if step.index % 10 == 0 || done {
+            self.ticks += 1;
+            let status = MissionStatus {
+                phase: fixed_str(if done { "done" } else { "running" }),
+                outcome: if done { 1 } else { 0 },
+                ticks: self.ticks,
+                ..Default::default()
+            };
+            self.status.publish(step, &status)?;
+        }
+        Ok(if done {
+            ControlFlow::Break(Outcome::Success)
+        } else {
+            ControlFlow::Continue(())
+        })
+    }
+}
+
+/// Builds the mission's hook. (The behaviour tree replaces `TimedHook` here.)
+fn make_hook(ctx: &MissionContext, node: &mut BusNode) -> anyhow::Result<Box<dyn MissionHook>> {
+    Ok(Box::new(TimedHook::new(ctx, node)?))
+}
+
+/// The step loop: until the hook ends the mission or the session fails.
+pub fn step_loop(session: &mut Session, hook: &mut dyn MissionHook) -> Outcome {
+    loop {
+        let step = match session.next_step() {
+            Ok(Some(s)) => s,
+            Ok(None) => return Outcome::Failure(LaunchError::ClockStopped.reason()),
+            Err(e) => {
+                tracing::error!("{e}");
+                return Outcome::Failure(e.reason());
+            }
+        };
+        match hook.on_step(&step, session.node()) {
+            Ok(ControlFlow::Continue(())) => {}
+            Ok(ControlFlow::Break(o)) => return o,
+            Err(e) => {
+                tracing::error!("mission step {}: {e:#}", step.index);
+                return Outcome::Failure("mission_error".into());
+            }
+        }
+        if let Err(e) = session.step_done(&step) {
+            tracing::error!("{e}");
+            return Outcome::Failure(e.reason());
+        }
+    }
+}
+
+fn mission_stem(mission: &str) -> String {
+    let stem = Path::new(mission)
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("mission");
+    let s: String = stem
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() || c == '-' { c } else { '-' })
+        .collect();
+    if s.is_empty() {
+        "mission".into()
+    } else {
+        s
+    }
+}
+
+/// `runs/<stem>-<seed>-<n>` with the first n whose directory could be created.
+fn default_out_dir(mission: &str, seed: u64) -> anyhow::Result<PathBuf> {
+    let base = PathBuf::from("runs");
+    std::fs::create_dir_all(&base).with_context(|| format!("creating {}", base.display()))?;
+    let stem = mission_stem(mission);
+    for n in 1..100_000u32 {
+        let dir = base.join(format!("{stem}-{seed}-{n}"));
+        match std::fs::create_dir(&dir) {
+            Ok(()) => return Ok(dir),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => return Err(e).with_context(|| format!("creating {}", dir.display())),
+        }
+    }
+    bail!("no free run directory under {}", base.display())
+}
+
+pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
+    let looks_like_file = a.mission.contains('/') || a.mission.ends_with(".yaml");
+    if looks_like_file && !Path::new(&a.mission).is_file() {
+        bail!("mission file {} does not exist", a.mission);
+    }
+    if !(a.dt_s.is_finite() && (1e-4..=1.0).contains(&a.dt_s)) {
+        bail!("--dt-s must be within 1e-4..=1 s, got {}", a.dt_s);
+    }
+    // --set: NODE.KEY=VALUE for a launched node, KEY=VALUE for the mission and every node.
+    let mut common = Params::new();
+    let mut per_node: std::collections::BTreeMap<String, Params> = Default::default();
+    for item in &a.set {
+        let (k, v) = catena_bus::params::parse_pair(item)?;
+        match k.split_once('.') {
+            Some((node, key)) if a.nodes.iter().any(|n| n == node) && !key.is_empty() => {
+                per_node.entry(node.to_string()).or_default().set(key, v);
+            }
+            _ => {
+                common.set(k, v);
+            }
+        }
+    }
+    let out_dir = match &a.out {
+        Some(d) => d.clone(),
+        None => default_out_dir(&a.mission, a.seed)?,
+    };
+    let mut node_common = common.clone();
+    node_common
+        .set("world", a.world.clone())
+        .set("seed", a.seed.to_string())
+        .set("out", out_dir.display().to_string())
+        .set("dt_s", a.dt_s.to_string());
+    let nodes: Vec<NodeSpec> = a
+        .nodes
+        .iter()
+        .map(|n| NodeSpec::new(n.clone(), per_node.remove(n).unwrap_or_default()))
+        .collect();
+    let mut cfg = SessionConfig::new(nodes, out_dir.clone());
+    if let Some(ns) = &a.namespace {
+        cfg.namespace = ns.clone();
+    }
+    cfg.clock_owner = a.clock_owner.clone();
+    cfg.common_params = node_common;
+    cfg.record = !a.no_record;
+    cfg.realtime = a.realtime;
+    cfg.metadata = [
+        ("mission".to_string(), mission_stem(&a.mission)),
+        ("world".to_string(), a.world.clone()),
+        ("seed".to_string(), a.seed.to_string()),
+        ("dt_s".to_string(), a.dt_s.to_string()),
+    ]
+    .into();
+    let ctx = MissionContext {
+        mission: a.mission.clone(),
+        seed: a.seed,
+        world: a.world.clone(),
+        out_dir: out_dir.clone(),
+        params: common,
+    };
+
+    let mut session = match Session::start(cfg) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {e}");
+            print_outcome(&out_dir, &Outcome::Failure(e.reason()), None);
+            return Ok(ExitCode::FAILURE);
+        }
+    };
+    let outcome = match make_hook(&ctx, session.node()) {
+        Ok(mut hook) => {
+            let o = step_loop(&mut session, hook.as_mut());
+            drop(hook); // the executive's ports go before the session
+            o
+        }
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            Outcome::Failure("mission_error".into())
+        }
+    };
+    let report = session.finish();
+    let report = match report {
+        Ok(r) => Some(r),
+        Err(e) => {
+            eprintln!("error: {e}");
+            None
+        }
+    };
+    print_outcome(&out_dir, &outcome, report.as_ref());
+    Ok(match outcome {
+        Outcome::Success if report.is_some() => ExitCode::SUCCESS,
+        _ => ExitCode::FAILURE,
+    })
+}
+
+fn print_outcome(out_dir: &Path, o: &Outcome, report: Option<&crate::launch::SessionReport>) {
+    println!("run:      {}", out_dir.display());
+    match o {
+        Outcome::Success => println!("outcome:  success"),
+        Outcome::Failure(r) => println!("outcome:  failure: {r}"),
+    }
+    if let Some(r) = report {
+        println!(
+            "steps:    {} ({:.2} s simulated), namespace {}",
+            r.steps,
+            r.last_time_ns as f64 * 1e-9,
+            r.namespace
+        );
+        if let Some(log) = &r.log {
+            println!("log:      {} ({} messages)", log.display(), r.logged_messages);
+        }
+    }
+    if let Outcome::Failure(r) = o {
+        eprintln!("mission failed: {r}");
+    }
 }

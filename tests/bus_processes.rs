@@ -1,0 +1,331 @@
+//! Issue 3 acceptance: real processes on the bus (`catena node ...`, `catena run ...` with the
+//! diagnostic nodes standing in for the simulator).
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use catena_bus::cleanup::namespace_files;
+use catena_bus::diag::{fill_fls_pattern, talker_depth_m};
+use catena_bus::{services, BusNode, NodeConfig};
+
+fn catena() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_catena"))
+}
+
+fn tmp(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("catena-bus-it-{}-{tag}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn ns(tag: &str) -> String {
+    format!("it{}-{tag}", std::process::id())
+}
+
+/// Children killed on drop, so a failing test leaves no processes behind.
+struct Kids(Vec<Child>);
+
+impl Drop for Kids {
+    fn drop(&mut self) {
+        for c in &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+fn node(name: &str, ns: &str, params: &[&str]) -> Child {
+    let mut c = catena();
+    c.args(["node", name, "--namespace", ns, "--clock", "lockstep"]);
+    for p in params {
+        c.args(["--param", p]);
+    }
+    c.stdin(Stdio::null()).spawn().unwrap()
+}
+
+/// `catena run` with the diagnostic nodes.
+fn diag_run(out: &Path, namespace: &str, seed: u64, extra: &[&str]) -> Command {
+    let mut c = catena();
+    c.current_dir(out.parent().unwrap())
+        .args(["run", "diag", "--nodes", "clock,talker,listener", "--clock-owner", "clock"])
+        .args(["--seed", &seed.to_string(), "--namespace", namespace])
+        .arg("--out")
+        .arg(out)
+        .args(extra)
+        .stdin(Stdio::null());
+    c
+}
+
+fn assert_no_files(namespace: &str) {
+    let left = namespace_files(namespace);
+    assert!(left.is_empty(), "files of {namespace} left: {left:?}");
+}
+
+/// (topic, log_time, json) of every message of an MCAP file.
+fn messages(path: &Path) -> Vec<(String, u64, serde_json::Value)> {
+    let bytes = std::fs::read(path).unwrap();
+    mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| {
+            let m = m.unwrap();
+            let v = serde_json::from_slice(&m.data).unwrap();
+            (m.channel.topic.clone(), m.log_time, v)
+        })
+        .collect()
+}
+
+#[test]
+fn a_frame_published_by_one_process_arrives_intact_in_another() {
+    let ns = ns("frame");
+    // talker -> (this process) and talker -> fls-echo -> (this process).
+    let mut kids = Kids(vec![
+        node(
+            "clock",
+            &ns,
+            &["participants=talker,fls-echo,test", "dt_s=0.01"],
+        ),
+        node("talker", &ns, &["seed=5", "fls_every=2", "beams=128", "samples=2000"]),
+        node("fls-echo", &ns, &[]),
+    ]);
+    let mut bus = BusNode::open(&NodeConfig::lockstep("test", &ns)).unwrap();
+    let mut direct = bus.fls_subscriber().unwrap();
+    let mut echoed = bus.fls_subscriber_on(services::DIAG_FLS_ECHO).unwrap();
+    bus.ready().unwrap();
+    let (mut n_direct, mut n_echo) = (0u64, 0u64);
+    let mut expect = vec![0u8; 128 * 2000];
+    while let Some(step) = bus.next_step().unwrap() {
+        for f in direct.take(&step) {
+            assert_eq!((f.header.num_beams, f.header.num_samples), (128, 2000));
+            fill_fls_pattern(5, f.header.frame_index, &mut expect);
+            assert!(f.samples == expect, "frame {} differs", f.header.frame_index);
+            assert_eq!(f.header.frame_index, n_direct);
+            n_direct += 1;
+        }
+        echoed.visit(&step, |h, s| {
+            fill_fls_pattern(5, h.frame_index, &mut expect);
+            assert!(s == expect.as_slice(), "echoed frame {} differs", h.frame_index);
+            n_echo += 1;
+        });
+        bus.step_done(&step).unwrap();
+        if step.index >= 60 {
+            break;
+        }
+    }
+    // Frames are published every 2nd step (stamped for the next), echoed one step later.
+    assert!(n_direct >= 29, "{n_direct}");
+    assert!(n_echo >= 28, "{n_echo}");
+    assert_eq!(bus.rejected_messages(), 0);
+    assert_eq!(bus.dropped_messages(), 0);
+    drop((direct, echoed, bus));
+    for c in &kids.0 {
+        catena_bus::os::send_signal(c.id(), catena_bus::os::SIGTERM).unwrap();
+    }
+    for c in &mut kids.0 {
+        let st = c.wait().unwrap();
+        assert!(st.success(), "a node exited with {st}");
+    }
+    kids.0.clear();
+    let _ = catena_bus::cleanup::clean_namespace(&ns);
+    assert_no_files(&ns);
+}
+
+#[test]
+fn two_runs_started_at_once_do_not_see_each_other() {
+    let dir = tmp("iso");
+    let (ns_a, ns_b) = (ns("isoa"), ns("isob"));
+    let (out_a, out_b) = (dir.join("a"), dir.join("b"));
+    let args = ["--set", "duration_s=1.5"];
+    // Start both before waiting for either.
+    let spawn = |out: &Path, ns: &str, seed: u64| {
+        diag_run(out, ns, seed, &args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let ca = spawn(&out_a, &ns_a, 11);
+    let cb = spawn(&out_b, &ns_b, 22);
+    let a = ca.wait_with_output().unwrap();
+    let b = cb.wait_with_output().unwrap();
+    for (o, out, seed) in [(&a, &out_a, 11u64), (&b, &out_b, 22u64)] {
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let depths: Vec<(u64, f64)> = messages(&out.join("log.mcap"))
+            .into_iter()
+            .filter(|(t, ..)| t == "sensors/depth")
+            .map(|(_, _, v)| {
+                (
+                    v["header"]["step"].as_u64().unwrap(),
+                    v["depth_m"].as_f64().unwrap(),
+                )
+            })
+            .collect();
+        // 150 steps; the talker's output of step k is stamped k + 1 (steps 2..=151, the last
+        // recorded after the final hold step).
+        assert!(depths.len() >= 149, "{}", depths.len());
+        for (i, (step, d)) in depths.iter().enumerate() {
+            assert_eq!(*step, i as u64 + 2, "one depth per step, in order");
+            let want = talker_depth_m(seed, step - 1);
+            assert!((d - want).abs() < 1e-9, "depth {d} is not this run's ({want})");
+        }
+    }
+    assert_no_files(&ns_a);
+    assert_no_files(&ns_b);
+}
+
+/// The PIDs of `parent`'s children whose command line contains `needle`.
+fn children_of(parent: u32, needle: &str) -> Vec<u32> {
+    let mut v = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
+            continue;
+        };
+        // pid (comm) state ppid ...
+        let Some(after) = stat.rsplit_once(')') else {
+            continue;
+        };
+        let ppid: u32 = after
+            .1
+            .split_whitespace()
+            .nth(1)
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(0);
+        let cmd = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+        let cmd = String::from_utf8_lossy(&cmd).replace('\0', " ");
+        if ppid == parent && cmd.contains(needle) {
+            v.push(pid);
+        }
+    }
+    v
+}
+
+fn wait_for<T>(limit: Duration, mut f: impl FnMut() -> Option<T>) -> T {
+    let t0 = Instant::now();
+    loop {
+        if let Some(v) = f() {
+            return v;
+        }
+        assert!(t0.elapsed() < limit, "timed out");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn wait_output(mut c: Child, limit: Duration) -> (Output, Duration) {
+    let t0 = Instant::now();
+    loop {
+        if c.try_wait().unwrap().is_some() {
+            return (c.wait_with_output().unwrap(), t0.elapsed());
+        }
+        if t0.elapsed() > limit {
+            let _ = c.kill();
+            panic!("still running after {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+#[test]
+fn killing_a_child_fails_the_run_with_process_lost_and_leaves_no_files() {
+    let dir = tmp("kill");
+    let ns = ns("kill");
+    let run = diag_run(
+        &dir.join("run"),
+        &ns,
+        1,
+        &["--set", "duration_s=100000", "--realtime"],
+    )
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped())
+    .spawn()
+    .unwrap();
+    let run_pid = run.id();
+    let talker = wait_for(Duration::from_secs(20), || {
+        children_of(run_pid, " talker ").first().copied()
+    });
+    // Let it run a little, then kill the talker hard.
+    std::thread::sleep(Duration::from_millis(500));
+    assert!(!namespace_files(&ns).is_empty(), "the run has bus files");
+    catena_bus::os::send_signal(talker, catena_bus::os::SIGKILL).unwrap();
+    let (out, took) = wait_output(run, Duration::from_secs(10));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(stderr.contains("process_lost:talker"), "{stderr}");
+    assert!(took < Duration::from_secs(2), "took {took:?}");
+    assert!(children_of(run_pid, "catena").is_empty());
+    assert_no_files(&ns);
+}
+
+#[test]
+fn two_lockstep_runs_with_one_seed_record_identical_logs() {
+    let dir = tmp("det");
+    let args = ["--set", "duration_s=2", "--set", "talker.fls_every=7"];
+    let mut logs = Vec::new();
+    for (i, seed) in [(0, 3u64), (1, 3), (2, 4)] {
+        let out = dir.join(format!("r{i}"));
+        let o = diag_run(&out, &ns(&format!("det{i}")), seed, &args)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        logs.push(std::fs::read(out.join("log.mcap")).unwrap());
+    }
+    assert!(logs[0].len() > 100_000);
+    assert!(logs[0] == logs[1], "same seed, different logs");
+    assert!(logs[0] != logs[2], "another seed, same log");
+}
+
+#[test]
+fn log_info_reads_a_log_cut_short_by_kill_9_and_the_next_start_cleans_up() {
+    let dir = tmp("cut");
+    let ns_killed = ns("cut");
+    let out = dir.join("run");
+    let run = diag_run(
+        &out,
+        &ns_killed,
+        1,
+        &["--set", "duration_s=100000", "--set", "talker.fls_every=1"],
+    )
+    .stdout(Stdio::null())
+    .stderr(Stdio::null())
+    .spawn()
+    .unwrap();
+    let log = out.join("log.mcap");
+    wait_for(Duration::from_secs(30), || {
+        std::fs::metadata(&log)
+            .ok()
+            .filter(|m| m.len() > 8 << 20)
+            .map(|_| ())
+    });
+    let mut run = run;
+    run.kill().unwrap(); // SIGKILL
+    run.wait().unwrap();
+    // The children stop on their own (parent-death signal).
+    wait_for(Duration::from_secs(5), || {
+        children_of(run.id(), "catena").is_empty().then_some(())
+    });
+    let o = catena().args(["log", "info"]).arg(&log).output().unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(text.contains("truncated"), "{text}");
+    let fls_line = text
+        .lines()
+        .find(|l| l.starts_with("sensors/fls/image"))
+        .unwrap_or_else(|| panic!("{text}"));
+    let count: u64 = fls_line.split_whitespace().nth(2).unwrap().parse().unwrap();
+    assert!(count >= 5, "{fls_line}");
+
+    // The killed launcher left its files; the next start removes them.
+    wait_for(Duration::from_secs(5), || {
+        (!namespace_files(&ns_killed).is_empty()).then_some(())
+    });
+    // Files of a namespace without any node are only removed once they are 1 s old.
+    std::thread::sleep(Duration::from_millis(1200));
+    let o = diag_run(&dir.join("next"), &ns("cutnext"), 1, &["--set", "duration_s=0.2"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_no_files(&ns_killed);
+}
