@@ -5,7 +5,7 @@
 //! prediction), predict to the step time and publish the estimate on [`services::NAV`].
 
 use catena_bus::msg::{Ahrs, Depth, Dvl, NavState};
-use catena_bus::{services, BusError, BusNode, NodeConfig, ParamError, Params};
+use catena_bus::{services, BusError, BusNode, ClockSource, NodeConfig, ParamError, Params};
 
 use crate::filter::{ConfigError, Navigator, NavigatorConfig, Outcome};
 
@@ -146,9 +146,29 @@ pub fn estimate(nav: &Navigator) -> NavState {
     s
 }
 
+/// Publication period on the wall clock (`wall_publish_period_s`, default 0.02 s = 50 Hz),
+/// ns; 0 in lockstep, where the estimate goes out every step.
+pub fn publish_period_ns(cfg: &NodeConfig, params: &Params) -> Result<u64, NavigatorError> {
+    let period_s = params.get_f64("wall_publish_period_s", 0.02)?;
+    if !(0.0..=1.0).contains(&period_s) {
+        return Err(ParamError::Type {
+            key: "wall_publish_period_s".into(),
+            expected: "a period within 0..=1 s",
+            value: period_s.to_string(),
+        }
+        .into());
+    }
+    Ok(match cfg.clock {
+        ClockSource::Lockstep => 0,
+        ClockSource::Wall { .. } => (period_s * 1e9) as u64,
+    })
+}
+
 /// Runs the navigator node until the bus shuts down.
 pub fn run_node(cfg: &NodeConfig, params: &Params) -> Result<(), NavigatorError> {
     let mut nav = Navigator::new(config_from_params(params)?)?;
+    let period_ns = publish_period_ns(cfg, params)?;
+    let mut last_publish_ns: Option<u64> = None;
     let mut node = BusNode::open(cfg)?;
     let mut dvl_sub = node.subscriber::<Dvl>(services::DVL)?;
     let mut ahrs_sub = node.subscriber::<Ahrs>(services::AHRS)?;
@@ -168,7 +188,15 @@ pub fn run_node(cfg: &NodeConfig, params: &Params) -> Result<(), NavigatorError>
         let depth = depth_sub.take(&step);
         let dvl = dvl_sub.take(&step);
         dropped_future += apply_step(&mut nav, step.time_ns, ahrs, depth, dvl);
-        nav_pub.publish(&step, &estimate(&nav))?;
+        // Wall clock: at the publication rate (half a step early is on time).
+        let due = match last_publish_ns {
+            None => true,
+            Some(t) => step.time_ns.saturating_sub(t) + step.dt_ns / 2 >= period_ns,
+        };
+        if due {
+            nav_pub.publish(&step, &estimate(&nav))?;
+            last_publish_ns = Some(step.time_ns);
+        }
         let c = nav.counters();
         let status = if nav.is_initialised() {
             format!(
@@ -225,6 +253,21 @@ mod tests {
             .expect_err("negative")
             .to_string()
             .contains("altitude_timeout_s"));
+        let wall = NodeConfig::new(
+            "navigator",
+            "t",
+            ClockSource::Wall {
+                period: std::time::Duration::from_millis(10),
+            },
+        );
+        let lock = NodeConfig::lockstep("navigator", "t");
+        assert_eq!(
+            publish_period_ns(&wall, &Params::new()).expect("ok"),
+            20_000_000
+        );
+        assert_eq!(publish_period_ns(&lock, &Params::new()).expect("ok"), 0);
+        let p = Params::parse(["wall_publish_period_s=5"]).expect("params");
+        assert!(publish_period_ns(&wall, &p).is_err());
     }
 
     #[test]
