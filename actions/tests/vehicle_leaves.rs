@@ -1,0 +1,230 @@
+//! The vehicle leaves in small trees, with the vehicle link fed by hand as the executive's
+//! step loop would feed it from the bus.
+
+use std::cell::RefCell;
+use std::path::Path;
+use std::rc::Rc;
+
+use catena_actions::vehicle::{Shared, VehicleLink};
+use catena_bus::msg::{
+    ControlMode, ControllerStatus, LinkDetections, NavState, Waypoint, Waypoints, YawMode,
+};
+use catena_engine::{LoadOptions, Mission, Status, Tree, Value};
+
+fn tree(yaml: &str) -> (Tree, Shared) {
+    let link: Shared = Rc::new(RefCell::new(VehicleLink::new()));
+    let reg = catena_actions::registry_with_link(&link);
+    let opts = LoadOptions::default();
+    let m = Mission::from_source(Path::new("test.yaml"), yaml, &reg, &opts)
+        .unwrap_or_else(|e| panic!("{e}"));
+    (m.build(&reg, &opts).unwrap_or_else(|e| panic!("{e}")), link)
+}
+
+fn nav(x: f64, y: f64, yaw: f64) -> NavState {
+    NavState {
+        position_ned_m: [x, y, 14.0],
+        orientation_rad: [0.0, 0.0, yaw],
+        altitude_m: 1.0,
+        altitude_valid: 1,
+        valid: 1,
+        ..Default::default()
+    }
+}
+
+fn waypoints(points: &[[f64; 2]], current: u32) -> Waypoints {
+    let mut w = Waypoints {
+        count: points.len() as u32,
+        current,
+        ..Default::default()
+    };
+    for (i, p) in points.iter().enumerate() {
+        w.waypoints[i] = Waypoint {
+            position_ned_m: [p[0], p[1], 15.0],
+            support: 5,
+            visited: u8::from((i as u32) < current),
+        };
+    }
+    w
+}
+
+fn still() -> ControllerStatus {
+    ControllerStatus {
+        stopped: 1,
+        ..Default::default()
+    }
+}
+
+#[test]
+fn lawnmower_flies_the_legs_and_ends_with_chain_not_found() {
+    let (mut t, link) = tree(
+        "mission: t\nmain:\n  LawnmowerSearch: { area: [[0, 0], [4, 2]], spacing_m: 2.0, tolerance_m: 0.5 }\n",
+    );
+    let legs = [[0.0, 0.0], [4.0, 0.0], [4.0, 2.0], [0.0, 2.0]];
+    let mut time = 0.0;
+    link.borrow_mut().on_nav(&nav(-1.0, 0.0, 0.0));
+    for leg in legs {
+        time += 1.0;
+        link.borrow_mut().set_time(time);
+        let r = t.tick(time);
+        assert_eq!(r.status, Status::Running);
+        let goal = link.borrow_mut().take_outbox().goal.unwrap();
+        assert_eq!(goal.mode, ControlMode::Waypoint as u8);
+        assert_eq!(goal.altitude_mode, 1);
+        assert_eq!([goal.pose[0], goal.pose[1]], leg, "survey leg order");
+        link.borrow_mut().on_nav(&nav(leg[0], leg[1], 0.0));
+    }
+    let r = t.tick(time + 1.0);
+    assert_eq!(r.status, Status::Failure);
+    assert_eq!(r.failure.unwrap().code, "chain_not_found");
+}
+
+#[test]
+fn lawnmower_succeeds_when_the_planner_has_a_waypoint() {
+    let (mut t, link) =
+        tree("mission: t\nmain:\n  LawnmowerSearch: { area: [[0, 0], [10, 10]] }\n");
+    link.borrow_mut().on_nav(&nav(0.0, 0.0, 0.0));
+    assert_eq!(t.tick(0.1).status, Status::Running);
+    link.borrow_mut().on_waypoints(&waypoints(&[[3.0, 3.0]], 0));
+    assert_eq!(t.tick(0.2).status, Status::Success);
+}
+
+#[test]
+fn following_goes_to_the_current_waypoint_and_settles_at_the_last() {
+    let (mut t, link) = tree(
+        "mission: t\nmain:\n  Parallel:\n    success_count: 1\n    children:\n      - CenterLastLinkInView\n      - FollowLinkWaypoints: { speed_m_s: 0.2, settle_s: 2.0 }\n",
+    );
+    {
+        let mut l = link.borrow_mut();
+        l.on_nav(&nav(0.0, 0.0, 0.0));
+        let mut w = waypoints(&[[1.0, 0.0], [2.0, 0.0]], 0);
+        w.has_farthest = 1;
+        w.farthest_ned_m = [2.0, 0.0, 15.0];
+        l.on_waypoints(&w);
+    }
+    assert_eq!(t.tick(0.0).status, Status::Running);
+    let goal = link.borrow_mut().take_outbox().goal.unwrap();
+    assert_eq!(goal.mode, ControlMode::Waypoint as u8);
+    assert_eq!(
+        goal.yaw_mode,
+        YawMode::LookAt as u8,
+        "dual controller: waypoint + look-at"
+    );
+    assert_eq!(goal.pose[0], 1.0);
+    assert_eq!(goal.look_at_ned_m, [2.0, 0.0, 15.0]);
+    assert_eq!(goal.max_speed_m_s, 0.2);
+
+    // All visited: hold, then succeed after settle_s without new waypoints.
+    link.borrow_mut().set_time(1.0);
+    link.borrow_mut()
+        .on_waypoints(&waypoints(&[[1.0, 0.0], [2.0, 0.0]], 2));
+    assert_eq!(t.tick(1.0).status, Status::Running);
+    assert_eq!(
+        link.borrow_mut().take_outbox().goal.unwrap().mode,
+        ControlMode::Hold as u8
+    );
+    link.borrow_mut().set_time(2.0);
+    link.borrow_mut()
+        .on_waypoints(&waypoints(&[[1.0, 0.0], [2.0, 0.0]], 2));
+    assert_eq!(t.tick(2.0).status, Status::Running);
+    link.borrow_mut().set_time(3.1);
+    link.borrow_mut()
+        .on_waypoints(&waypoints(&[[1.0, 0.0], [2.0, 0.0]], 2));
+    assert_eq!(t.tick(3.1).status, Status::Success);
+}
+
+#[test]
+fn following_fails_when_the_planner_goes_silent() {
+    let (mut t, link) =
+        tree("mission: t\nmain:\n  FollowLinkWaypoints: { planner_timeout_s: 5.0 }\n");
+    link.borrow_mut().on_waypoints(&waypoints(&[[1.0, 0.0]], 0));
+    assert_eq!(t.tick(0.0).status, Status::Running);
+    link.borrow_mut().set_time(6.0);
+    let r = t.tick(6.0);
+    assert_eq!(r.status, Status::Failure);
+    assert_eq!(r.failure.unwrap().code, "planner_silent");
+}
+
+#[test]
+fn turn_around_sweeps_left_then_right_and_reports_no_new_links() {
+    let (mut t, link) = tree(
+        "mission: t\nblackboard: { found: true }\nmain:\n  TurnAround: { angle_deg: 45.0, dwell_s: 1.0, new_links: \"{found}\" }\n",
+    );
+    let yaw0 = 0.3;
+    {
+        let mut l = link.borrow_mut();
+        l.on_nav(&nav(5.0, 5.0, yaw0));
+        l.on_controller_status(&still());
+        l.on_waypoints(&waypoints(&[[5.0, 5.0]], 1));
+    }
+    let mut time = 0.0;
+    let mut headings = Vec::new();
+    let mut status = Status::Running;
+    for _ in 0..40 {
+        time += 0.5;
+        link.borrow_mut().set_time(time);
+        status = t.tick(time).status;
+        let goal = link.borrow_mut().take_outbox().goal.unwrap();
+        if status != Status::Running {
+            break;
+        }
+        if goal.mode == ControlMode::Pose as u8 {
+            let h = goal.pose[3];
+            if headings.last() != Some(&h) {
+                headings.push(h);
+            }
+            // The vehicle turns at once in this test.
+            link.borrow_mut().on_nav(&nav(5.0, 5.0, h));
+        }
+    }
+    assert_eq!(status, Status::Success);
+    let deg: Vec<f64> = headings
+        .iter()
+        .map(|h| ((h - yaw0).to_degrees() * 10.0).round() / 10.0)
+        .collect();
+    assert_eq!(
+        deg,
+        vec![-45.0, 45.0, 0.0],
+        "left (smaller NED heading), right, back"
+    );
+    assert_eq!(t.blackboard().get("found"), Some(&Value::Bool(false)));
+}
+
+#[test]
+fn turn_around_stops_early_when_a_new_waypoint_appears() {
+    let (mut t, link) = tree(
+        "mission: t\nblackboard: { found: false }\nmain:\n  TurnAround: { new_links: \"{found}\" }\n",
+    );
+    {
+        let mut l = link.borrow_mut();
+        l.on_nav(&nav(0.0, 0.0, 0.0));
+        l.on_controller_status(&still());
+        l.on_waypoints(&waypoints(&[[0.0, 0.0]], 1));
+    }
+    assert_eq!(t.tick(0.0).status, Status::Running);
+    link.borrow_mut()
+        .on_waypoints(&waypoints(&[[0.0, 0.0], [1.0, 0.0]], 1));
+    assert_eq!(t.tick(0.5).status, Status::Success);
+    assert_eq!(t.blackboard().get("found"), Some(&Value::Bool(true)));
+}
+
+#[test]
+fn links_in_view_ignores_links_already_visited() {
+    let (mut t, link) = tree("mission: t\nmain:\n  LinksInView: { window_s: 3.0 }\n");
+    let mut d = LinkDetections {
+        count: 1,
+        ..Default::default()
+    };
+    d.detections[0].center_world_ned_m = [1.0, 0.0, 15.0];
+    {
+        let mut l = link.borrow_mut();
+        l.set_time(10.0);
+        l.on_waypoints(&waypoints(&[[1.0, 0.05]], 1)); // visited, 5 cm from the detection
+        l.on_detections(&d);
+    }
+    assert_eq!(t.tick(10.0).status, Status::Failure);
+    d.detections[0].center_world_ned_m = [2.0, 0.0, 15.0];
+    link.borrow_mut().on_detections(&d);
+    assert_eq!(t.tick(10.1).status, Status::Success);
+    link.borrow_mut().set_time(14.0); // older than the window
+    assert_eq!(t.tick(14.0).status, Status::Failure);
+}
