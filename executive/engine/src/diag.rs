@@ -1,0 +1,187 @@
+//! Located diagnostics (`file:line:col: error: message`) and "did you mean" suggestions.
+
+use std::fmt;
+use std::sync::Arc;
+
+/// A position in a source file; `line` and `col` start at 1.
+#[derive(Clone, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct Span {
+    pub file: Arc<str>,
+    pub line: u32,
+    pub col: u32,
+}
+
+impl Span {
+    pub fn new(file: &Arc<str>, line: u32, col: u32) -> Self {
+        Span {
+            file: file.clone(),
+            line,
+            col,
+        }
+    }
+    /// The start of a file (for problems that have no better place, like a missing file).
+    pub fn file_start(file: &Arc<str>) -> Self {
+        Span::new(file, 1, 1)
+    }
+}
+
+impl fmt::Display for Span {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}:{}:{}", self.file, self.line, self.col)
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Severity {
+    Error,
+    Warning,
+}
+
+/// One problem found while loading a mission or a test file.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Diagnostic {
+    pub severity: Severity,
+    pub span: Span,
+    pub message: String,
+}
+
+impl Diagnostic {
+    pub fn error(span: &Span, message: impl Into<String>) -> Self {
+        Diagnostic {
+            severity: Severity::Error,
+            span: span.clone(),
+            message: message.into(),
+        }
+    }
+    pub fn warning(span: &Span, message: impl Into<String>) -> Self {
+        Diagnostic {
+            severity: Severity::Warning,
+            span: span.clone(),
+            message: message.into(),
+        }
+    }
+    pub fn is_error(&self) -> bool {
+        self.severity == Severity::Error
+    }
+}
+
+impl fmt::Display for Diagnostic {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let sev = match self.severity {
+            Severity::Error => "error",
+            Severity::Warning => "warning",
+        };
+        write!(f, "{}: {sev}: {}", self.span, self.message)
+    }
+}
+
+/// Loading failed: every error found (and the warnings), sorted by file, line and column.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub struct LoadError {
+    pub diagnostics: Vec<Diagnostic>,
+}
+
+impl LoadError {
+    pub fn new(mut diagnostics: Vec<Diagnostic>) -> Self {
+        sort_diagnostics(&mut diagnostics);
+        LoadError { diagnostics }
+    }
+    pub fn errors(&self) -> impl Iterator<Item = &Diagnostic> {
+        self.diagnostics.iter().filter(|d| d.is_error())
+    }
+    pub fn error_count(&self) -> usize {
+        self.errors().count()
+    }
+}
+
+impl fmt::Display for LoadError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        for (i, d) in self.diagnostics.iter().enumerate() {
+            if i > 0 {
+                writeln!(f)?;
+            }
+            write!(f, "{d}")?;
+        }
+        Ok(())
+    }
+}
+
+/// Orders by file, line, column; errors before warnings at one place; removes duplicates.
+pub fn sort_diagnostics(d: &mut Vec<Diagnostic>) {
+    d.sort_by(|a, b| {
+        (&a.span, a.severity, &a.message).cmp(&(&b.span, b.severity, &b.message))
+    });
+    d.dedup();
+}
+
+/// Levenshtein distance on characters, ASCII case-insensitive.
+pub fn edit_distance(a: &str, b: &str) -> usize {
+    let a: Vec<char> = a.chars().map(|c| c.to_ascii_lowercase()).collect();
+    let b: Vec<char> = b.chars().map(|c| c.to_ascii_lowercase()).collect();
+    let mut prev: Vec<usize> = (0..=b.len()).collect();
+    let mut cur = vec![0; b.len() + 1];
+    for (i, ca) in a.iter().enumerate() {
+        cur[0] = i + 1;
+        for (j, cb) in b.iter().enumerate() {
+            let sub = prev[j] + usize::from(ca != cb);
+            cur[j + 1] = sub.min(prev[j + 1] + 1).min(cur[j] + 1);
+        }
+        std::mem::swap(&mut prev, &mut cur);
+    }
+    prev[b.len()]
+}
+
+/// The closest candidate within an edit distance of about a third of the word's length.
+pub fn suggest<'a>(word: &str, candidates: impl IntoIterator<Item = &'a str>) -> Option<&'a str> {
+    let limit = (word.chars().count() / 3).max(1) + 1;
+    let mut best: Option<(usize, &str)> = None;
+    for c in candidates {
+        if c == word {
+            continue;
+        }
+        let d = edit_distance(word, c);
+        let close = d <= limit || c.to_ascii_lowercase().starts_with(&word.to_ascii_lowercase());
+        if close && best.is_none_or(|(bd, bc)| d < bd || (d == bd && c < bc)) {
+            best = Some((d, c));
+        }
+    }
+    best.map(|(_, c)| c)
+}
+
+/// `" (did you mean 'X'?)"`, or an empty string.
+pub fn did_you_mean<'a>(word: &str, candidates: impl IntoIterator<Item = &'a str>) -> String {
+    match suggest(word, candidates) {
+        Some(s) => format!(" (did you mean '{s}'?)"),
+        None => String::new(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn edit_distances() {
+        assert_eq!(edit_distance("Sequnce", "Sequence"), 1);
+        assert_eq!(edit_distance("kitten", "sitting"), 3);
+        assert_eq!(edit_distance("", "abc"), 3);
+        assert_eq!(edit_distance("wait", "Wait"), 0);
+    }
+
+    #[test]
+    fn suggestions() {
+        let kinds = ["Sequence", "SequenceWithMemory", "Fallback", "Wait"];
+        assert_eq!(suggest("Sequnce", kinds), Some("Sequence"));
+        assert_eq!(suggest("wait", kinds), Some("Wait"));
+        assert_eq!(suggest("Fallbak", kinds), Some("Fallback"));
+        assert_eq!(suggest("Zzzzzz", kinds), None);
+        assert_eq!(did_you_mean("duraton_s", ["duration_s"]), " (did you mean 'duration_s'?)");
+    }
+
+    #[test]
+    fn diagnostics_print_file_line_col() {
+        let f: Arc<str> = Arc::from("trees/x.yaml");
+        let d = Diagnostic::error(&Span::new(&f, 3, 7), "unknown node kind 'Foo'");
+        assert_eq!(d.to_string(), "trees/x.yaml:3:7: error: unknown node kind 'Foo'");
+    }
+}
