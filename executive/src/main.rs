@@ -8,6 +8,8 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod cli;
+mod mission;
+mod report;
 mod launch;
 
 #[derive(Parser)]

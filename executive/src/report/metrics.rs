@@ -1,0 +1,254 @@
+//! The run report's figures, computed from outside the loop: what the vehicle believed
+//! (detections and waypoints in its navigation frame) against the simulator's ground truth.
+//!
+//! All distances are horizontal (north-east plane), in metres: link detections and waypoints lie
+//! on the seabed, and what matters for following is where over the chain the vehicle goes.
+
+use serde::Serialize;
+
+/// One true chain link, as the report needs it.
+#[derive(Debug, Clone)]
+pub struct TrueLink {
+    pub id: usize,
+    /// Centre, NED m.
+    pub center_ned_m: [f64; 3],
+    /// Outer length of the link, m ("half a link" is half of this).
+    pub length_m: f64,
+}
+
+/// One sample of the true vehicle track.
+#[derive(Debug, Clone, Copy)]
+pub struct TrackSample {
+    pub time_s: f64,
+    pub position_ned_m: [f64; 3],
+    /// The mission was in its chain-following phase at this time.
+    pub following: bool,
+}
+
+/// Per-link detection figures.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct LinkFigures {
+    pub id: usize,
+    pub detections: usize,
+    /// Mean horizontal distance of the detections assigned to this link from its true centre,
+    /// m; `None` when it was never detected.
+    pub mean_error_m: Option<f64>,
+}
+
+/// A planner waypoint with its error.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct WaypointFigures {
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+    /// Horizontal distance to the nearest true link centre, m.
+    pub error_m: f64,
+}
+
+/// Everything in `report.json` that is computed (the run's identity and outcome are added by
+/// the caller).
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Figures {
+    pub links_total: usize,
+    pub links_detected: usize,
+    pub links_visited: usize,
+    pub detections: usize,
+    /// Detections farther than half a link from every true link.
+    pub false_detections: usize,
+    pub per_link: Vec<LinkFigures>,
+    pub waypoints: Vec<WaypointFigures>,
+    /// Waypoints farther than half a link from every true link.
+    pub false_waypoints: usize,
+    pub mean_waypoint_error_m: Option<f64>,
+    /// Distance of the true vehicle track from the true chain centre-line while following, m.
+    pub cross_track_rms_m: Option<f64>,
+    pub cross_track_max_m: Option<f64>,
+}
+
+fn dist2(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+}
+
+/// Index and distance of the nearest true link.
+fn nearest(links: &[TrueLink], p: [f64; 3]) -> Option<(usize, f64)> {
+    links
+        .iter()
+        .enumerate()
+        .map(|(i, l)| (i, dist2(l.center_ned_m, p)))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+}
+
+/// Horizontal distance from `p` to the polyline `line` (NED points).
+pub fn distance_to_polyline(line: &[[f64; 3]], p: [f64; 3]) -> Option<f64> {
+    if line.len() == 1 {
+        return Some(dist2(line[0], p));
+    }
+    line.windows(2)
+        .map(|w| {
+            let (a, b) = (w[0], w[1]);
+            let (abx, aby) = (b[0] - a[0], b[1] - a[1]);
+            let len2 = abx * abx + aby * aby;
+            let t = if len2 > 0.0 {
+                (((p[0] - a[0]) * abx + (p[1] - a[1]) * aby) / len2).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let q = [a[0] + t * abx, a[1] + t * aby, 0.0];
+            ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt()
+        })
+        .min_by(f64::total_cmp)
+}
+
+/// Computes the report figures.
+///
+/// - A detection belongs to the nearest true link when within half that link's length;
+///   otherwise it is false.
+/// - A link is visited when the true track passed within `visit_tolerance_m` of its centre.
+/// - Cross-track figures use the track samples flagged `following`, against `chain_line`.
+pub fn compute(
+    links: &[TrueLink],
+    chain_line: &[[f64; 3]],
+    track: &[TrackSample],
+    detections_ned_m: &[[f64; 3]],
+    waypoints_ned_m: &[[f64; 3]],
+    visit_tolerance_m: f64,
+) -> Figures {
+    let mut per_link: Vec<(usize, f64)> = vec![(0, 0.0); links.len()];
+    let mut false_detections = 0;
+    for &d in detections_ned_m {
+        match nearest(links, d) {
+            Some((i, e)) if e <= links[i].length_m / 2.0 => {
+                per_link[i].0 += 1;
+                per_link[i].1 += e;
+            }
+            _ => false_detections += 1,
+        }
+    }
+    let per_link_figures: Vec<LinkFigures> = links
+        .iter()
+        .zip(&per_link)
+        .map(|(l, &(n, sum))| LinkFigures {
+            id: l.id,
+            detections: n,
+            mean_error_m: (n > 0).then(|| sum / n as f64),
+        })
+        .collect();
+    let links_detected = per_link.iter().filter(|(n, _)| *n > 0).count();
+
+    let links_visited = links
+        .iter()
+        .filter(|l| {
+            track
+                .iter()
+                .any(|s| dist2(s.position_ned_m, l.center_ned_m) <= visit_tolerance_m)
+        })
+        .count();
+
+    let mut false_waypoints = 0;
+    let waypoints: Vec<WaypointFigures> = waypoints_ned_m
+        .iter()
+        .map(|&w| {
+            let (i, e) = nearest(links, w).unwrap_or((usize::MAX, f64::INFINITY));
+            if i == usize::MAX || e > links[i].length_m / 2.0 {
+                false_waypoints += 1;
+            }
+            WaypointFigures {
+                x: w[0],
+                y: w[1],
+                z: w[2],
+                error_m: e,
+            }
+        })
+        .collect();
+    let true_wp: Vec<f64> = waypoints
+        .iter()
+        .filter(|w| w.error_m.is_finite())
+        .map(|w| w.error_m)
+        .collect();
+    let mean_waypoint_error_m =
+        (!true_wp.is_empty()).then(|| true_wp.iter().sum::<f64>() / true_wp.len() as f64);
+
+    let cross: Vec<f64> = track
+        .iter()
+        .filter(|s| s.following)
+        .filter_map(|s| distance_to_polyline(chain_line, s.position_ned_m))
+        .collect();
+    let cross_track_rms_m = (!cross.is_empty())
+        .then(|| (cross.iter().map(|c| c * c).sum::<f64>() / cross.len() as f64).sqrt());
+    let cross_track_max_m = cross.iter().copied().max_by(f64::total_cmp);
+
+    Figures {
+        links_total: links.len(),
+        links_detected,
+        links_visited,
+        detections: detections_ned_m.len(),
+        false_detections,
+        per_link: per_link_figures,
+        waypoints,
+        false_waypoints,
+        mean_waypoint_error_m,
+        cross_track_rms_m,
+        cross_track_max_m,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn chain(n: usize) -> Vec<TrueLink> {
+        (0..n)
+            .map(|i| TrueLink {
+                id: i,
+                center_ned_m: [i as f64 * 0.5, 0.0, 15.0],
+                length_m: 0.8,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn detections_are_assigned_within_half_a_link_and_others_are_false() {
+        let links = chain(3);
+        let dets = [
+            [0.03, 0.0, 15.0],
+            [0.0, 0.05, 15.0],
+            [1.0, 0.02, 15.0],
+            [5.0, 5.0, 15.0],
+        ];
+        let f = compute(&links, &[], &[], &dets, &[], 0.3);
+        assert_eq!(f.detections, 4);
+        assert_eq!(f.false_detections, 1);
+        assert_eq!(f.links_detected, 2);
+        assert_eq!(f.per_link[0].detections, 2);
+        assert!((f.per_link[0].mean_error_m.unwrap() - 0.04).abs() < 1e-12);
+        assert_eq!(f.per_link[1].mean_error_m, None);
+    }
+
+    #[test]
+    fn visits_waypoints_and_cross_track() {
+        let links = chain(3);
+        let line = [[0.0, 0.0, 15.0], [1.0, 0.0, 15.0]];
+        let track: Vec<TrackSample> = (0..=10)
+            .map(|i| TrackSample {
+                time_s: i as f64,
+                position_ned_m: [i as f64 * 0.06, 0.1, 14.0],
+                following: i > 0,
+            })
+            .collect();
+        let wps = [[0.0, 0.02, 15.0], [0.5, -0.04, 15.0], [3.0, 0.0, 15.0]];
+        let f = compute(&links, &line, &track, &[], &wps, 0.3);
+        assert_eq!(f.links_visited, 2); // the track ends at 0.6 m: link 2 at 1.0 m is not reached
+        assert_eq!(f.false_waypoints, 1);
+        assert!((f.waypoints[0].error_m - 0.02).abs() < 1e-12);
+        assert!((f.cross_track_rms_m.unwrap() - 0.1).abs() < 1e-12);
+        assert!((f.cross_track_max_m.unwrap() - 0.1).abs() < 1e-12);
+    }
+
+    #[test]
+    fn polyline_distance_clamps_to_segments() {
+        let line = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0]];
+        assert!((distance_to_polyline(&line, [2.0, 0.5, 0.0]).unwrap() - 1.0).abs() < 1e-12);
+        assert!((distance_to_polyline(&line, [-1.0, 0.0, 0.0]).unwrap() - 1.0).abs() < 1e-12);
+        assert_eq!(distance_to_polyline(&[], [0.0; 3]), None);
+    }
+}
