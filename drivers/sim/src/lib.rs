@@ -5,14 +5,18 @@
 //! - [`vehicle`]: Girona 500-class Fossen model with five thrusters.
 //! - [`sensors`]: DVL, AHRS, depth; [`multibeam`]: DeltaT-like multibeam.
 //! - [`scene`], [`noise`] and `fls`: scene ray casting and the ARIS-like FLS (SIM-FLS).
+//! - [`Simulator`]: all of it stepped at a fixed `dt`, deterministic for a seed.
 //! - [`truth`]: ground truth (`truth.json`, `sim/truth`), evaluation only.
 pub mod chain;
+pub mod fls;
 pub mod multibeam;
 pub mod noise;
 pub mod scene;
 pub mod sensors;
+pub mod simulator;
 pub mod truth;
 pub mod vehicle;
 pub mod world;
 pub mod yaml;
-pub mod fls;
+
+pub use simulator::{SimConfig, SimError, Simulator, StepOutput};

@@ -138,6 +138,11 @@ impl Multibeam {
         }
     }
 
+    /// `true` (once) when a scan is due at `t_s`; then call [`Multibeam::scan`].
+    pub fn schedule_due(&mut self, t_s: f64) -> bool {
+        self.schedule.due(t_s)
+    }
+
     /// A scan if one is due at `t_s`. `vehicle_world` is the true vehicle pose.
     pub fn sample(
         &mut self,

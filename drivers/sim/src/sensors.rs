@@ -176,6 +176,11 @@ impl DvlSensor {
         self.bias
     }
 
+    /// `true` (once) when a reading is due at `t_s`; then call [`DvlSensor::measure`].
+    pub fn schedule_due(&mut self, t_s: f64) -> bool {
+        self.schedule.due(t_s)
+    }
+
     /// A reading if one is due at `t_s`.
     pub fn sample(&mut self, t_s: f64, truth: &VehicleState, scene: &Scene) -> Option<Dvl> {
         if !self.schedule.due(t_s) {

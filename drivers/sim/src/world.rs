@@ -16,9 +16,9 @@ use nalgebra::{Rotation3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use catena_bus::msg::Mounting;
-
 use crate::chain::{self, Chain, ChainLayout, ChainPath, ChainSpec};
+use crate::fls::{BackscatterConfig, BeamTable, FlsConfig};
+use crate::noise::NoiseConfig;
 use crate::multibeam::MultibeamConfig;
 use crate::scene::{Object, ObjectKind, Scene, Seabed, Shape};
 use crate::sensors::{AhrsConfig, DepthConfig, DvlConfig};
@@ -112,46 +112,34 @@ pub fn builtin_names() -> Vec<&'static str> {
     BUILTIN.iter().map(|(n, _)| *n).collect()
 }
 
-/// FLS settings of a world (ARIS 3000-like). Converted to the renderer's configuration by
-/// [`World::fls_config`].
-#[derive(Debug, Clone, PartialEq)]
-pub struct FlsSettings {
-    pub enabled: bool,
-    /// Elevation aperture (full angle), rad.
-    pub elevation_aperture_rad: f64,
-    pub range_start_m: f64,
-    pub range_end_m: f64,
-    pub num_samples: usize,
-    pub fps: f64,
-    /// Mounting on the body; `orientation_rad[1]` is the tilt (positive down).
-    pub mounting: Mounting,
-}
-
-impl Default for FlsSettings {
-    fn default() -> Self {
-        FlsSettings {
-            enabled: true,
-            elevation_aperture_rad: 14f64.to_radians(),
-            range_start_m: 1.0,
-            range_end_m: 3.5,
-            num_samples: 500,
-            fps: 8.0,
-            mounting: Mounting {
-                position_body_m: [0.6, 0.0, 0.4],
-                orientation_rad: [0.0, 15f64.to_radians(), 0.0],
-            },
-        }
-    }
-}
-
 /// Sensor settings of a world.
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct SensorSettings {
-    pub fls: FlsSettings,
+    /// `false` turns the FLS off (no frames published).
+    pub fls_enabled: bool,
+    /// The ARIS-like FLS (geometry, rays, backscatter and noise: see [`FlsConfig`]). World
+    /// default mounting: body (0.6, 0, 0.4) m (bottom front of the payload bay), tilt 15 deg.
+    pub fls: FlsConfig,
     pub multibeam: MultibeamConfig,
     pub dvl: DvlConfig,
     pub ahrs: AhrsConfig,
     pub depth: DepthConfig,
+}
+
+impl Default for SensorSettings {
+    fn default() -> Self {
+        SensorSettings {
+            fls_enabled: true,
+            fls: FlsConfig {
+                mounting_position_body_m: [0.6, 0.0, 0.4],
+                ..FlsConfig::default()
+            },
+            multibeam: MultibeamConfig::default(),
+            dvl: DvlConfig::default(),
+            ahrs: AhrsConfig::default(),
+            depth: DepthConfig::default(),
+        }
+    }
 }
 
 /// A horizontal rectangle (NED x, y), m.
@@ -1040,31 +1028,7 @@ fn read_orientation(m: &MapReader, default: [f64; 3]) -> [f64; 3] {
 fn read_sensors(s: &MapReader) -> SensorSettings {
     let mut out = SensorSettings::default();
     if let Some(f) = s.map("fls") {
-        let c = &mut out.fls;
-        c.enabled = f.bool_or("enabled", c.enabled);
-        let tilt = f.f64_or("tilt_deg", c.mounting.orientation_rad[1].to_degrees(), range(-90.0, 90.0, "deg"));
-        let roll = f.f64_or("roll_deg", 0.0, range(-180.0, 180.0, "deg"));
-        let yaw = f.f64_or("yaw_deg", 0.0, range(-180.0, 180.0, "deg"));
-        c.mounting.orientation_rad = [roll.to_radians(), tilt.to_radians(), yaw.to_radians()];
-        c.mounting.position_body_m =
-            f.vec_or::<3>("position_body_m", c.mounting.position_body_m, range(-2.0, 2.0, "m"));
-        c.elevation_aperture_rad = f
-            .f64_or("aperture_deg", c.elevation_aperture_rad.to_degrees(), range(1.0, 60.0, "deg"))
-            .to_radians();
-        let win = range(0.5, 20.0, "m");
-        c.range_start_m = f.f64_or("range_start_m", c.range_start_m, win);
-        c.range_end_m = f.f64_or("range_end_m", c.range_end_m, win);
-        if c.range_start_m >= c.range_end_m {
-            f.issues.push(
-                f.get("range_end_m").or(f.get("range_start_m")).map_or(f.pos, |n| n.pos),
-                format!(
-                    "sensors.fls: range_end_m ({}) must be larger than range_start_m ({})",
-                    c.range_end_m, c.range_start_m
-                ),
-            );
-        }
-        c.num_samples = f.u64_or("samples", c.num_samples as u64, 200, 4000) as usize;
-        c.fps = f.f64_or("fps", c.fps, range(1.0, 15.0, "frames/s"));
+        read_fls(&f, &mut out);
         f.finish();
     }
     if let Some(mb) = s.map("multibeam") {
@@ -1117,3 +1081,133 @@ fn read_sensors(s: &MapReader) -> SensorSettings {
     out
 }
 
+
+fn read_fls(f: &MapReader, out: &mut SensorSettings) {
+    out.fls_enabled = f.bool_or("enabled", out.fls_enabled);
+    let c = &mut out.fls;
+    let tilt = f.f64_or(
+        "tilt_deg",
+        c.mounting_orientation_rad[1].to_degrees(),
+        range(0.0, 90.0, "deg"),
+    );
+    let roll = f.f64_or("roll_deg", 0.0, range(-180.0, 180.0, "deg"));
+    let yaw = f.f64_or("yaw_deg", 0.0, range(-180.0, 180.0, "deg"));
+    c.mounting_orientation_rad = [roll.to_radians(), tilt.to_radians(), yaw.to_radians()];
+    c.mounting_position_body_m =
+        f.vec_or::<3>("position_body_m", c.mounting_position_body_m, range(-2.0, 2.0, "m"));
+    c.elevation_aperture_rad = f
+        .f64_or(
+            "aperture_deg",
+            c.elevation_aperture_rad.to_degrees(),
+            range(1.0, 30.0, "deg"),
+        )
+        .to_radians();
+    let win = range(0.5, 20.0, "m");
+    c.range_start_m = f.f64_or("range_start_m", c.range_start_m, win);
+    c.range_end_m = f.f64_or("range_end_m", c.range_end_m, win);
+    if c.range_start_m >= c.range_end_m {
+        f.issues.push(
+            f.get("range_end_m")
+                .or(f.get("range_start_m"))
+                .map_or(f.pos, |n| n.pos),
+            format!(
+                "sensors.fls: range_end_m ({}) must be larger than range_start_m ({})",
+                c.range_end_m, c.range_start_m
+            ),
+        );
+    }
+    c.num_samples = f.u64_or("samples", c.num_samples as u64, 200, 4000) as usize;
+    c.fps = f.f64_or("fps", c.fps, range(1.0, 15.0, "frames/s"));
+    c.elevation_rays = f.u64_or("elevation_rays", c.elevation_rays as u64, 16, 1024) as usize;
+    c.azimuth_subrays = f.u64_or("azimuth_subrays", c.azimuth_subrays as u64, 1, 8) as usize;
+    if let Some((b, _)) = f.choice("beams", &["aris3000_128", "aris3000_64", "aris_telephoto_48"]) {
+        c.beams = match b {
+            "aris3000_64" => BeamTable::Aris3000_64,
+            "aris_telephoto_48" => BeamTable::ArisTelephoto48,
+            _ => BeamTable::Aris3000_128,
+        };
+    }
+    if let Some(n) = f.get("noise") {
+        if let Some(v) = serde_section::<NoiseConfig>(n, "sensors.fls.noise", f.issues) {
+            c.noise = v;
+        }
+    }
+    if let Some(n) = f.get("backscatter") {
+        if let Some(v) =
+            serde_section::<BackscatterConfig>(n, "sensors.fls.backscatter", f.issues)
+        {
+            c.backscatter = v;
+        }
+    }
+    // The renderer's own checks (noise and backscatter ranges), located at the field.
+    if let Err(e) = c.validate() {
+        for r in e.0 {
+            let key = r.field.rsplit('.').next().unwrap_or("");
+            let section = r.field.split('.').nth(1).unwrap_or("");
+            let pos = f
+                .get_untracked(section)
+                .and_then(|n| find_key(n, key))
+                .unwrap_or(f.pos);
+            f.issues.push(
+                pos,
+                format!(
+                    "sensors.{} = {} is outside the allowed range {}",
+                    r.field, r.value, r.allowed
+                ),
+            );
+        }
+    }
+}
+
+/// Deserialises a subsection with serde (for structs owned elsewhere), located at `node`.
+fn serde_section<T: serde::de::DeserializeOwned>(
+    node: &Node,
+    what: &str,
+    issues: &Issues,
+) -> Option<T> {
+    match serde_yaml::from_value::<T>(to_value(node)) {
+        Ok(v) => Some(v),
+        Err(e) => {
+            let pos = unknown_field_pos(node, &e.to_string()).unwrap_or(node.pos);
+            issues.push(pos, format!("{what}: {e}"));
+            None
+        }
+    }
+}
+
+/// Position of the key named in a serde "unknown field `x`" message, if any.
+fn unknown_field_pos(node: &Node, msg: &str) -> Option<Pos> {
+    let start = msg.find('`')? + 1;
+    let end = start + msg[start..].find('`')?;
+    find_key(node, &msg[start..end])
+}
+
+fn find_key(node: &Node, key: &str) -> Option<Pos> {
+    match &node.kind {
+        yaml::NodeKind::Map(pairs) => pairs.iter().find_map(|(k, v)| {
+            if k.scalar() == Some(key) {
+                Some(v.pos)
+            } else {
+                find_key(v, key)
+            }
+        }),
+        _ => None,
+    }
+}
+
+fn to_value(node: &Node) -> serde_yaml::Value {
+    use serde_yaml::Value;
+    match &node.kind {
+        yaml::NodeKind::Scalar { text, quoted: true } => Value::String(text.clone()),
+        yaml::NodeKind::Scalar { text, .. } => {
+            serde_yaml::from_str::<Value>(text).unwrap_or_else(|_| Value::String(text.clone()))
+        }
+        yaml::NodeKind::Seq(items) => Value::Sequence(items.iter().map(to_value).collect()),
+        yaml::NodeKind::Map(pairs) => Value::Mapping(
+            pairs
+                .iter()
+                .map(|(k, v)| (to_value(k), to_value(v)))
+                .collect(),
+        ),
+    }
+}

@@ -406,6 +406,14 @@ impl<'a> MapReader<'a> {
         (!v.is_null()).then_some(v)
     }
 
+    /// The value of `key` without marking it used or known (for locating messages).
+    pub fn get_untracked(&self, key: &str) -> Option<&'a Node> {
+        self.pairs
+            .iter()
+            .find(|(k, _)| k.scalar() == Some(key))
+            .map(|(_, v)| v)
+    }
+
     /// `true` when the key is present (even if null).
     pub fn has(&self, key: &str) -> bool {
         self.pairs.iter().any(|(k, _)| k.scalar() == Some(key))

@@ -117,7 +117,7 @@ fn bad_world_reports_every_problem_located() {
         ("bad.yaml:7:", "0.005..0.5 m"),
         ("bad.yaml:10:", "unknown key `colour`"),
         ("bad.yaml:14:", "list of 3 numbers"),
-        ("bad.yaml:16:", "-90..90 deg"),
+        ("bad.yaml:16:", "0..90 deg"),
         ("bad.yaml:16:", "0.5..20 m"),
         ("bad.yaml:16:", "200..4000"),
         ("bad.yaml:16:", "1..15"),
@@ -171,3 +171,20 @@ fn syntax_errors_and_inconsistencies_are_located() {
     assert!(e.to_string().starts_with("e.yaml:1:1:"), "{e}");
 }
 
+
+#[test]
+fn fls_noise_and_backscatter_sections_are_checked_and_located() {
+    let base = "name: x\nwater: {depth_m: 10}\nvehicle: {position_ned_m: [0, 0, 5]}\nsensors:\n  fls:\n";
+    let unknown = format!("{base}    noise:\n      speckle_looks: 2\n      bogus: 1\n");
+    let e = World::from_yaml(&unknown, "n.yaml").unwrap_err();
+    assert!(e.to_string().contains("n.yaml:8:"), "{e}");
+    assert!(e.to_string().contains("bogus"), "{e}");
+    let out_of_range = format!("{base}    noise:\n      speckle_looks: 1000\n");
+    let e = World::from_yaml(&out_of_range, "r.yaml").unwrap_err();
+    assert!(e.to_string().contains("r.yaml:7:"), "{e}");
+    assert!(e.to_string().contains("speckle_looks"), "{e}");
+    let ok = format!("{base}    noise:\n      speckle_looks: 4\n    beams: aris3000_64\n");
+    let w = World::from_yaml(&ok, "ok.yaml").unwrap();
+    assert_eq!(w.sensors.fls.noise.speckle_looks, 4.0);
+    assert_eq!(w.sensors.fls.num_beams(), 64);
+}

@@ -15,8 +15,8 @@ tank:
   wall_reflectivity: 0.9
 objects:
   # a submerged buoy of about one link size, moored to the tank floor
-  - {type: buoy, center_ned_m: [7.0, -1.5, 2.2], radius_m: 0.22, reflectivity: 0.7}
-  - {type: rope, from_ned_m: [7.0, -1.5, 2.42], to_ned_m: [7.0, -1.5, 5.0], diameter_m: 0.012}
+  - {type: buoy, center_ned_m: [7.0, -1.5, 1.8], radius_m: 0.22, reflectivity: 0.7}
+  - {type: rope, from_ned_m: [7.0, -1.5, 2.02], to_ned_m: [7.0, -1.5, 5.0], diameter_m: 0.012}
 vehicle:
   position_ned_m: [4.5, -1.0, 2.0]
   yaw_deg: 20
