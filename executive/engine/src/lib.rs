@@ -40,6 +40,10 @@ pub use status::{Failure, Halt, NodeState, Status};
 pub use tree::{NodeInfo, TickResult, Tree};
 pub use value::{compare, parse_set, CmpOp, FromValue, Value};
 
+/// Engine times closer than this (s) count as equal: a 2 s wait ticked every 0.1 s ends on
+/// the 21st tick whatever the rounding of `k * 0.1`. Leaves comparing times should use it.
+pub const TIME_EPS_S: f64 = decorators::TIME_EPS_S;
+
 /// Description of a node kind (built-in or registered), for `catena nodes`.
 #[derive(Clone, Debug)]
 pub struct KindInfo {
