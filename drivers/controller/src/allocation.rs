@@ -64,7 +64,7 @@ impl Allocator {
         let mut max_thrust_n = [0.0; NUM_THRUSTERS];
         for (i, t) in cfg.thrusters.iter().enumerate() {
             let n = t.direction_body.iter().map(|v| v * v).sum::<f64>().sqrt();
-            if !(n > 1e-9) || !(t.max_thrust_n > 0.0) {
+            if n.is_nan() || n <= 1e-9 || t.max_thrust_n.is_nan() || t.max_thrust_n <= 0.0 {
                 return Err(ConfigError::Allocation(format!(
                     "thruster {i} ({}) has a zero direction or no thrust",
                     t.name
@@ -234,7 +234,11 @@ mod tests {
             [25.0, -20.0, 35.0, -8.0],
         ] {
             let out = a.allocate(&w);
-            assert!(close(&out.achieved, &w, 1e-9), "{w:?} -> {:?}", out.achieved);
+            assert!(
+                close(&out.achieved, &w, 1e-9),
+                "{w:?} -> {:?}",
+                out.achieved
+            );
             assert!(close(&wrench_of(&out.setpoints), &w, 1e-9));
             assert_eq!(out.served, [1.0; 4]);
             assert!(out.setpoints.iter().all(|u| u.abs() <= 1.0));

@@ -192,7 +192,7 @@ mod tests {
         let t = pose.update(&[1.0, 0.0, 5.0, PI / 2.0], &state, 0.01);
         assert!(t[0].abs() < 1e-12, "{t:?}");
         assert!((t[1] + 0.2).abs() < 1e-12, "{t:?}"); // kp sway 0.2 * -1 m
-        // Yaw error across the +-pi cut goes the short way.
+                                                      // Yaw error across the +-pi cut goes the short way.
         let state = VehicleState {
             yaw_rad: 3.0,
             ..state
@@ -230,13 +230,28 @@ mod tests {
             ..cfg
         });
         // Vehicle already at the requested 0.3 m/s: the wrench is the drag 148 * 0.09 N.
-        let w = tw.update(&[0.3, 0.0, 0.0, 0.0], &[0.3, 0.0, 0.0, 0.0], [true; 4], 0.01);
+        let w = tw.update(
+            &[0.3, 0.0, 0.0, 0.0],
+            &[0.3, 0.0, 0.0, 0.0],
+            [true; 4],
+            0.01,
+        );
         assert!((w[0] - 13.32).abs() < 1e-9, "{w:?}");
         // A large error saturates at the maximum wrench.
-        let w = tw.update(&[0.3, 0.0, 0.0, 0.0], &[-1.0, 0.0, 0.0, 0.0], [true; 4], 0.01);
+        let w = tw.update(
+            &[0.3, 0.0, 0.0, 0.0],
+            &[-1.0, 0.0, 0.0, 0.0],
+            [true; 4],
+            0.01,
+        );
         assert_eq!(w[0], 100.0);
         // Inactive DOFs give nothing.
-        let w = tw.update(&[0.0, 0.0, 0.2, 0.0], &[0.0; 4], [true, true, false, true], 0.01);
+        let w = tw.update(
+            &[0.0, 0.0, 0.2, 0.0],
+            &[0.0; 4],
+            [true, true, false, true],
+            0.01,
+        );
         assert_eq!(w[2], 0.0);
     }
 

@@ -433,11 +433,10 @@ pub const DOF_NAMES: [&str; 4] = ["surge", "sway", "heave", "yaw"];
 impl ControllerConfig {
     /// Parses a YAML document (`origin` names it in errors) and validates it.
     pub fn from_yaml_str(text: &str, origin: &str) -> Result<Self, ConfigError> {
-        let cfg: ControllerConfig =
-            serde_yaml::from_str(text).map_err(|e| ConfigError::Parse {
-                origin: origin.to_string(),
-                message: located_message(&e),
-            })?;
+        let cfg: ControllerConfig = serde_yaml::from_str(text).map_err(|e| ConfigError::Parse {
+            origin: origin.to_string(),
+            message: located_message(&e),
+        })?;
         cfg.validate().map_err(|problems| ConfigError::Invalid {
             origin: origin.to_string(),
             problems,
@@ -465,7 +464,10 @@ impl ControllerConfig {
         ignore: &[&str],
     ) -> Result<Self, ConfigError> {
         let entries: Vec<(&str, &str)> = entries.into_iter().collect();
-        let file = entries.iter().find(|(k, _)| *k == "config").map(|(_, v)| *v);
+        let file = entries
+            .iter()
+            .find(|(k, _)| *k == "config")
+            .map(|(_, v)| *v);
         let base = match file {
             Some(path) => Self::load(Path::new(path))?,
             None => Self::default(),
@@ -571,10 +573,7 @@ impl ControllerConfig {
             nonneg(format!("open_loop.{dof}.b"), m.b);
             nonneg(format!("open_loop.{dof}.c"), m.c);
         }
-        for (dof, v) in DOF_NAMES
-            .iter()
-            .zip(self.limits.max_velocity.to_array())
-        {
+        for (dof, v) in DOF_NAMES.iter().zip(self.limits.max_velocity.to_array()) {
             nonneg(format!("limits.max_velocity.{dof}"), v);
         }
         for (dof, v) in DOF_NAMES.iter().zip(self.limits.max_wrench.to_array()) {
@@ -655,7 +654,7 @@ impl ControllerConfig {
                 ));
             }
             let n = t.direction_body.iter().map(|v| v * v).sum::<f64>().sqrt();
-            if !(n > 1e-9) {
+            if n.is_nan() || n <= 1e-9 {
                 p.push(format!(
                     "thrusters[{i}] ({}): direction_body must not be zero",
                     t.name
@@ -682,7 +681,11 @@ impl ControllerConfig {
 /// Replaces the field at a dotted path of an existing document; every segment must name an
 /// existing field (so a misspelt key is an error, not a silently ignored new field), except
 /// inside a field that is currently null (an optional section such as the geofence).
-fn set_path(doc: &mut serde_yaml::Value, path: &str, value: serde_yaml::Value) -> Result<(), String> {
+fn set_path(
+    doc: &mut serde_yaml::Value,
+    path: &str,
+    value: serde_yaml::Value,
+) -> Result<(), String> {
     let mut node = doc;
     let parts: Vec<&str> = path.split('.').collect();
     for (i, part) in parts.iter().enumerate() {
@@ -715,9 +718,7 @@ fn set_path(doc: &mut serde_yaml::Value, path: &str, value: serde_yaml::Value) -
             map.insert(key, value);
             return Ok(());
         }
-        node = map
-            .entry(key)
-            .or_insert(serde_yaml::Value::Null);
+        node = map.entry(key).or_insert(serde_yaml::Value::Null);
     }
     Err("empty parameter name".to_string())
 }
@@ -729,10 +730,7 @@ fn located_message(e: &serde_yaml::Error) -> String {
             "line {}, column {}: {}",
             loc.line(),
             loc.column(),
-            e.to_string()
-                .split(" at line ")
-                .next()
-                .unwrap_or_default()
+            e.to_string().split(" at line ").next().unwrap_or_default()
         ),
         None => e.to_string(),
     }
@@ -785,16 +783,24 @@ mod tests {
 
     #[test]
     fn params_load_a_file_and_override_fields() {
-        let dir = std::env::temp_dir().join(format!("catena-controller-cfg-{}", std::process::id()));
+        let dir =
+            std::env::temp_dir().join(format!("catena-controller-cfg-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let file = dir.join("c.yaml");
-        std::fs::write(&file, "safety:\n  max_depth_m: 12\nlook_at:\n  mid_range_m: 3.0\n").unwrap();
+        std::fs::write(
+            &file,
+            "safety:\n  max_depth_m: 12\nlook_at:\n  mid_range_m: 3.0\n",
+        )
+        .unwrap();
         let path = file.display().to_string();
         let cfg = ControllerConfig::from_params(
             [
                 ("config", path.as_str()),
                 ("safety.min_altitude_m", "1.2"),
-                ("safety.geofence", "{min_ned_m: [-5, -5, 0], max_ned_m: [5, 5, 20]}"),
+                (
+                    "safety.geofence",
+                    "{min_ned_m: [-5, -5, 0], max_ned_m: [5, 5, 20]}",
+                ),
                 ("look_at.fls_mounting.orientation_rad", "[0, 0.3, 0]"),
                 ("rate_hz", "20"),
             ],
@@ -810,11 +816,17 @@ mod tests {
         let e = ControllerConfig::from_params([("safety.max_dept_m", "3")], &[])
             .unwrap_err()
             .to_string();
-        assert!(e.contains("param 'safety.max_dept_m'") && e.contains("max_depth_m"), "{e}");
+        assert!(
+            e.contains("param 'safety.max_dept_m'") && e.contains("max_depth_m"),
+            "{e}"
+        );
         let e = ControllerConfig::from_params([("safety.max_depth_m", "deep")], &[])
             .unwrap_err()
             .to_string();
-        assert!(e.contains("param 'safety.max_depth_m'") && e.contains("deep"), "{e}");
+        assert!(
+            e.contains("param 'safety.max_depth_m'") && e.contains("deep"),
+            "{e}"
+        );
         let e = ControllerConfig::from_params([("config", "/nonexistent/c.yaml")], &[])
             .unwrap_err()
             .to_string();
@@ -841,7 +853,10 @@ mod shipped {
     /// The documented template next to the crate must be the defaults, field for field.
     #[test]
     fn the_shipped_default_file_is_the_default_configuration() {
-        let path = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/controller.default.yaml"));
+        let path = Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/controller.default.yaml"
+        ));
         let cfg = ControllerConfig::load(path).unwrap();
         assert_eq!(cfg, ControllerConfig::default());
     }

@@ -288,7 +288,9 @@ impl Controller {
                     let target = [g.pose[0], g.pose[1], z_t];
                     distance = dist3(&p, &target);
                     if mode == ControlMode::Pose {
-                        req = self.pose.update(&[target[0], target[1], z_t, g.pose[3]], &state, dt);
+                        req = self
+                            .pose
+                            .update(&[target[0], target[1], z_t, g.pose[3]], &state, dt);
                         if g.max_speed_m_s > 0.0 {
                             let n = req[0].hypot(req[1]);
                             if n > g.max_speed_m_s {
@@ -297,8 +299,8 @@ impl Controller {
                             }
                         }
                         let yaw_err = wrap_angle(g.pose[3] - state.yaw_rad).abs();
-                        reached = distance <= tolerance
-                            && yaw_err <= self.cfg.status.yaw_tolerance_rad;
+                        reached =
+                            distance <= tolerance && yaw_err <= self.cfg.status.yaw_tolerance_rad;
                     } else {
                         let (r, e) = self.waypoint(&g, &state, z_t, dt, &mut req);
                         req[3] = r;
@@ -400,8 +402,8 @@ impl Controller {
         let re_anchor = match &self.approach {
             None => true,
             Some(a) => {
-                let d = (a.line.target_xy[0] - target_xy[0])
-                    .hypot(a.line.target_xy[1] - target_xy[1]);
+                let d =
+                    (a.line.target_xy[0] - target_xy[0]).hypot(a.line.target_xy[1] - target_xy[1]);
                 d > self.cfg.waypoint.retarget_distance_m
             }
         };
@@ -438,9 +440,7 @@ impl Controller {
         };
         // The pose PID gives heave and (for pose-like yaw modes) the yaw rate; its x/y outputs
         // are not used (zero error).
-        let pose_req = self
-            .pose
-            .update(&[p[0], p[1], z_t, yaw_target], state, dt);
+        let pose_req = self.pose.update(&[p[0], p[1], z_t, yaw_target], state, dt);
         req[0] = uv[0];
         req[1] = uv[1];
         req[2] = pose_req[2];
@@ -531,7 +531,10 @@ mod tests {
         assert!(has(out.status.safety_flags, SafetyFlag::NavInvalid));
         // Stale navigation is as bad as none.
         c.on_nav(&nav_at(0.0, 0.0, 10.0, 0.0), 0.0);
-        assert!(!has(c.update(0.1).status.safety_flags, SafetyFlag::NavInvalid));
+        assert!(!has(
+            c.update(0.1).status.safety_flags,
+            SafetyFlag::NavInvalid
+        ));
         c.on_goal(&waypoint(1, 5.0, 0.0, 10.0), 0.9);
         let out = c.update(1.0);
         assert!(has(out.status.safety_flags, SafetyFlag::NavInvalid));
@@ -546,7 +549,11 @@ mod tests {
         let out = c.update(0.0);
         assert_eq!(out.mode, ControlMode::Waypoint);
         assert_eq!(out.status.goal_id, 7);
-        assert!((out.twist_request[0] - 0.3).abs() < 1e-9, "{:?}", out.twist_request);
+        assert!(
+            (out.twist_request[0] - 0.3).abs() < 1e-9,
+            "{:?}",
+            out.twist_request
+        );
         assert!(out.thrusters.setpoints[0] > 0.0 && out.thrusters.setpoints[1] > 0.0);
         assert!((out.status.distance_m - 5.0).abs() < 1e-9);
         assert_eq!(out.status.reached, 0);
@@ -587,7 +594,10 @@ mod tests {
         assert!(!has(out.status.safety_flags, SafetyFlag::GoalTimeout));
         assert_eq!(out.status.reached, 1);
         c.on_nav(&nav_at(1.0, 2.0, 10.0, 0.5), 1.5);
-        assert!(has(c.update(1.5).status.safety_flags, SafetyFlag::GoalTimeout));
+        assert!(has(
+            c.update(1.5).status.safety_flags,
+            SafetyFlag::GoalTimeout
+        ));
     }
 
     #[test]
@@ -628,7 +638,8 @@ mod tests {
         // Centred: no yaw rate.
         let ahead = {
             let m = &c.config().look_at;
-            m.fls_mounting.position_body_m[0] + m.mid_range_m * m.fls_mounting.orientation_rad[1].cos()
+            m.fls_mounting.position_body_m[0]
+                + m.mid_range_m * m.fls_mounting.orientation_rad[1].cos()
         };
         g.look_at_ned_m = [ahead + 1.0, 0.0, 13.0];
         c.on_goal(&g, 0.01);
@@ -655,7 +666,11 @@ mod tests {
         c.on_goal(&goal, 0.0);
         let out = c.update(0.0);
         assert!(has(out.status.safety_flags, SafetyFlag::MaxDepth));
-        assert!(out.twist_request[2] <= 0.05 + 1e-12, "{:?}", out.twist_request);
+        assert!(
+            out.twist_request[2] <= 0.05 + 1e-12,
+            "{:?}",
+            out.twist_request
+        );
         // Beyond the maximum depth, a twist goal asking to go down is turned into an ascent.
         let twist = ControllerGoal {
             goal_id: 2,
@@ -675,7 +690,13 @@ mod tests {
         nav.position_ned_m[2] = 8.0;
         nav.altitude_m = 0.6;
         c.on_nav(&nav, 0.2);
-        c.on_goal(&ControllerGoal { twist: [0.0; 4], ..twist }, 0.2);
+        c.on_goal(
+            &ControllerGoal {
+                twist: [0.0; 4],
+                ..twist
+            },
+            0.2,
+        );
         let out = c.update(0.2);
         assert!(out.twist_request[2] < 0.0);
         assert!(has(out.status.safety_flags, SafetyFlag::MinAltitude));
@@ -733,7 +754,11 @@ mod tests {
         );
         c.on_nav(&nav_at(9.9, 3.0, 10.0, 0.0), 0.3);
         let out = c.update(0.3);
-        assert!((out.twist_request[0] - 0.05).abs() < 1e-9, "{:?}", out.twist_request);
+        assert!(
+            (out.twist_request[0] - 0.05).abs() < 1e-9,
+            "{:?}",
+            out.twist_request
+        );
         assert!(has(out.status.safety_flags, SafetyFlag::Geofence));
     }
 

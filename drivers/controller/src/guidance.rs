@@ -31,7 +31,12 @@ impl Line {
     /// Velocity along the line at `speed_m_s` (slowing down as `approach_gain * remaining`
     /// near the waypoint), plus a cross-track correction of `cross_track_gain * offset`
     /// towards the line. The speed over the ground never exceeds `speed_m_s`.
-    pub fn command(&self, position_xy: [f64; 2], speed_m_s: f64, cfg: &WaypointConfig) -> LineCommand {
+    pub fn command(
+        &self,
+        position_xy: [f64; 2],
+        speed_m_s: f64,
+        cfg: &WaypointConfig,
+    ) -> LineCommand {
         let d = [
             self.target_xy[0] - self.anchor_xy[0],
             self.target_xy[1] - self.anchor_xy[1],

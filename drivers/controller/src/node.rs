@@ -52,6 +52,7 @@ pub fn run_node(cfg: &NodeConfig, params: &Params) -> Result<(), NodeError> {
         node_cfg.clock = ClockSource::Wall {
             period: Duration::from_secs_f64(1.0 / rate),
         };
+        tracing::info!("controller: wall clock at {rate} Hz (param rate_hz; replaces --period-s)");
     }
     let mut core = Controller::new(config)?;
     let mut node = BusNode::open(&node_cfg)?;

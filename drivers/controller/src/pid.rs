@@ -92,9 +92,7 @@ impl Pid {
                 g.ti_s
             };
             self.integral += dt_s * (g.kp / g.ti_s * error + (out - raw) / tt);
-            self.integral = self
-                .integral
-                .clamp(-g.integral_limit, g.integral_limit);
+            self.integral = self.integral.clamp(-g.integral_limit, g.integral_limit);
         }
         out
     }
@@ -144,7 +142,11 @@ mod tests {
         }
         // Without back-calculation the integral would reach the clamp (10); with it, it settles
         // where kp/ti*e = (raw - out)/tt, i.e. I = e*kp*tt/ti - kp*e + out = 10 - 10 + 1 = 1.
-        assert!(with.integral() < 1.5, "integral wound up: {}", with.integral());
+        assert!(
+            with.integral() < 1.5,
+            "integral wound up: {}",
+            with.integral()
+        );
         // Reversing the error: the output leaves saturation at once (no windup to unwind).
         let out = with.update(-0.2, 0.0, None, 0.0, 0.01);
         assert!(out < 1.0, "still saturated after the error reversed: {out}");

@@ -6,9 +6,7 @@
 
 mod plant;
 
-use catena_bus::msg::{
-    ControlMode, ControllerGoal, NavState, SafetyFlag, YawMode,
-};
+use catena_bus::msg::{ControlMode, ControllerGoal, NavState, SafetyFlag, YawMode};
 use catena_controller::config::Geofence;
 use catena_controller::guidance::look_at_in_fov_frame;
 use catena_controller::{ControlOutput, Controller, ControllerConfig};
@@ -182,7 +180,11 @@ fn waypoint_converges_on_a_mismatched_vehicle_in_a_current() {
     // 30% more drag than the controller's model, the simulators' low yaw inertia (8 kg m^2 plus
     // 50% added), and a 5 cm/s cross current.
     let mut p = PlantParams::default();
-    for d in p.linear_damping.iter_mut().chain(p.quadratic_damping.iter_mut()) {
+    for d in p
+        .linear_damping
+        .iter_mut()
+        .chain(p.quadratic_damping.iter_mut())
+    {
         *d *= 1.3;
     }
     p.izz_kg_m2 = 12.0;
@@ -486,8 +488,7 @@ fn a_turn_on_the_spot_settles_without_large_overshoot() {
         PlantParams::default(),
         [2.0, 1.0, 15.0, 0.3],
     );
-    let mut id = 1;
-    for target_yaw in [0.3 + 45f64.to_radians(), 0.3 - 45f64.to_radians()] {
+    for (id, target_yaw) in (1..).zip([0.3 + 45f64.to_radians(), 0.3 - 45f64.to_radians()]) {
         let goal = ControllerGoal {
             goal_id: id,
             mode: ControlMode::Pose as u8,
@@ -496,7 +497,6 @@ fn a_turn_on_the_spot_settles_without_large_overshoot() {
             tolerance_m: 0.3,
             ..Default::default()
         };
-        id += 1;
         let start_yaw = lp.plant.eta[3];
         let dir = (target_yaw - start_yaw).signum();
         let t0 = lp.time_s();

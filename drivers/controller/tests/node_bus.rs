@@ -20,8 +20,12 @@ fn the_node_answers_every_step_in_lockstep() {
 
     let mut sim = BusNode::open(&NodeConfig::lockstep("sim", ns.clone())).unwrap();
     let mut nav_pub = sim.publisher::<NavState>(services::NAV).unwrap();
-    let mut goal_pub = sim.publisher::<ControllerGoal>(services::CONTROLLER_GOAL).unwrap();
-    let mut thr_sub = sim.subscriber::<ThrusterSetpoints>(services::THRUSTERS).unwrap();
+    let mut goal_pub = sim
+        .publisher::<ControllerGoal>(services::CONTROLLER_GOAL)
+        .unwrap();
+    let mut thr_sub = sim
+        .subscriber::<ThrusterSetpoints>(services::THRUSTERS)
+        .unwrap();
     let mut status_sub = sim
         .subscriber::<ControllerStatus>(services::CONTROLLER_STATUS)
         .unwrap();

@@ -5,6 +5,8 @@
 //! closed-loop tests are an honest check — and it does not use catena-sim.
 
 #![allow(dead_code)]
+// Index loops over the fixed DOF / thruster arrays read like the equations.
+#![allow(clippy::needless_range_loop)]
 
 use catena_bus::msg::NavState;
 use rand::SeedableRng;
@@ -162,7 +164,8 @@ impl Plant {
         self.eta[2] += w * h;
         self.eta[3] += r * h;
         let two_pi = std::f64::consts::TAU;
-        self.eta[3] = (self.eta[3] + std::f64::consts::PI).rem_euclid(two_pi) - std::f64::consts::PI;
+        self.eta[3] =
+            (self.eta[3] + std::f64::consts::PI).rem_euclid(two_pi) - std::f64::consts::PI;
     }
 
     /// The navigation estimate a navigator would publish: the state, with optional Gaussian
