@@ -507,6 +507,259 @@ impl PolarToCartesian {
     }
 }
 
+
+/// Synthetic sonar-like polar frames for tests and benchmarks: a persistent random seabed
+/// texture (speckle-scale grain, larger patches and bright blobs) seen by a fan in the plane,
+/// with independent multiplicative speckle noise per frame. Not a simulator (no chain, no 3-D
+/// geometry, no ground truth of any world): the perception crate's own test fixture, which
+/// keeps it independent of `catena-sim`. Deterministic for a given seed.
+pub mod synthetic {
+    /// SplitMix64: a tiny deterministic generator (no dependency needed for fixtures).
+    #[derive(Debug, Clone)]
+    pub struct SplitMix64(u64);
+
+    impl SplitMix64 {
+        pub fn new(seed: u64) -> SplitMix64 {
+            SplitMix64(seed)
+        }
+
+        pub fn next_u64(&mut self) -> u64 {
+            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = self.0;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            z ^ (z >> 31)
+        }
+
+        /// Uniform in `[0, 1)`.
+        pub fn uniform(&mut self) -> f64 {
+            (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+        }
+
+        /// Standard exponential (mean 1).
+        pub fn exponential(&mut self) -> f64 {
+            -(1.0 - self.uniform()).ln()
+        }
+
+        /// Standard normal (Box-Muller).
+        pub fn normal(&mut self) -> f64 {
+            let u = 1.0 - self.uniform();
+            let v = self.uniform();
+            (-2.0 * u.ln()).sqrt() * (2.0 * std::f64::consts::PI * v).cos()
+        }
+    }
+
+    /// Bearings of `nb` beams spread unevenly over `+-half_fov_deg` like the ARIS tables
+    /// (slightly denser near the centre), beam 0 starboard-most (largest bearing), rad.
+    pub fn uneven_bearings(nb: usize, half_fov_deg: f64) -> Vec<f32> {
+        let den = (nb.max(2) - 1) as f64;
+        (0..nb)
+            .map(|b| {
+                let u = 1.0 - 2.0 * b as f64 / den;
+                (half_fov_deg * (0.9 * u + 0.1 * u * u * u)).to_radians() as f32
+            })
+            .collect()
+    }
+
+    /// A random reflectivity map of the seabed on a square grid in world metres
+    /// (x north, y east), values around 1.
+    #[derive(Debug, Clone)]
+    pub struct SeabedTexture {
+        cell_m: f64,
+        x0_m: f64,
+        y0_m: f64,
+        nx: usize,
+        ny: usize,
+        data: Vec<f32>,
+    }
+
+    fn box_blur(data: &mut [f32], nx: usize, ny: usize, radius: usize, passes: usize) {
+        let mut tmp = vec![0.0f32; data.len()];
+        let w = (2 * radius + 1) as f32;
+        for _ in 0..passes {
+            // along y (contiguous)
+            for ix in 0..nx {
+                let row = &data[ix * ny..(ix + 1) * ny];
+                let out = &mut tmp[ix * ny..(ix + 1) * ny];
+                for (iy, o) in out.iter_mut().enumerate() {
+                    let mut acc = 0.0;
+                    for k in 0..=2 * radius {
+                        let j = (iy + k).saturating_sub(radius).min(ny - 1);
+                        acc += row[j];
+                    }
+                    *o = acc / w;
+                }
+            }
+            // along x
+            for ix in 0..nx {
+                for iy in 0..ny {
+                    let mut acc = 0.0;
+                    for k in 0..=2 * radius {
+                        let j = (ix + k).saturating_sub(radius).min(nx - 1);
+                        acc += tmp[j * ny + iy];
+                    }
+                    data[ix * ny + iy] = acc / w;
+                }
+            }
+        }
+    }
+
+    impl SeabedTexture {
+        /// Texture over `[x_min, x_max] x [y_min, y_max]` m with `cell_m` cells.
+        pub fn new(
+            seed: u64,
+            x_range_m: (f64, f64),
+            y_range_m: (f64, f64),
+            cell_m: f64,
+        ) -> SeabedTexture {
+            let nx = (((x_range_m.1 - x_range_m.0) / cell_m).ceil() as usize).max(2) + 1;
+            let ny = (((y_range_m.1 - y_range_m.0) / cell_m).ceil() as usize).max(2) + 1;
+            let mut rng = SplitMix64::new(seed);
+            let mut fine: Vec<f32> = (0..nx * ny).map(|_| rng.normal() as f32).collect();
+            let mut coarse: Vec<f32> = (0..nx * ny).map(|_| rng.normal() as f32).collect();
+            box_blur(&mut fine, nx, ny, 1, 2);
+            box_blur(&mut coarse, nx, ny, 8, 3);
+            let sd = |v: &[f32]| {
+                let m = v.iter().sum::<f32>() / v.len() as f32;
+                (v.iter().map(|x| (x - m) * (x - m)).sum::<f32>() / v.len() as f32).sqrt()
+            };
+            let (sf, sc) = (sd(&fine).max(1e-6), sd(&coarse).max(1e-6));
+            let mut data: Vec<f32> = fine
+                .iter()
+                .zip(&coarse)
+                .map(|(f, c)| (1.0 + 0.35 * f / sf + 0.3 * c / sc).max(0.05))
+                .collect();
+            // Bright blobs (stones) of 2-8 cm.
+            let area = (x_range_m.1 - x_range_m.0) * (y_range_m.1 - y_range_m.0);
+            let nblobs = (area * 6.0) as usize;
+            for _ in 0..nblobs {
+                let bx = rng.uniform() * nx as f64;
+                let by = rng.uniform() * ny as f64;
+                let rad = (0.01 + 0.03 * rng.uniform()) / cell_m;
+                let amp = (1.0 + 2.0 * rng.uniform()) as f32;
+                let r = rad.ceil() as isize + 1;
+                for dx in -r..=r {
+                    for dy in -r..=r {
+                        let ix = bx as isize + dx;
+                        let iy = by as isize + dy;
+                        if ix < 0 || iy < 0 || ix as usize >= nx || iy as usize >= ny {
+                            continue;
+                        }
+                        let d2 = ((dx * dx + dy * dy) as f64) / (rad * rad);
+                        if d2 < 1.0 {
+                            data[ix as usize * ny + iy as usize] += amp * (1.0 - d2) as f32;
+                        }
+                    }
+                }
+            }
+            SeabedTexture {
+                cell_m,
+                x0_m: x_range_m.0,
+                y0_m: y_range_m.0,
+                nx,
+                ny,
+                data,
+            }
+        }
+
+        /// Reflectivity at world `(x, y)` m, bilinear; 0 outside the textured area.
+        pub fn sample(&self, x_m: f64, y_m: f64) -> f32 {
+            let fx = (x_m - self.x0_m) / self.cell_m;
+            let fy = (y_m - self.y0_m) / self.cell_m;
+            if !(fx >= 0.0 && fy >= 0.0) {
+                return 0.0;
+            }
+            let (ix, iy) = (fx.floor() as usize, fy.floor() as usize);
+            if ix + 1 >= self.nx || iy + 1 >= self.ny {
+                return 0.0;
+            }
+            let (tx, ty) = ((fx - ix as f64) as f32, (fy - iy as f64) as f32);
+            let i = ix * self.ny + iy;
+            let a = self.data[i];
+            let b = self.data[i + 1];
+            let c = self.data[i + self.ny];
+            let d = self.data[i + self.ny + 1];
+            (1.0 - tx) * ((1.0 - ty) * a + ty * b) + tx * ((1.0 - ty) * c + ty * d)
+        }
+    }
+
+    /// A fan looking at a [`SeabedTexture`] in the plane.
+    #[derive(Debug, Clone)]
+    pub struct SyntheticSonar {
+        /// Bus order: beam 0 starboard-most.
+        pub bearings_rad: Vec<f32>,
+        pub num_samples: usize,
+        pub range_start_m: f64,
+        pub range_end_m: f64,
+        /// Strength of the per-frame multiplicative speckle, 0 (none) .. 1 (fully developed,
+        /// exponential intensity).
+        pub speckle: f64,
+        /// Grey level of reflectivity 1.
+        pub gain: f64,
+    }
+
+    impl SyntheticSonar {
+        /// An ARIS-3000-like fan: `nb` beams over +-15 deg, `ns` samples over 1..3.5 m.
+        pub fn aris_like(nb: usize, ns: usize) -> SyntheticSonar {
+            SyntheticSonar {
+                bearings_rad: uneven_bearings(nb, 15.0),
+                num_samples: ns,
+                range_start_m: 1.0,
+                range_end_m: 3.5,
+                speckle: 0.3,
+                gain: 70.0,
+            }
+        }
+
+        /// Renders one polar frame (bus layout) for a sonar at world `(x, y)` m with heading
+        /// `yaw_rad` (clockwise from north); `noise_seed` draws this frame's speckle.
+        pub fn render(&self, tex: &SeabedTexture, pose: (f64, f64, f64), noise_seed: u64) -> Vec<u8> {
+            self.render_with(tex, pose, noise_seed, self.speckle)
+        }
+
+        /// [`Self::render`] with an explicit speckle strength (0 = the noise-free frame).
+        pub fn render_with(
+            &self,
+            tex: &SeabedTexture,
+            pose: (f64, f64, f64),
+            noise_seed: u64,
+            speckle: f64,
+        ) -> Vec<u8> {
+            let nb = self.bearings_rad.len();
+            let ns = self.num_samples;
+            let dr = (self.range_end_m - self.range_start_m) / ns as f64;
+            let (px, py, yaw) = pose;
+            let (cy, sy) = (yaw.cos(), yaw.sin());
+            let mut rng = SplitMix64::new(noise_seed);
+            let mut out = vec![0u8; nb * ns];
+            for b in 0..nb {
+                // Lateral beam footprint: 3 taps over the beam spacing.
+                let here = self.bearings_rad[b] as f64;
+                let spacing = if b + 1 < nb {
+                    (self.bearings_rad[b + 1] as f64 - here).abs()
+                } else {
+                    (here - self.bearings_rad[b - 1] as f64).abs()
+                };
+                let taps = [here - spacing / 3.0, here, here + spacing / 3.0];
+                for s in 0..ns {
+                    let r = self.range_start_m + (s as f64 + 0.5) * dr;
+                    let mut v = 0.0f64;
+                    for &th in &taps {
+                        let (xs, ys) = (r * th.cos(), r * th.sin());
+                        let (xw, yw) = (px + cy * xs - sy * ys, py + sy * xs + cy * ys);
+                        v += tex.sample(xw, yw) as f64;
+                    }
+                    v /= 3.0;
+                    let noise = 1.0 + speckle * (rng.exponential() - 1.0);
+                    let g = self.gain * v * noise * (1.0 - 0.15 * (r - self.range_start_m));
+                    out[s * nb + b] = g.round().clamp(0.0, 255.0) as u8;
+                }
+            }
+            out
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

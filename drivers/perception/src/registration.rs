@@ -1,0 +1,1199 @@
+//! Fourier-based registration of consecutive Cartesian FLS frames (paper section 2.1,
+//! "Image enhancement", after Hurtós et al. 2015): rotation from the polar-resampled
+//! magnitude spectra, translation by phase correlation, on frames apodised with a smooth fan
+//! mask so the fan's edges do not dominate.
+//!
+//! Motion model ([`Motion2`]): a rigid motion of the sonar in its own fan plane. Rotation is
+//! about the sonar origin; scale is fixed (same range resolution), so no log-polar is needed.
+//!
+//! Steps for a pair (previous `a`, current `b`):
+//! 1. Each frame is prepared once ([`Registrar::prepare`]): its weighted mean is removed, it is
+//!    multiplied by the apodised fan window, Fourier transformed (real FFT, padded to fast
+//!    sizes), and its magnitude spectrum is resampled on rings x angles (`angle_bins` over
+//!    180 deg, frequencies `ring_min..ring_max` cycles/pixel), log-compressed, high-passed along
+//!    the angle (removes the sensor-fixed anisotropy: beam pattern, window) and normalised per
+//!    ring: the *rotation signature*.
+//! 2. Rotation: circular cross-correlation of the two signatures along the angle (a rotation of
+//!    the image is a shift of its magnitude spectrum along the angle, whatever the
+//!    translation), over +-`max_rotation_rad` (or around the prediction); parabolic sub-bin
+//!    refinement.
+//! 3. The previous frame's prepared image is rotated by the estimate about the sonar origin and
+//!    transformed again; phase correlation with the current frame (normalised cross-power
+//!    spectrum, weighted by a Gaussian of `peak_sigma_px` so the peak has a known Gaussian
+//!    shape) gives the translation; a 3-point Gaussian fit per axis refines it below a pixel.
+//! 4. Quality: the normalised peak height (1 = identical shifted images) and the
+//!    peak-to-sidelobe ratio (PSR). When weak, or far from the navigation-predicted motion,
+//!    the prediction is used instead ([`MotionSource::Predicted`]).
+//!
+//! Cost per pair: three real FFTs of the padded frame size (one of them is the current frame's,
+//! reused as the reference for the next pair) plus one warp.
+
+use catena_bus::msg::FlsFrameHeader;
+use nalgebra::{Isometry3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use rustfft::num_complex::Complex32;
+
+use crate::fft::{Fft2, FftError, Spectrum};
+use crate::polar::{CartesianGrid, Image, PolarToCartesian};
+
+/// Errors of the registration (sizes only: weak or degenerate images are not errors, they
+/// give a weak quality and the fallback).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RegistrationError {
+    /// An image does not have the grid's size.
+    #[error("image of {rows}x{cols} pixels given to a registrar for {grid_rows}x{grid_cols}")]
+    SizeMismatch {
+        rows: usize,
+        cols: usize,
+        grid_rows: usize,
+        grid_cols: usize,
+    },
+    /// A configuration value is out of its range.
+    #[error("registration config: {0}")]
+    BadConfig(String),
+    #[error(transparent)]
+    Fft(#[from] FftError),
+}
+
+/// Rigid motion between two frames: the pose of the NEW frame's sonar in the OLD frame's
+/// sonar coordinates (fan plane, x forward, y starboard, m; rotation about the sonar origin,
+/// rad, positive = yaw to starboard). A point seen at `p_new` in the new frame is at
+/// `p_old = R(dtheta) p_new + (dx, dy)` in the old one.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Motion2 {
+    pub dx_m: f64,
+    pub dy_m: f64,
+    pub dtheta_rad: f64,
+}
+
+impl Motion2 {
+    /// No motion.
+    pub const IDENTITY: Motion2 = Motion2 {
+        dx_m: 0.0,
+        dy_m: 0.0,
+        dtheta_rad: 0.0,
+    };
+
+    pub fn new(dx_m: f64, dy_m: f64, dtheta_rad: f64) -> Motion2 {
+        Motion2 {
+            dx_m,
+            dy_m,
+            dtheta_rad,
+        }
+    }
+
+    /// `p_old = R p_new + t`.
+    #[inline]
+    pub fn new_to_old(&self, x_m: f64, y_m: f64) -> (f64, f64) {
+        let (s, c) = self.dtheta_rad.sin_cos();
+        (c * x_m - s * y_m + self.dx_m, s * x_m + c * y_m + self.dy_m)
+    }
+
+    /// `p_new = R^T (p_old - t)`.
+    #[inline]
+    pub fn old_to_new(&self, x_m: f64, y_m: f64) -> (f64, f64) {
+        let (s, c) = self.dtheta_rad.sin_cos();
+        let (x, y) = (x_m - self.dx_m, y_m - self.dy_m);
+        (c * x + s * y, -s * x + c * y)
+    }
+
+    /// The motion the other way round (pose of the old frame in the new one).
+    pub fn inverse(&self) -> Motion2 {
+        let (x, y) = self.old_to_new(0.0, 0.0);
+        Motion2::new(x, y, -self.dtheta_rad)
+    }
+
+    /// Composition: `self` = pose of frame k-1 in frame k-2, `next` = pose of frame k in
+    /// frame k-1; the result is the pose of frame k in frame k-2.
+    pub fn then(&self, next: &Motion2) -> Motion2 {
+        let (x, y) = self.new_to_old(next.dx_m, next.dy_m);
+        Motion2::new(
+            x,
+            y,
+            wrap_angle(self.dtheta_rad + next.dtheta_rad),
+        )
+    }
+
+    /// Whether every field is finite.
+    pub fn is_finite(&self) -> bool {
+        self.dx_m.is_finite() && self.dy_m.is_finite() && self.dtheta_rad.is_finite()
+    }
+}
+
+fn wrap_angle(a: f64) -> f64 {
+    let t = std::f64::consts::TAU;
+    let mut w = a % t;
+    if w > std::f64::consts::PI {
+        w -= t;
+    } else if w < -std::f64::consts::PI {
+        w += t;
+    }
+    w
+}
+
+/// Pose of the sonar in the world (NED) at ping time from the frame's navigation estimate and
+/// mounting, or `None` when the navigation was not valid or not finite.
+pub fn sonar_pose_world(h: &FlsFrameHeader) -> Option<Isometry3<f64>> {
+    if h.nav_valid != 1 {
+        return None;
+    }
+    let vals = h
+        .nav_position_ned_m
+        .iter()
+        .chain(&h.nav_orientation_rad)
+        .chain(&h.mounting.position_body_m)
+        .chain(&h.mounting.orientation_rad);
+    if vals.clone().any(|v| !v.is_finite()) {
+        return None;
+    }
+    let [r, p, y] = h.nav_orientation_rad;
+    let body = Isometry3::from_parts(
+        Translation3::from(Vector3::from(h.nav_position_ned_m)),
+        UnitQuaternion::from_rotation_matrix(&Rotation3::from_euler_angles(r, p, y)),
+    );
+    // Mounting convention of the bus: positive pitch tilts the sonar DOWN, i.e. body->sonar =
+    // Rz(yaw) Ry(-pitch) Rx(roll) (the opposite of the aerospace nose-up pitch used for the
+    // vehicle attitude).
+    let [mr, mp, my] = h.mounting.orientation_rad;
+    let mount = Isometry3::from_parts(
+        Translation3::from(Vector3::from(h.mounting.position_body_m)),
+        UnitQuaternion::from_rotation_matrix(&Rotation3::from_euler_angles(mr, -mp, my)),
+    );
+    Some(body * mount)
+}
+
+/// The motion between two frames predicted from their navigation estimates: the relative sonar
+/// pose, expressed in the previous sonar frame and projected onto its fan plane (x, y and the
+/// rotation about the sonar's z axis). `None` when either frame has no valid navigation.
+pub fn predict_motion(prev: &FlsFrameHeader, cur: &FlsFrameHeader) -> Option<Motion2> {
+    let a = sonar_pose_world(prev)?;
+    let b = sonar_pose_world(cur)?;
+    let rel = a.inverse() * b;
+    let t = rel.translation.vector;
+    let m = rel.rotation.to_rotation_matrix();
+    let dtheta = m[(1, 0)].atan2(m[(0, 0)]);
+    let out = Motion2::new(t.x, t.y, dtheta);
+    out.is_finite().then_some(out)
+}
+
+/// Registration parameters (defaults suit 5 mm pixels and consecutive frames at 1-15 fps).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RegistrationConfig {
+    /// Width of the raised-cosine taper inside the fan edges, m.
+    pub taper_m: f64,
+    /// Half-width of the cross-fade between the far and the near band, m.
+    pub split_taper_m: f64,
+    /// Extra rounds of the two-band refinement after the first (each: one warp, two band
+    /// FFTs and two inverse FFTs).
+    pub refine_iterations: usize,
+    /// Estimate the rotation (false: translation only, rotation taken from the prediction or 0).
+    pub estimate_rotation: bool,
+    /// Largest rotation searched between two frames without a prediction, rad.
+    pub max_rotation_rad: f64,
+    /// Largest translation searched without a prediction, m.
+    pub max_shift_m: f64,
+    /// Angle bins of the rotation signature over 180 deg.
+    pub angle_bins: usize,
+    /// Rings of the rotation signature.
+    pub rings: usize,
+    /// Frequency band of the rotation signature, cycles per pixel.
+    pub ring_min: f64,
+    pub ring_max: f64,
+    /// Width of the angular high-pass of the signature (moving average removed), rad.
+    pub angle_highpass_rad: f64,
+    /// Standard deviation of the Gaussian peak shape imposed on the phase correlation, px
+    /// (a low-pass: it also suppresses the beam-interpolation pattern of the far range).
+    pub peak_sigma_px: f64,
+    /// Low-frequency cut of the phase correlation, cycles/pixel: weights are multiplied by
+    /// `1 - exp(-f^2 / (2 lowcut^2))`, which removes the smooth sensor-fixed intensity pattern
+    /// (range gain, beam pattern) that would pull the estimate towards no motion. 0 = off.
+    pub lowcut_cycles_px: f64,
+    /// Minimum peak-to-sidelobe ratio for the image estimate to be trusted.
+    pub min_psr: f64,
+    /// Minimum normalised peak height (0..1) for the image estimate to be trusted.
+    pub min_peak: f64,
+    /// Largest disagreement with the predicted translation accepted, m.
+    pub max_deviation_m: f64,
+    /// Largest disagreement with the predicted rotation accepted, rad.
+    pub max_deviation_rad: f64,
+}
+
+impl Default for RegistrationConfig {
+    fn default() -> Self {
+        RegistrationConfig {
+            taper_m: 0.06,
+            split_taper_m: 0.1,
+            refine_iterations: 1,
+            estimate_rotation: true,
+            max_rotation_rad: 8f64.to_radians(),
+            max_shift_m: 0.3,
+            angle_bins: 360,
+            rings: 48,
+            ring_min: 0.04,
+            ring_max: 0.3,
+            angle_highpass_rad: 10f64.to_radians(),
+            peak_sigma_px: 1.5,
+            lowcut_cycles_px: 0.02,
+            min_psr: 10.0,
+            min_peak: 0.02,
+            max_deviation_m: 0.1,
+            max_deviation_rad: 3f64.to_radians(),
+        }
+    }
+}
+
+impl RegistrationConfig {
+    fn check(&self) -> Result<(), RegistrationError> {
+        let bad = |s: &str| Err(RegistrationError::BadConfig(s.to_string()));
+        let pos = |v: f64| v.is_finite() && v > 0.0;
+        if !pos(self.taper_m) || !pos(self.split_taper_m) {
+            return bad("taper_m and split_taper_m must be > 0");
+        }
+        if !pos(self.max_rotation_rad) || self.max_rotation_rad > 0.5 {
+            return bad("max_rotation_rad must be in (0, 0.5]");
+        }
+        if !pos(self.max_shift_m) {
+            return bad("max_shift_m must be > 0");
+        }
+        if self.angle_bins < 16 || self.rings < 2 {
+            return bad("need angle_bins >= 16 and rings >= 2");
+        }
+        if !(self.ring_min > 0.0 && self.ring_max > self.ring_min && self.ring_max < 0.49) {
+            return bad("need 0 < ring_min < ring_max < 0.49 cycles/pixel");
+        }
+        if !pos(self.angle_highpass_rad) || !pos(self.peak_sigma_px) {
+            return bad("angle_highpass_rad and peak_sigma_px must be > 0");
+        }
+        if !(self.lowcut_cycles_px.is_finite() && (0.0..0.2).contains(&self.lowcut_cycles_px)) {
+            return bad("lowcut_cycles_px must be in [0, 0.2)");
+        }
+        if !(self.min_psr.is_finite() && self.min_peak.is_finite()) {
+            return bad("min_psr and min_peak must be finite");
+        }
+        if !pos(self.max_deviation_m) || !pos(self.max_deviation_rad) {
+            return bad("max_deviation_m and max_deviation_rad must be > 0");
+        }
+        Ok(())
+    }
+}
+
+/// Where a [`Registration`]'s motion comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MotionSource {
+    /// The image estimate, strong and consistent with the prediction (if any).
+    Image,
+    /// The navigation prediction (image estimate weak or inconsistent).
+    Predicted,
+    /// Weak image estimate and no prediction: the motion is [`Motion2::IDENTITY`].
+    Unavailable,
+}
+
+/// Quality figures of an image estimate.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RegistrationQuality {
+    /// Phase-correlation peak height normalised so that identical (shifted) images give 1.
+    pub peak: f64,
+    /// Peak-to-sidelobe ratio of the phase correlation: (peak - mean) / std outside the peak.
+    pub psr: f64,
+    /// Normalised correlation of the rotation signatures at the estimated rotation (-1..1;
+    /// 0 when the rotation was not estimated).
+    pub rotation_peak: f64,
+    /// Range bands whose phase correlation was strong: 2 = translation and rotation refined
+    /// from both, 1 = translation from one band with the spectral rotation, 0 = weak.
+    pub bands: u8,
+}
+
+/// Result of registering one frame pair.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Registration {
+    /// The motion to use (see `source`).
+    pub motion: Motion2,
+    pub source: MotionSource,
+    /// What the images alone gave, whatever `source` is.
+    pub image_motion: Motion2,
+    pub quality: RegistrationQuality,
+}
+
+/// A frame ready for registration (computed once per frame, reused for two pairs).
+#[derive(Debug, Clone)]
+pub struct PreparedFrame {
+    /// Mean-removed, windowed image (grid size).
+    windowed: Vec<f32>,
+    /// Spectra of the far and near bands of `windowed`.
+    bands: [Spectrum; 2],
+    signature: Vec<f32>,
+}
+
+/// One bilinear tap of the rotation signature into the half spectrum.
+#[derive(Debug, Clone, Copy)]
+struct SigTap {
+    idx: [u32; 4],
+    w: [f32; 4],
+}
+
+/// One of the two range bands used for phase correlation.
+#[derive(Debug, Clone)]
+struct Band {
+    /// First image row of the band and number of rows.
+    row0: usize,
+    rows: usize,
+    /// Split weight per band row (multiplies the windowed image), sums to 1 with the other band.
+    split: Vec<f32>,
+    /// Centroid of the band's squared window, sonar frame m.
+    centroid_m: (f64, f64),
+}
+
+/// Per-band phase-correlation result.
+#[derive(Debug, Clone, Copy)]
+struct BandShift {
+    /// Shift of the band's content in metres (model `cur(q) = K(q + u)`).
+    u_m: (f64, f64),
+    peak: f64,
+    psr: f64,
+}
+
+/// Registers frames of one Cartesian grid. Holds FFT plans and scratch: one per thread.
+#[derive(Debug)]
+pub struct Registrar {
+    cfg: RegistrationConfig,
+    grid: CartesianGrid,
+    window: Image,
+    window_sum: f64,
+    bands: [Band; 2],
+    fft: Fft2,
+    sig_taps: Vec<SigTap>,
+    /// Gaussian weight per stored spectrum bin.
+    gauss: Vec<f32>,
+    /// Correlation value of a perfect match (to normalise the peak to 1).
+    gauss_norm: f32,
+    // scratch
+    band_img: Vec<f32>,
+    warped: Vec<f32>,
+    warped_bands: [Spectrum; 2],
+    cross: Spectrum,
+    corr: Vec<f32>,
+}
+
+/// Largest residual rotation the two-band refinement may apply on top of the spectral
+/// estimate, rad; beyond it the bands are deemed inconsistent.
+const MAX_REFINEMENT_RAD: f64 = 0.02;
+
+impl Registrar {
+    /// A registrar for the images of `p2c`, windowed with its apodised fan mask.
+    pub fn new(p2c: &PolarToCartesian, cfg: RegistrationConfig) -> Result<Registrar, RegistrationError> {
+        cfg.check()?;
+        let window = p2c.apodised_mask(cfg.taper_m);
+        Registrar::with_window(p2c.grid(), window, cfg)
+    }
+
+    /// A registrar with an explicit window (grid size, values in 0..1, smooth).
+    pub fn with_window(
+        grid: &CartesianGrid,
+        window: Image,
+        cfg: RegistrationConfig,
+    ) -> Result<Registrar, RegistrationError> {
+        cfg.check()?;
+        if window.rows != grid.rows || window.cols != grid.cols || window.data.len() != grid.rows * grid.cols {
+            return Err(RegistrationError::SizeMismatch {
+                rows: window.rows,
+                cols: window.cols,
+                grid_rows: grid.rows,
+                grid_cols: grid.cols,
+            });
+        }
+        if grid.rows < 16 || grid.cols < 16 {
+            return Err(RegistrationError::BadConfig(format!(
+                "image of {}x{} pixels is too small to register (16x16 at least)",
+                grid.rows, grid.cols
+            )));
+        }
+        let bands = Registrar::make_bands(grid, &window, cfg.split_taper_m);
+        let band_rows = bands[0].rows.max(bands[1].rows);
+        let fft = Fft2::for_image(band_rows, grid.cols)?;
+        let (fr, fc) = (fft.rows(), fft.cols());
+        let hc = fc / 2 + 1;
+        // Rotation signature taps: ring i, angle j -> frequency rho (sin phi, cos phi) in
+        // (row, col) cycles/pixel, folded into the stored half plane (col freq >= 0).
+        let mut sig_taps = Vec::with_capacity(cfg.rings * cfg.angle_bins);
+        for i in 0..cfg.rings {
+            let rho = cfg.ring_min + (cfg.ring_max - cfg.ring_min) * i as f64 / (cfg.rings - 1) as f64;
+            for j in 0..cfg.angle_bins {
+                let phi = std::f64::consts::PI * j as f64 / cfg.angle_bins as f64;
+                let (mut fy, mut fx) = (rho * phi.sin(), rho * phi.cos());
+                if fx < 0.0 {
+                    fy = -fy;
+                    fx = -fx;
+                }
+                let kr = (fy * fr as f64).rem_euclid(fr as f64);
+                let kc = (fx * fc as f64).min((hc - 1) as f64 - 1e-9);
+                let (r0, c0) = (kr.floor() as usize % fr, kc.floor() as usize);
+                let (tr, tc) = ((kr - kr.floor()) as f32, (kc - kc.floor()) as f32);
+                let r1 = (r0 + 1) % fr;
+                let c1 = (c0 + 1).min(hc - 1);
+                let id = |r: usize, c: usize| (c * fr + r) as u32;
+                sig_taps.push(SigTap {
+                    idx: [id(r0, c0), id(r0, c1), id(r1, c0), id(r1, c1)],
+                    w: [
+                        (1.0 - tr) * (1.0 - tc),
+                        (1.0 - tr) * tc,
+                        tr * (1.0 - tc),
+                        tr * tc,
+                    ],
+                });
+            }
+        }
+        // Gaussian peak shape: spectrum of a spatial Gaussian of std sigma px.
+        let s2 = 2.0 * (std::f64::consts::PI * cfg.peak_sigma_px).powi(2);
+        let lc = cfg.lowcut_cycles_px;
+        let weight = |f2: f64| -> f64 {
+            let lp = (-(s2) * f2).exp();
+            if lc > 0.0 {
+                lp * (1.0 - (-f2 / (2.0 * lc * lc)).exp())
+            } else {
+                lp
+            }
+        };
+        let mut g = Spectrum::zeros(fr, fc);
+        g.for_each_freq_mut(|fy, fx, v| {
+            *v = Complex32::new(weight((fy * fy + fx * fx) as f64) as f32, 0.0);
+        });
+        let gauss: Vec<f32> = g.as_slice().iter().map(|v| v.re).collect();
+        // Perfect match value: mean of the weights over the full (Hermitian) spectrum.
+        let mut full = 0.0f64;
+        for kr in 0..fr {
+            for kc in 0..fc {
+                let fy = crate::fft::signed_freq(kr, fr) as f64 / fr as f64;
+                let fx = crate::fft::signed_freq(kc, fc) as f64 / fc as f64;
+                full += weight(fy * fy + fx * fx);
+            }
+        }
+        let gauss_norm = (full / (fr * fc) as f64) as f32;
+        let window_sum: f64 = window.data.iter().map(|&w| w as f64).sum();
+        Ok(Registrar {
+            band_img: vec![0.0; band_rows * grid.cols],
+            warped: vec![0.0; grid.rows * grid.cols],
+            warped_bands: [Spectrum::zeros(fr, fc), Spectrum::zeros(fr, fc)],
+            cross: Spectrum::zeros(fr, fc),
+            corr: vec![0.0; fr * fc],
+            cfg,
+            grid: *grid,
+            window,
+            window_sum,
+            bands,
+            fft,
+            sig_taps,
+            gauss,
+            gauss_norm,
+        })
+    }
+
+    /// Splits the image rows into a far and a near band holding equal window energy, with a
+    /// raised-cosine cross-fade of `taper_m` half-width between them.
+    fn make_bands(grid: &CartesianGrid, window: &Image, taper_m: f64) -> [Band; 2] {
+        let (rows, cols) = (grid.rows, grid.cols);
+        let energy: Vec<f64> = (0..rows)
+            .map(|r| window.data[r * cols..(r + 1) * cols].iter().map(|&w| (w * w) as f64).sum())
+            .collect();
+        let total: f64 = energy.iter().sum();
+        let mut acc = 0.0;
+        let mut split = rows / 2;
+        for (r, e) in energy.iter().enumerate() {
+            acc += e;
+            if acc >= 0.5 * total {
+                split = r;
+                break;
+            }
+        }
+        let half = ((taper_m / grid.resolution_m).round() as usize).clamp(1, rows / 4);
+        let split = split.clamp(half + 1, rows - half - 1);
+        // Far-band weight of image row r: 1 above split-half, 0 below split+half.
+        let far_w = |r: usize| -> f32 {
+            let t = (r as f64 - (split - half) as f64) / (2 * half) as f64;
+            let t = t.clamp(0.0, 1.0);
+            (0.5 + 0.5 * (std::f64::consts::PI * t).cos()) as f32
+        };
+        let far_end = split + half + 1;
+        let near_start = split - half;
+        let make = |row0: usize, nrows: usize, far: bool| -> Band {
+            let split: Vec<f32> = (row0..row0 + nrows)
+                .map(|r| if far { far_w(r) } else { 1.0 - far_w(r) })
+                .collect();
+            let (mut sw, mut sx, mut sy) = (0.0f64, 0.0f64, 0.0f64);
+            for (k, &s) in split.iter().enumerate() {
+                let r = row0 + k;
+                for c in 0..cols {
+                    let w = (window.data[r * cols + c] * s) as f64;
+                    let w2 = w * w;
+                    let (x, y) = grid.pixel_to_sonar(r as f64, c as f64);
+                    sw += w2;
+                    sx += w2 * x;
+                    sy += w2 * y;
+                }
+            }
+            let centroid_m = if sw > 0.0 { (sx / sw, sy / sw) } else { (0.0, 0.0) };
+            Band {
+                row0,
+                rows: nrows,
+                split,
+                centroid_m,
+            }
+        };
+        [make(0, far_end, true), make(near_start, rows - near_start, false)]
+    }
+
+    /// The configuration in use.
+    pub fn config(&self) -> &RegistrationConfig {
+        &self.cfg
+    }
+
+    /// The apodised window in use.
+    pub fn window(&self) -> &Image {
+        &self.window
+    }
+
+    /// Size of the (band) FFTs, (rows, cols).
+    pub fn fft_size(&self) -> (usize, usize) {
+        (self.fft.rows(), self.fft.cols())
+    }
+
+    fn check_image(&self, img: &Image) -> Result<(), RegistrationError> {
+        if img.rows != self.grid.rows || img.cols != self.grid.cols || img.data.len() != img.rows * img.cols {
+            return Err(RegistrationError::SizeMismatch {
+                rows: img.rows,
+                cols: img.cols,
+                grid_rows: self.grid.rows,
+                grid_cols: self.grid.cols,
+            });
+        }
+        Ok(())
+    }
+
+    /// FFT of band `b` of a windowed full-size image into `out`.
+    fn band_fft(&mut self, src: &[f32], b: usize, out: &mut Spectrum) -> Result<(), RegistrationError> {
+        let cols = self.grid.cols;
+        let band = &self.bands[b];
+        let n = band.rows * cols;
+        for (k, &s) in band.split.iter().enumerate() {
+            let r = band.row0 + k;
+            let dst = &mut self.band_img[k * cols..(k + 1) * cols];
+            for (d, &v) in dst.iter_mut().zip(&src[r * cols..(r + 1) * cols]) {
+                *d = v * s;
+            }
+        }
+        let rows = band.rows;
+        self.fft
+            .forward_padded_into(&self.band_img[..n], rows, cols, out)?;
+        Ok(())
+    }
+
+    /// Windowing, band FFTs and rotation signature of one frame.
+    pub fn prepare(&mut self, img: &Image) -> Result<PreparedFrame, RegistrationError> {
+        self.check_image(img)?;
+        let mut acc = 0.0f64;
+        for (&v, &w) in img.data.iter().zip(&self.window.data) {
+            if v.is_finite() {
+                acc += (v * w) as f64;
+            }
+        }
+        let mean = if self.window_sum > 0.0 {
+            (acc / self.window_sum) as f32
+        } else {
+            0.0
+        };
+        let windowed: Vec<f32> = img
+            .data
+            .iter()
+            .zip(&self.window.data)
+            .map(|(&v, &w)| if v.is_finite() { (v - mean) * w } else { 0.0 })
+            .collect();
+        let (fr, fc) = (self.fft.rows(), self.fft.cols());
+        let mut bands = [Spectrum::zeros(fr, fc), Spectrum::zeros(fr, fc)];
+        for (b, spec) in bands.iter_mut().enumerate() {
+            self.band_fft(&windowed, b, spec)?;
+        }
+        let signature = self.signature(&bands);
+        Ok(PreparedFrame {
+            windowed,
+            bands,
+            signature,
+        })
+    }
+
+    /// Rotation signature from the summed power spectra of the bands.
+    fn signature(&self, bands: &[Spectrum; 2]) -> Vec<f32> {
+        let (na, _) = (self.cfg.angle_bins, self.cfg.rings);
+        let (d0, d1) = (bands[0].as_slice(), bands[1].as_slice());
+        let mut sig = vec![0.0f32; self.sig_taps.len()];
+        for (s, t) in sig.iter_mut().zip(&self.sig_taps) {
+            let mut p = 0.0f32;
+            for k in 0..4 {
+                let i = t.idx[k] as usize;
+                p += t.w[k] * (d0[i].norm_sqr() + d1[i].norm_sqr());
+            }
+            *s = 0.5 * (p + 1e-20).ln();
+        }
+        // Per ring: remove a circular moving average (angular high-pass), then unit norm.
+        let half = ((self.cfg.angle_highpass_rad / std::f64::consts::PI * na as f64 / 2.0).round() as usize)
+            .clamp(1, na / 2 - 1);
+        let w = (2 * half + 1) as f32;
+        let mut tmp = vec![0.0f32; na];
+        for ring in sig.chunks_exact_mut(na) {
+            let mut run: f32 = (0..=2 * half).map(|k| ring[(k + na - half) % na]).sum();
+            for (j, t) in tmp.iter_mut().enumerate() {
+                *t = ring[j] - run / w;
+                run += ring[(j + half + 1) % na] - ring[(j + na - half) % na];
+            }
+            let norm = tmp.iter().map(|v| v * v).sum::<f32>().sqrt();
+            let inv = if norm > 0.0 { 1.0 / norm } else { 0.0 };
+            for (r, t) in ring.iter_mut().zip(&tmp) {
+                *r = t * inv;
+            }
+        }
+        sig
+    }
+
+    /// Rotation from the signatures, searched over `[lo, hi]` rad; (estimate, correlation).
+    fn rotation(&self, a: &PreparedFrame, b: &PreparedFrame, lo: f64, hi: f64) -> (f64, f64) {
+        let na = self.cfg.angle_bins;
+        let bin = std::f64::consts::PI / na as f64;
+        let s_lo = (lo / bin).floor() as isize - 1;
+        let s_hi = (hi / bin).ceil() as isize + 1;
+        let nr = self.cfg.rings as f64;
+        // c(s) = sum_j cur(j) prev(j + s): the current spectrum is the previous one rotated.
+        let corr_at = |s: isize| -> f64 {
+            let sh = s.rem_euclid(na as isize) as usize;
+            let mut acc = 0.0f32;
+            for (rb, ra) in b.signature.chunks_exact(na).zip(a.signature.chunks_exact(na)) {
+                let (ra1, ra0) = ra.split_at(sh);
+                let mut part = 0.0f32;
+                for (x, y) in rb.iter().zip(ra0.iter().chain(ra1)) {
+                    part += x * y;
+                }
+                acc += part;
+            }
+            acc as f64 / nr
+        };
+        let vals: Vec<(isize, f64)> = (s_lo..=s_hi).map(|s| (s, corr_at(s))).collect();
+        // Best interior bin (the two ends only serve the parabola).
+        let mut best = 1;
+        for k in 1..vals.len() - 1 {
+            if vals[k].1 > vals[best].1 {
+                best = k;
+            }
+        }
+        let (cm, c0, cp) = (vals[best - 1].1, vals[best].1, vals[best + 1].1);
+        let den = cm - 2.0 * c0 + cp;
+        let delta = if den < 0.0 {
+            (0.5 * (cm - cp) / den).clamp(-0.5, 0.5)
+        } else {
+            0.0
+        };
+        ((vals[best].0 as f64 + delta) * bin, c0)
+    }
+
+    /// Phase correlation of band `b` of the current frame against the (rotated) reference;
+    /// the peak is searched within `half_m` of `center_m` (a band shift, metres).
+    fn band_shift(
+        &mut self,
+        cur: &Spectrum,
+        reference: &Spectrum,
+        center_m: (f64, f64),
+        half_m: f64,
+    ) -> Result<BandShift, RegistrationError> {
+        cur.multiply_conj_into(reference, &mut self.cross)?;
+        let mean_mag = self.cross.as_slice().iter().map(|v| v.norm()).sum::<f32>()
+            / self.cross.as_slice().len() as f32;
+        let tiny = 1e-9 * mean_mag + 1e-30;
+        for (v, &g) in self.cross.as_mut_slice().iter_mut().zip(&self.gauss) {
+            let n = v.norm();
+            *v = if n > tiny { *v * (g / n) } else { Complex32::new(0.0, 0.0) };
+        }
+        self.fft.inverse_into(&self.cross, &mut self.corr)?;
+        // cur(p) = ref(p - s) in pixels; a band shift u (m, model cur(q) = K(q + u)) is the
+        // pixel shift s = (u_x / res, -u_y / res).
+        let res = self.grid.resolution_m;
+        let (fr, fc) = (self.fft.rows() as isize, self.fft.cols() as isize);
+        let half_px = (half_m / res).ceil() as isize;
+        let hr = half_px.min(fr / 2 - 2).max(1);
+        let hcl = half_px.min(fc / 2 - 2).max(1);
+        let (cr, cc) = ((center_m.0 / res).round() as isize, (-center_m.1 / res).round() as isize);
+        let corr = &self.corr;
+        let at = |r: isize, c: isize| -> f32 { corr[(r.rem_euclid(fr) * fc + c.rem_euclid(fc)) as usize] };
+        let mut best = (cr, cc, f32::MIN);
+        for r in cr - hr..=cr + hr {
+            for c in cc - hcl..=cc + hcl {
+                let v = at(r, c);
+                if v > best.2 {
+                    best = (r, c, v);
+                }
+            }
+        }
+        let (pr, pc, pv) = best;
+        let dr = gauss_fit(at(pr - 1, pc), pv, at(pr + 1, pc));
+        let dc = gauss_fit(at(pr, pc - 1), pv, at(pr, pc + 1));
+        let (sr, sc) = (pr as f64 + dr, pc as f64 + dc);
+        // PSR: statistics outside a (2*5+1)^2 zone around the peak.
+        let excl = 5isize;
+        let (mut s1, mut s2, mut n) = (0.0f64, 0.0f64, corr.len() as f64);
+        for &v in corr.iter() {
+            s1 += v as f64;
+            s2 += (v as f64) * (v as f64);
+        }
+        for r in pr - excl..=pr + excl {
+            for c in pc - excl..=pc + excl {
+                let v = at(r, c) as f64;
+                s1 -= v;
+                s2 -= v * v;
+                n -= 1.0;
+            }
+        }
+        let mean = s1 / n.max(1.0);
+        let var = (s2 / n.max(1.0) - mean * mean).max(0.0);
+        let psr = if var > 0.0 { (pv as f64 - mean) / var.sqrt() } else { 0.0 };
+        let peak = if self.gauss_norm > 0.0 { (pv / self.gauss_norm) as f64 } else { 0.0 };
+        Ok(BandShift {
+            u_m: (sr * res, -sc * res),
+            peak,
+            psr,
+        })
+    }
+
+    /// Phase correlation of both bands of `cur` against `prev` rotated by `theta0`.
+    fn band_shifts(
+        &mut self,
+        prev: &PreparedFrame,
+        cur: &PreparedFrame,
+        theta0: f64,
+        predicted: Option<Motion2>,
+    ) -> Result<[BandShift; 2], RegistrationError> {
+        let use_warp = theta0.abs() > 1e-6;
+        let mut wb = std::mem::replace(
+            &mut self.warped_bands,
+            [Spectrum::zeros(0, 0), Spectrum::zeros(0, 0)],
+        );
+        let result = self.band_shifts_with(prev, cur, theta0, predicted, use_warp, &mut wb);
+        self.warped_bands = wb;
+        result
+    }
+
+    fn band_shifts_with(
+        &mut self,
+        prev: &PreparedFrame,
+        cur: &PreparedFrame,
+        theta0: f64,
+        predicted: Option<Motion2>,
+        use_warp: bool,
+        wb: &mut [Spectrum; 2],
+    ) -> Result<[BandShift; 2], RegistrationError> {
+        if use_warp {
+            let rot = Motion2::new(0.0, 0.0, theta0);
+            let mut warped = std::mem::take(&mut self.warped);
+            warp_slice(&prev.windowed, &self.grid, &rot, &mut warped);
+            let r0 = self.band_fft(&warped, 0, &mut wb[0]);
+            let r1 = r0.and_then(|_| self.band_fft(&warped, 1, &mut wb[1]));
+            self.warped = warped;
+            r1?;
+        }
+        // Model: cur(q) = K(R(d) q + t'), K = prev rotated by theta0, t' = R(theta0)^T t;
+        // band b sees u_b = t' + d (-c_y, c_x) at its centroid c.
+        let cfg = &self.cfg;
+        let (center_t, half_m) = match predicted {
+            Some(p) => {
+                let (s, c) = (-theta0).sin_cos();
+                ((c * p.dx_m - s * p.dy_m, s * p.dx_m + c * p.dy_m), cfg.max_deviation_m)
+            }
+            None => ((0.0, 0.0), cfg.max_shift_m),
+        };
+        let mut shifts = [BandShift { u_m: (0.0, 0.0), peak: 0.0, psr: 0.0 }; 2];
+        for (b, shift) in shifts.iter_mut().enumerate() {
+            let reference = if use_warp { &wb[b] } else { &prev.bands[b] };
+            *shift = self.band_shift(&cur.bands[b], reference, center_t, half_m)?;
+        }
+        Ok(shifts)
+    }
+
+    /// Registers two prepared frames; `predicted` (pose of `cur` in `prev`, from navigation)
+    /// centres the searches and is the fallback.
+    pub fn register_prepared(
+        &mut self,
+        prev: &PreparedFrame,
+        cur: &PreparedFrame,
+        predicted: Option<Motion2>,
+    ) -> Result<Registration, RegistrationError> {
+        let predicted = predicted.filter(|p| p.is_finite());
+        let cfg = self.cfg.clone();
+        // 1. Coarse rotation from the spectra.
+        let (theta0, rot_peak) = if cfg.estimate_rotation {
+            let (lo, hi) = match predicted {
+                Some(p) => (
+                    p.dtheta_rad - cfg.max_deviation_rad,
+                    p.dtheta_rad + cfg.max_deviation_rad,
+                ),
+                None => (-cfg.max_rotation_rad, cfg.max_rotation_rad),
+            };
+            self.rotation(prev, cur, lo, hi)
+        } else {
+            (predicted.map_or(0.0, |p| p.dtheta_rad), 0.0)
+        };
+        // 2.-4., iterated: rotate the previous frame by the current rotation estimate, phase
+        //    correlation per band, and from the band shifts the translation and the residual
+        //    rotation (each iteration removes the peak smear the residual rotation caused).
+        let mut theta0 = theta0;
+        let mut last = (0.0, 0.0, 0.0, 0u8, [BandShift { u_m: (0.0, 0.0), peak: 0.0, psr: 0.0 }; 2]);
+        for iter in 0..=cfg.refine_iterations {
+            let shifts = self.band_shifts(prev, cur, theta0, predicted)?;
+            let (tpx, tpy, d, bands_used) = combine_bands(&shifts, &[self.bands[0].centroid_m, self.bands[1].centroid_m], &cfg);
+            last = (tpx, tpy, d, bands_used, shifts);
+            if iter < cfg.refine_iterations && bands_used == 2 && d.abs() > 1e-5 {
+                theta0 += d;
+            } else {
+                break;
+            }
+        }
+        let (tpx, tpy, d, bands_used, shifts) = last;
+        let theta = theta0 + d;
+        let (s, co) = theta0.sin_cos();
+        let image_motion = Motion2::new(co * tpx - s * tpy, s * tpx + co * tpy, theta);
+        let used: Vec<&BandShift> = match bands_used {
+            2 => shifts.iter().collect(),
+            _ => vec![if shifts[0].psr >= shifts[1].psr { &shifts[0] } else { &shifts[1] }],
+        };
+        let quality = RegistrationQuality {
+            peak: used.iter().map(|s| s.peak).sum::<f64>() / used.len() as f64,
+            psr: used.iter().map(|s| s.psr).fold(f64::INFINITY, f64::min),
+            rotation_peak: rot_peak,
+            bands: bands_used,
+        };
+        let strong_all = bands_used > 0 && image_motion.is_finite();
+        let consistent = predicted.is_none_or(|p| {
+            (image_motion.dx_m - p.dx_m).hypot(image_motion.dy_m - p.dy_m) <= cfg.max_deviation_m
+                && wrap_angle(image_motion.dtheta_rad - p.dtheta_rad).abs() <= cfg.max_deviation_rad
+        });
+        let (motion, source) = match (strong_all && consistent, predicted) {
+            (true, _) => (image_motion, MotionSource::Image),
+            (false, Some(p)) => (p, MotionSource::Predicted),
+            (false, None) => (Motion2::IDENTITY, MotionSource::Unavailable),
+        };
+        tracing::trace!(?image_motion, ?source, ?quality, "registered frame pair");
+        Ok(Registration {
+            motion,
+            source,
+            image_motion,
+            quality,
+        })
+    }
+
+    /// Registers two Cartesian frames (prepares both; use [`Self::prepare`] and
+    /// [`Self::register_prepared`] in a stream to transform each frame once).
+    pub fn register(
+        &mut self,
+        prev: &Image,
+        cur: &Image,
+        predicted: Option<Motion2>,
+    ) -> Result<Registration, RegistrationError> {
+        let a = self.prepare(prev)?;
+        let b = self.prepare(cur)?;
+        self.register_prepared(&a, &b, predicted)
+    }
+}
+
+/// Resamples an older frame into a newer frame's pixels: `out(q) = src(m.new_to_old(q))`
+/// (bilinear, 0 where the source falls outside), `m` = pose of the newer frame in the older.
+/// `src` and `out` are `grid.rows x grid.cols`.
+pub fn warp_slice(src: &[f32], grid: &CartesianGrid, m: &Motion2, out: &mut [f32]) {
+    let (rows, cols) = (grid.rows, grid.cols);
+    let (s, c) = m.dtheta_rad.sin_cos();
+    // Source pixel of output pixel (row, col) is affine: r' = r00 + c*row + s*col,
+    // c' = c00 - s*row + c*col (derived from pixel_to_sonar / sonar_to_pixel).
+    let (x0, y0) = grid.pixel_to_sonar(0.0, 0.0);
+    let (xs, ys) = m.new_to_old(x0, y0);
+    let (r00, c00) = grid.sonar_to_pixel(xs, ys);
+    let rmax = rows as f64 - 1.0;
+    let cmax = cols as f64 - 1.0;
+    for row in 0..rows {
+        let rb = r00 + c * row as f64;
+        let cb = c00 - s * row as f64;
+        let dst = &mut out[row * cols..(row + 1) * cols];
+        for (col, d) in dst.iter_mut().enumerate() {
+            let r = rb + s * col as f64;
+            let cc = cb + c * col as f64;
+            if !(r >= 0.0 && cc >= 0.0 && r <= rmax && cc <= cmax) {
+                *d = 0.0;
+                continue;
+            }
+            let r0 = (r as usize).min(rows.saturating_sub(2));
+            let c0 = (cc as usize).min(cols.saturating_sub(2));
+            let fr = (r - r0 as f64) as f32;
+            let fc = (cc - c0 as f64) as f32;
+            let i = r0 * cols + c0;
+            let (a, b) = (src[i], src[i + 1]);
+            let (e, f) = (src[i + cols], src[i + cols + 1]);
+            let top = a + fc * (b - a);
+            let bot = e + fc * (f - e);
+            *d = top + fr * (bot - top);
+        }
+    }
+}
+
+/// [`warp_slice`] for images.
+pub fn warp_image(src: &Image, grid: &CartesianGrid, m: &Motion2) -> Image {
+    let mut out = Image::new(grid.rows, grid.cols);
+    if src.rows == grid.rows && src.cols == grid.cols && grid.rows >= 2 && grid.cols >= 2 {
+        warp_slice(&src.data, grid, m, &mut out.data);
+    }
+    out
+}
+
+
+/// Sub-sample offset of a peak from three samples: Gaussian (log-parabola) fit, or a parabola
+/// when a sample is not positive; within +-0.5.
+fn gauss_fit(m: f32, z: f32, p: f32) -> f64 {
+    if m > 0.0 && z > 0.0 && p > 0.0 {
+        let (lm, lz, lp) = ((m as f64).ln(), (z as f64).ln(), (p as f64).ln());
+        let den = lm - 2.0 * lz + lp;
+        if den < 0.0 {
+            return (0.5 * (lm - lp) / den).clamp(-0.5, 0.5);
+        }
+    }
+    let den = (m - 2.0 * z + p) as f64;
+    if den < 0.0 {
+        (0.5 * (m - p) as f64 / den).clamp(-0.5, 0.5)
+    } else {
+        0.0
+    }
+}
+
+/// Translation `t'` (m, in the rotated frame) and residual rotation from the band shifts: both
+/// bands strong -> least squares on the 4 shift components; one strong band (or inconsistent
+/// bands) -> that band's shift and no residual rotation. Returns (t'_x, t'_y, d, bands used).
+fn combine_bands(
+    shifts: &[BandShift; 2],
+    c: &[(f64, f64); 2],
+    cfg: &RegistrationConfig,
+) -> (f64, f64, f64, u8) {
+    let strong = |s: &BandShift| {
+        s.psr >= cfg.min_psr && s.peak >= cfg.min_peak && s.u_m.0.is_finite() && s.u_m.1.is_finite()
+    };
+    let best = if shifts[0].psr >= shifts[1].psr { 0 } else { 1 };
+    let single = |k: usize, used: u8| (shifts[k].u_m.0, shifts[k].u_m.1, 0.0, used);
+    match (strong(&shifts[0]), strong(&shifts[1])) {
+        (true, true) => match solve_bands(shifts, c) {
+            Some((tx, ty, d)) if d.abs() <= MAX_REFINEMENT_RAD => (tx, ty, d, 2),
+            _ => single(best, 1),
+        },
+        (true, false) => single(0, 1),
+        (false, true) => single(1, 1),
+        (false, false) => single(best, 0),
+    }
+}
+
+/// Least squares for (t'_x, t'_y, d) from the band shifts `u_b = t' + d (-c_y, c_x)`.
+fn solve_bands(shifts: &[BandShift; 2], c: &[(f64, f64); 2]) -> Option<(f64, f64, f64)> {
+    let mut ata = nalgebra::Matrix3::<f64>::zeros();
+    let mut atb = nalgebra::Vector3::<f64>::zeros();
+    for (s, &(cx, cy)) in shifts.iter().zip(c) {
+        let rows = [
+            (nalgebra::Vector3::new(1.0, 0.0, -cy), s.u_m.0),
+            (nalgebra::Vector3::new(0.0, 1.0, cx), s.u_m.1),
+        ];
+        for (a, b) in rows {
+            ata += a * a.transpose();
+            atb += a * b;
+        }
+    }
+    let x = ata.lu().solve(&atb)?;
+    x.iter().all(|v| v.is_finite()).then_some((x[0], x[1], x[2]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::polar::synthetic::{SeabedTexture, SyntheticSonar};
+
+    struct Rig {
+        sonar: SyntheticSonar,
+        tex: SeabedTexture,
+        p2c: PolarToCartesian,
+    }
+
+    fn rig(nb: usize, ns: usize, seed: u64) -> Rig {
+        let sonar = SyntheticSonar::aris_like(nb, ns);
+        let tex = SeabedTexture::new(seed, (-0.5, 4.5), (-2.0, 2.0), 0.005);
+        let p2c = PolarToCartesian::new(&sonar.bearings_rad, ns, sonar.range_start_m, sonar.range_end_m, None).unwrap();
+        Rig { sonar, tex, p2c }
+    }
+
+    /// Pose of the second sonar given the first's and the motion (pose of 2nd in 1st).
+    fn apply(pose: (f64, f64, f64), m: &Motion2) -> (f64, f64, f64) {
+        let (s, c) = pose.2.sin_cos();
+        (
+            pose.0 + c * m.dx_m - s * m.dy_m,
+            pose.1 + s * m.dx_m + c * m.dy_m,
+            pose.2 + m.dtheta_rad,
+        )
+    }
+
+    fn frame(r: &Rig, pose: (f64, f64, f64), seed: u64) -> Image {
+        r.p2c.to_image(&r.sonar.render(&r.tex, pose, seed)).unwrap()
+    }
+
+    #[test]
+    fn motion_algebra() {
+        let a = Motion2::new(0.3, -0.1, 0.2);
+        let b = Motion2::new(-0.05, 0.2, -0.35);
+        let (x, y) = a.new_to_old(1.0, 2.0);
+        let (u, v) = a.old_to_new(x, y);
+        assert!((u - 1.0).abs() < 1e-12 && (v - 2.0).abs() < 1e-12);
+        let id = a.then(&a.inverse());
+        assert!(id.dx_m.abs() < 1e-12 && id.dy_m.abs() < 1e-12 && id.dtheta_rad.abs() < 1e-12);
+        // (a then b) maps like a(b(p)).
+        let ab = a.then(&b);
+        let (p, q) = b.new_to_old(0.7, -0.4);
+        let (p, q) = a.new_to_old(p, q);
+        let (p2, q2) = ab.new_to_old(0.7, -0.4);
+        assert!((p - p2).abs() < 1e-12 && (q - q2).abs() < 1e-12);
+    }
+
+    #[test]
+    fn prediction_from_navigation() {
+        let mut a = FlsFrameHeader::default();
+        a.nav_valid = 1;
+        a.nav_position_ned_m = [10.0, 5.0, 3.0];
+        a.nav_orientation_rad = [0.0, 0.0, 0.5];
+        a.mounting.position_body_m = [0.6, 0.0, 0.2];
+        a.mounting.orientation_rad = [0.0, 15f64.to_radians(), 0.0];
+        let mut b = a;
+        // Vehicle moves 0.1 m forward along its heading and yaws 2 deg to starboard.
+        b.nav_position_ned_m[0] += 0.1 * 0.5f64.cos();
+        b.nav_position_ned_m[1] += 0.1 * 0.5f64.sin();
+        b.nav_orientation_rad[2] += 2f64.to_radians();
+        // +15 deg mounting pitch looks down: the sonar's x axis has a positive (down) z in NED.
+        let pose = sonar_pose_world(&a).unwrap();
+        let boresight = pose.rotation * Vector3::x();
+        assert!((boresight.z - 15f64.to_radians().sin()).abs() < 1e-9, "{boresight:?}");
+        let m = predict_motion(&a, &b).unwrap();
+        // Forward in the tilted sonar frame: about 0.1 cos(15 deg), plus the lever arm of the
+        // 0.6 m offset swung by 2 deg (sideways ~ 0.6 * 0.035 = 2 cm).
+        assert!((m.dx_m - 0.1 * 15f64.to_radians().cos()).abs() < 2e-3, "{m:?}");
+        assert!(m.dy_m > 0.015 && m.dy_m < 0.025, "{m:?}");
+        assert!((m.dtheta_rad - 2f64.to_radians()).abs() < 0.1f64.to_radians(), "{m:?}");
+        b.nav_valid = 0;
+        assert!(predict_motion(&a, &b).is_none());
+        b.nav_valid = 1;
+        b.nav_position_ned_m[2] = f64::NAN;
+        assert!(predict_motion(&a, &b).is_none());
+    }
+
+    #[test]
+    fn warp_moves_content_as_the_motion_says() {
+        let r = rig(64, 250, 3);
+        let g = *r.p2c.grid();
+        let pose0 = (0.0, 0.0, 0.0);
+        let m = Motion2::new(0.04, -0.02, 1.5f64.to_radians());
+        let old = frame(&r, pose0, 1);
+        let new_clean = r.p2c.to_image(&r.sonar.render_with(&r.tex, apply(pose0, &m), 1, 0.0)).unwrap();
+        let old_clean = r.p2c.to_image(&r.sonar.render_with(&r.tex, pose0, 1, 0.0)).unwrap();
+        let warped = warp_image(&old_clean, &g, &m);
+        // Compare inside both masks, away from edges.
+        let (mut err, mut n, mut var) = (0.0, 0, 0.0);
+        let wmask = warp_image(r.p2c.mask(), &g, &m);
+        for i in 0..g.rows * g.cols {
+            if r.p2c.mask().data[i] > 0.0 && wmask.data[i] > 0.999 {
+                let d = (warped.data[i] - new_clean.data[i]) as f64;
+                err += d * d;
+                var += (new_clean.data[i] as f64 - 70.0).powi(2);
+                n += 1;
+            }
+        }
+        assert!(n > 1000);
+        assert!(err / var < 0.1, "warp residual {:.3} of the signal variance", err / var);
+        drop(old);
+    }
+
+    fn check_pair(r: &Rig, reg: &mut Registrar, m: Motion2, seed: u64, predicted: Option<Motion2>) -> (f64, f64, Registration) {
+        let pose0 = (1.0, 0.5, 0.3);
+        let a = frame(r, pose0, seed);
+        let b = frame(r, apply(pose0, &m), seed + 1000);
+        let out = reg.register(&a, &b, predicted).unwrap();
+        let res = r.p2c.grid().resolution_m;
+        let e = out.image_motion;
+        // Translation error: displacement error at the fan centre, pixels (at the sonar origin
+        // it would mostly measure the rotation error times the range); rotation error, deg.
+        let xc = 0.5 * (r.sonar.range_start_m + r.sonar.range_end_m);
+        let (ex, ey) = e.new_to_old(xc, 0.0);
+        let (tx, ty) = m.new_to_old(xc, 0.0);
+        let et = (ex - tx).hypot(ey - ty) / res;
+        let er = (e.dtheta_rad - m.dtheta_rad).to_degrees().abs();
+        (et, er, out)
+    }
+
+    #[test]
+    fn known_shifts_and_rotations_are_recovered_to_a_tenth() {
+        let r = rig(128, 500, 11);
+        let mut reg = Registrar::new(&r.p2c, RegistrationConfig::default()).unwrap();
+        let cases = [
+            Motion2::new(0.0, 0.0, 0.0),
+            Motion2::new(0.0123, 0.0, 0.0),
+            Motion2::new(0.031, -0.0172, 0.0),
+            Motion2::new(-0.008, 0.0257, 0.0),
+            Motion2::new(0.0, 0.0, 0.7f64.to_radians()),
+            Motion2::new(0.0, 0.0, -2.3f64.to_radians()),
+            Motion2::new(0.025, 0.011, 1.2f64.to_radians()),
+            Motion2::new(0.04, -0.02, -0.45f64.to_radians()),
+            Motion2::new(0.0137, 0.0061, 3.1f64.to_radians()),
+        ];
+        let mut worst = (0.0f64, 0.0f64);
+        for (k, m) in cases.iter().enumerate() {
+            let (et, er, out) = check_pair(&r, &mut reg, *m, 100 + k as u64, None);
+            eprintln!(
+                "case {k}: truth ({:.4}, {:.4}, {:.3} deg) est ({:.4}, {:.4}, {:.3} deg) err {et:.3} px {er:.3} deg psr {:.1} peak {:.3} rot {:.3}",
+                m.dx_m, m.dy_m, m.dtheta_rad.to_degrees(), out.image_motion.dx_m, out.image_motion.dy_m,
+                out.image_motion.dtheta_rad.to_degrees(), out.quality.psr, out.quality.peak, out.quality.rotation_peak
+            );
+            assert_eq!(out.source, MotionSource::Image);
+            worst = (worst.0.max(et), worst.1.max(er));
+        }
+        eprintln!("worst: {:.3} px, {:.3} deg", worst.0, worst.1);
+        assert!(worst.0 < 0.1, "translation error {:.3} px", worst.0);
+        assert!(worst.1 < 0.1, "rotation error {:.3} deg", worst.1);
+    }
+}
+#[cfg(test)]
+mod debug_probe {
+    use super::*;
+    use crate::polar::synthetic::{SeabedTexture, SyntheticSonar};
+    #[test]
+    #[ignore]
+    fn probe() {
+        let cases = [
+            Motion2::new(0.0, 0.0, 0.0), Motion2::new(0.0123, 0.0, 0.0), Motion2::new(0.031, -0.0172, 0.0),
+            Motion2::new(-0.008, 0.0257, 0.0), Motion2::new(0.0, 0.0, 0.7f64.to_radians()), Motion2::new(0.0, 0.0, -2.3f64.to_radians()),
+            Motion2::new(0.025, 0.011, 1.2f64.to_radians()), Motion2::new(0.04, -0.02, -0.45f64.to_radians()), Motion2::new(0.0137, 0.0061, 3.1f64.to_radians()),
+            Motion2::new(0.0, 0.01, 0.0), Motion2::new(0.0, -0.01, 0.0), Motion2::new(0.0, 0.0, 0.01), Motion2::new(0.0, 0.0, -0.01), Motion2::new(0.006, 0.004, 0.2f64.to_radians()),
+        ];
+        let sonar = SyntheticSonar::aris_like(128, 500);
+        let tex = SeabedTexture::new(11, (-0.5, 4.5), (-2.0, 2.0), 0.005);
+        let p2c = PolarToCartesian::new(&sonar.bearings_rad, 500, 1.0, 3.5, None).unwrap();
+        for &(sigma, lowcut, speckle) in &[(1.0, 0.0, 0.3), (1.0, 0.02, 0.3), (1.5, 0.0, 0.3), (1.5, 0.02, 0.3), (1.5, 0.04, 0.3), (2.0, 0.0, 0.3), (2.0, 0.02, 0.3), (1.5, 0.02, 0.6), (2.0, 0.02, 0.6)] {
+            let mut sonar = sonar.clone();
+            sonar.speckle = speckle;
+            let mut reg = Registrar::new(&p2c, RegistrationConfig { peak_sigma_px: sigma, lowcut_cycles_px: lowcut, ..Default::default() }).unwrap();
+            let (mut wt, mut wr, mut st, mut sr, mut minpsr) = (0.0f64, 0.0f64, 0.0, 0.0, f64::MAX);
+            for (k, m) in cases.iter().enumerate() {
+                let pose0: (f64, f64, f64) = (1.0, 0.5, 0.3);
+                let (s, c) = pose0.2.sin_cos();
+                let pose1 = (pose0.0 + c * m.dx_m - s * m.dy_m, pose0.1 + s * m.dx_m + c * m.dy_m, pose0.2 + m.dtheta_rad);
+                let a = p2c.to_image(&sonar.render(&tex, pose0, 100 + k as u64)).unwrap();
+                let b = p2c.to_image(&sonar.render(&tex, pose1, 1100 + k as u64)).unwrap();
+                let out = reg.register(&a, &b, None).unwrap();
+                let e = out.image_motion;
+                let (ex, ey) = e.new_to_old(2.25, 0.0);
+                let (tx, ty) = m.new_to_old(2.25, 0.0);
+                let et = (ex - tx).hypot(ey - ty) / 0.005;
+                let er = (e.dtheta_rad - m.dtheta_rad).to_degrees().abs();
+                wt = wt.max(et); wr = wr.max(er); st += et * et; sr += er * er; minpsr = minpsr.min(out.quality.psr);
+            }
+            let n = cases.len() as f64;
+            eprintln!("sigma {sigma} lowcut {lowcut} speckle {speckle}: worst {wt:.3} px {wr:.3} deg, rms {:.3} px {:.3} deg, min psr {minpsr:.1}", (st / n).sqrt(), (sr / n).sqrt());
+        }
+    }
+}
