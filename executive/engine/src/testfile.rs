@@ -101,9 +101,16 @@ impl TestOutcome {
     }
 }
 
+/// `[running x40, success]`: runs of one status are counted.
 fn fmt_trace(t: &[Status]) -> String {
-    let v: Vec<&str> = t.iter().map(|s| s.as_str()).collect();
-    format!("[{}]", v.join(", "))
+    let mut parts: Vec<String> = Vec::new();
+    let mut i = 0;
+    while i < t.len() {
+        let j = t[i..].iter().position(|s| *s != t[i]).map_or(t.len(), |p| i + p);
+        parts.push(if j - i > 2 { format!("{} x{}", t[i], j - i) } else { vec![t[i].as_str(); j - i].join(", ") });
+        i = j;
+    }
+    format!("[{}]", parts.join(", "))
 }
 
 struct Parser<'a> {

@@ -225,7 +225,11 @@ fn parse_port_decl(k: &crate::yaml::YKey, v: &YNode, d: &mut Vec<Diagnostic>) ->
     }
     let parse_ty = |n: &YNode, d: &mut Vec<Diagnostic>| -> Option<PortType> {
         let s = n.as_str().unwrap_or_default();
-        let t = PortType::parse(s);
+        let t = PortType::parse(s).filter(|t| *t != PortType::Condition);
+        if s == "condition" {
+            err(d, &n.span, "a subtree port cannot be a condition; pass a bool key instead (flag: \"{key}\")");
+            return None;
+        }
         if t.is_none() {
             err(
                 d,
