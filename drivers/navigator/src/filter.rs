@@ -72,6 +72,10 @@ pub struct NavigatorConfig {
     pub altitude_timeout_s: f64,
     /// A single prediction longer than this is split into steps of at most this length, s.
     pub max_prediction_step_s: f64,
+    /// The estimate is flagged invalid while the newest AHRS reading is older than this, s
+    /// (without heading the position cannot be propagated; the filter keeps running and
+    /// becomes valid again with the next AHRS reading).
+    pub ahrs_timeout_s: f64,
 }
 
 impl Default for NavigatorConfig {
@@ -95,6 +99,7 @@ impl Default for NavigatorConfig {
             max_measurement_lag_s: 0.5,
             altitude_timeout_s: 2.0,
             max_prediction_step_s: 0.1,
+            ahrs_timeout_s: 1.0,
         }
     }
 }
@@ -144,6 +149,7 @@ impl NavigatorConfig {
         positive("max_measurement_lag_s", self.max_measurement_lag_s)?;
         positive("altitude_timeout_s", self.altitude_timeout_s)?;
         positive("max_prediction_step_s", self.max_prediction_step_s)?;
+        positive("ahrs_timeout_s", self.ahrs_timeout_s)?;
         if self.reset_after_rejections == 0 {
             return Err(ConfigError::Invalid {
                 field: "reset_after_rejections",
@@ -202,6 +208,7 @@ pub struct Counters {
 struct Orientation {
     rpy: [f64; 3],
     rate: [f64; 3],
+    stamp_ns: u64,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -379,6 +386,7 @@ impl Navigator {
                 wrap_pi(m.yaw_rad),
             ],
             rate: m.rate_body_rad_s,
+            stamp_ns: m.header.stamp_ns,
         });
         self.counters.ahrs_accepted += 1;
         if self.filter.is_none() {
@@ -590,7 +598,8 @@ impl Navigator {
         Outcome::Initialised
     }
 
-    /// The navigation estimate at the filter time (`valid = 0` before initialisation; then
+    /// The navigation estimate at the filter time (`valid = 0` before initialisation and while
+    /// the AHRS is silent for longer than `ahrs_timeout_s`; before initialisation
     /// the position holds the configured initial position and the last depth, if any).
     /// `header` is left at its default except `stamp_ns` (the filter time).
     pub fn state(&self) -> NavState {
@@ -610,7 +619,10 @@ impl Navigator {
                 for i in 0..3 {
                     s.position_std_m[i] = f.p[(i, i)].max(0.0).sqrt();
                 }
-                s.valid = 1;
+                let ahrs_age_s = self.orientation.map_or(f64::INFINITY, |o| {
+                    stamp_s(f.t_ns.saturating_sub(o.stamp_ns))
+                });
+                s.valid = u8::from(ahrs_age_s <= self.cfg.ahrs_timeout_s);
                 if let Some((seabed_m, t_alt)) = self.seabed {
                     let age_s = stamp_s(f.t_ns.saturating_sub(t_alt));
                     s.altitude_m = (seabed_m - f.x[2]).max(0.0);

@@ -73,6 +73,7 @@ pub fn config_from_params(p: &Params) -> Result<NavigatorConfig, NavigatorError>
         max_measurement_lag_s: p.get_f64("max_measurement_lag_s", d.max_measurement_lag_s)?,
         altitude_timeout_s: p.get_f64("altitude_timeout_s", d.altitude_timeout_s)?,
         max_prediction_step_s: p.get_f64("max_prediction_step_s", d.max_prediction_step_s)?,
+        ahrs_timeout_s: p.get_f64("ahrs_timeout_s", d.ahrs_timeout_s)?,
     };
     cfg.validate()?;
     Ok(cfg)
@@ -140,7 +141,7 @@ pub fn estimate(nav: &Navigator) -> NavState {
     let mut s = nav.state();
     s.header.step = 0;
     s.header.seq = 0;
-    if s.valid == 0 {
+    if !nav.is_initialised() {
         s.header.stamp_ns = 0; // the publisher stamps it with the step time
     }
     s

@@ -53,7 +53,7 @@ impl Truth {
         let leg = (t / 40.0) as u64;
         let in_turn = t % 40.0 > 30.0;
         let r = if in_turn {
-            if leg % 2 == 0 {
+            if leg.is_multiple_of(2) {
                 std::f64::consts::PI / 10.0
             } else {
                 -std::f64::consts::PI / 10.0
@@ -268,7 +268,7 @@ fn altitude_is_passed_through() {
 fn dvl_outliers_are_gated_and_do_not_move_the_state() {
     let mut spikes = 0;
     let (with, nav) = run(5, 120.0, |t, d| {
-        if t > 5.0 && (t as u64) % 10 == 0 && t.fract() < 0.15 {
+        if t > 5.0 && (t as u64).is_multiple_of(10) && t.fract() < 0.15 {
             d.velocity_body_m_s[0] += 0.4;
             spikes += 1;
         }
@@ -596,4 +596,24 @@ fn altitude_is_held_then_flagged_invalid() {
     let s = nav.state();
     assert_eq!(s.altitude_valid, 1);
     assert!((s.altitude_m - 1.5).abs() < 1e-9);
+}
+
+#[test]
+fn a_silent_ahrs_invalidates_the_estimate_until_it_returns() {
+    let mut nav = initialised_navigator(); // AHRS at 2 ms
+    nav.predict_to(900_000_000);
+    assert_eq!(nav.state().valid, 1);
+    nav.predict_to(1_100_000_000);
+    assert_eq!(nav.state().valid, 0, "AHRS older than 1 s");
+    assert!(nav.is_initialised(), "the filter keeps running");
+    nav.on_ahrs(&Ahrs {
+        header: Header {
+            step: 0,
+            stamp_ns: 1_200_000_000,
+            seq: 0,
+        },
+        yaw_rad: 1.0,
+        ..Default::default()
+    });
+    assert_eq!(nav.state().valid, 1);
 }

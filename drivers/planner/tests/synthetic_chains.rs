@@ -240,10 +240,10 @@ fn waypoints_are_sorted_by_distance_and_advance_on_arrival() {
     assert_eq!(p.current_index(), 0);
     // Visit every link: fly to the current waypoint (horizontally), 1.5 m above it.
     let mut visited_ids = Vec::new();
-    for k in 0..links.len() {
+    for (k, link) in links.iter().enumerate() {
         let cur = *p.current().expect("a current waypoint");
         assert!(
-            hdist(cur.position_ned_m, links[k]) < 0.05,
+            hdist(cur.position_ned_m, *link) < 0.05,
             "link {k} is current"
         );
         // Outside the tolerance: not reached.
@@ -563,7 +563,7 @@ fn reference_modes(pts: &[[f64; 2]], h: f64) -> Vec<([f64; 2], usize)> {
         }
         modes.push((c, n));
     }
-    modes.sort_by(|a, b| b.1.cmp(&a.1));
+    modes.sort_by_key(|m| std::cmp::Reverse(m.1));
     let mut kept: Vec<([f64; 2], usize)> = Vec::new();
     for m in modes {
         if kept
