@@ -1,0 +1,575 @@
+//! Every parameter of the FLS chain-link detector, in one serde (YAML) document.
+//!
+//! Defaults follow Hurtós et al. 2017 (section 2.1 and 4.2.1) where the paper gives a value:
+//! `n = 3` frames per enhanced image, `m = 4` accumulated images for grouping, `k = 4` minimum
+//! template detections per link part, a studless link of outer length 6d and outer width 3.35d.
+//! Values the paper leaves open (number of template orientations, NCC threshold, neighbourhood
+//! radius, echo model of the templates) are documented at their field and were chosen on
+//! simulated frames.
+//!
+//! Every length is in metres, every angle in radians. A YAML file may give any subset of the
+//! fields; missing fields take their defaults and unknown fields are an error:
+//!
+//! ```yaml
+//! link: { bar_diameter_m: 0.12 }
+//! grouping: { images: 4, min_detections: 3 }
+//! ```
+
+use serde::{Deserialize, Serialize};
+
+/// A configuration problem: the field path and what is wrong with it.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    /// The YAML text could not be parsed into a [`DetectorConfig`].
+    #[error("detector config: {0}")]
+    Parse(String),
+    /// The file could not be read.
+    #[error("detector config {path}: {message}")]
+    Io { path: String, message: String },
+    /// One or more fields hold invalid values (every problem, one per line).
+    #[error("invalid detector config:\n{}", .0.join("\n"))]
+    Invalid(Vec<String>),
+}
+
+/// Geometry of one chain link (studless by default).
+///
+/// Link frame: x along the long axis, y across. The bar's centre-line is a stadium: two straight
+/// segments of length `outer_length_m - outer_width_m` at y = ±(outer_width_m - bar_diameter_m)/2,
+/// joined by half circles of radius (outer_width_m - bar_diameter_m)/2.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "LinkDimensionsSpec")]
+pub struct LinkDimensions {
+    /// Nominal bar diameter d, m.
+    pub bar_diameter_m: f64,
+    /// Outer length, m (studless: 6 d).
+    pub outer_length_m: f64,
+    /// Outer width, m (studless: 3.35 d).
+    pub outer_width_m: f64,
+}
+
+impl LinkDimensions {
+    /// A studless link of nominal diameter `d_m`: 6 d x 3.35 d.
+    pub fn studless(d_m: f64) -> Self {
+        Self {
+            bar_diameter_m: d_m,
+            outer_length_m: 6.0 * d_m,
+            outer_width_m: 3.35 * d_m,
+        }
+    }
+
+    /// Half length of each straight segment of the centre-line, m (`s`).
+    pub fn half_straight_m(&self) -> f64 {
+        0.5 * (self.outer_length_m - self.outer_width_m)
+    }
+
+    /// Radius of the end arcs of the centre-line = distance of the straight segments from the
+    /// long axis, m (`c`).
+    pub fn centreline_radius_m(&self) -> f64 {
+        0.5 * (self.outer_width_m - self.bar_diameter_m)
+    }
+}
+
+/// YAML form of [`LinkDimensions`]: the outer sizes default to a studless link of the given
+/// diameter (6 d x 3.35 d).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LinkDimensionsSpec {
+    bar_diameter_m: Option<f64>,
+    outer_length_m: Option<f64>,
+    outer_width_m: Option<f64>,
+}
+
+impl TryFrom<LinkDimensionsSpec> for LinkDimensions {
+    type Error = String;
+    fn try_from(s: LinkDimensionsSpec) -> Result<Self, String> {
+        let d = s
+            .bar_diameter_m
+            .unwrap_or(LinkDimensions::default().bar_diameter_m);
+        let studless = LinkDimensions::studless(d);
+        Ok(LinkDimensions {
+            bar_diameter_m: d,
+            outer_length_m: s.outer_length_m.unwrap_or(studless.outer_length_m),
+            outer_width_m: s.outer_width_m.unwrap_or(studless.outer_width_m),
+        })
+    }
+}
+
+impl Default for LinkDimensions {
+    /// The paper's tank mock-up: 13 studless links, ~7 m, ~40 cm wide (d ≈ 0.135 m).
+    fn default() -> Self {
+        Self::studless(0.135)
+    }
+}
+
+/// Polar-to-Cartesian conversion and image enhancement.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ImageConfig {
+    /// Cartesian pixel size, m; `None` = the range resolution of the frames (the paper: 5 mm).
+    pub resolution_m: Option<f64>,
+    /// n: consecutive registered frames averaged into one enhanced image (the paper: 3).
+    pub frames_per_enhanced: usize,
+    /// Pattern matching runs on the enhanced image reduced by this integer factor (box
+    /// average); 1 = full resolution. Links are tens of pixels across at 5 mm, so 2 keeps the
+    /// accuracy (sub-pixel peaks) at a quarter of the cost.
+    pub matching_downsample: usize,
+}
+
+impl Default for ImageConfig {
+    fn default() -> Self {
+        Self {
+            resolution_m: None,
+            frames_per_enhanced: 3,
+            matching_downsample: 2,
+        }
+    }
+}
+
+/// Template generation: which parts, how many orientations, and the echo model that says what
+/// a bar of the link looks like in the sonar image.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TemplateConfig {
+    /// K: orientations of each template, evenly spread over half a turn (link orientation is
+    /// defined modulo pi; the four corner types cover the other half).
+    pub orientations: usize,
+    /// Length of the straight lead-in kept on each corner template, in bar diameters.
+    pub corner_lead_d: f64,
+    /// Margin around each part's bar in the template window, in bar diameters.
+    pub margin_d: f64,
+    /// Grazing angle of the sonar rays on the seabed used by the echo model, rad (the paper's
+    /// 15 deg tilt gives about 15-20 deg on the imaged area).
+    pub grazing_rad: f64,
+    /// Exponent of the incidence term of the echo (1 = Lambertian, larger = more specular).
+    pub echo_exponent: f64,
+    /// Shadow cast behind each bar, as a fraction of the echo peak (0 = no shadow in the
+    /// template; the seabed is the zero level).
+    pub shadow_contrast: f64,
+    /// Blur of the rendered template (sonar point-spread), m.
+    pub blur_m: f64,
+}
+
+impl Default for TemplateConfig {
+    fn default() -> Self {
+        Self {
+            orientations: 8,
+            corner_lead_d: 0.6,
+            margin_d: 0.5,
+            grazing_rad: 17f64.to_radians(),
+            echo_exponent: 1.0,
+            shadow_contrast: 0.25,
+            blur_m: 0.006,
+        }
+    }
+}
+
+/// Normalised cross-correlation.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MatchingConfig {
+    /// Minimum NCC score (-1..1) for a template's strongest location to count as a detection.
+    pub min_score: f64,
+    /// Locations kept per template and image: 1 = only the strongest (the paper). More peaks
+    /// are separated by at least `peak_separation_d` bar diameters.
+    pub peaks_per_template: usize,
+    /// Minimum distance between peaks of one template, in bar diameters.
+    pub peak_separation_d: f64,
+    /// Fraction of a template window that must lie inside the valid fan area (1 = all).
+    pub min_window_coverage: f64,
+    /// Windows whose intensity standard deviation is below this (0..255 scale) are flat
+    /// (e.g. outside any echo) and get no score.
+    pub min_window_std: f64,
+}
+
+impl Default for MatchingConfig {
+    fn default() -> Self {
+        Self {
+            min_score: 0.45,
+            peaks_per_template: 1,
+            peak_separation_d: 2.0,
+            min_window_coverage: 1.0,
+            min_window_std: 1.0,
+        }
+    }
+}
+
+/// Grouping of template detections over several enhanced images.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GroupingConfig {
+    /// m: enhanced images whose detections are accumulated (the paper: 4).
+    pub images: usize,
+    /// A grouping (detector) cycle runs every `stride` enhanced images; `stride == images`
+    /// (the paper) uses each image once, smaller values give overlapping windows and more
+    /// frequent output.
+    pub stride: usize,
+    /// k: minimum detections of one template type within the neighbourhood for a link part to
+    /// be valid (the paper: 4).
+    pub min_detections: usize,
+    /// Neighbourhood radius, m.
+    pub neighbourhood_radius_m: f64,
+    /// Largest orientation difference between detections counted together, rad (about 1.5
+    /// template orientation steps at K = 8).
+    pub angle_tolerance_rad: f64,
+}
+
+impl Default for GroupingConfig {
+    fn default() -> Self {
+        Self {
+            images: 4,
+            stride: 4,
+            min_detections: 4,
+            neighbourhood_radius_m: 0.06,
+            angle_tolerance_rad: 35f64.to_radians(),
+        }
+    }
+}
+
+/// Link identification, orientation and centre.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IdentifyConfig {
+    /// Tolerance on the distances between parts of one link, as a fraction of the link's
+    /// outer width.
+    pub distance_tolerance: f64,
+    /// Largest angle between a part's template orientation and the link orientation, rad.
+    pub angle_tolerance_rad: f64,
+    /// Two links closer than this fraction of the outer width are the same (the better one
+    /// is kept).
+    pub duplicate_fraction: f64,
+    /// Accept a link made of a single part (a lone corner or straight side).
+    pub allow_single_part: bool,
+}
+
+impl Default for IdentifyConfig {
+    fn default() -> Self {
+        Self {
+            distance_tolerance: 0.3,
+            angle_tolerance_rad: 30f64.to_radians(),
+            duplicate_fraction: 0.6,
+            allow_single_part: false,
+        }
+    }
+}
+
+/// Projection of image positions onto the seabed (flat-seabed assumption).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ProjectionConfig {
+    /// Height above the seabed of the echoes the parts are matched on, m; `None` = half the
+    /// bar diameter (the bar centre-line of a link lying flat).
+    pub part_height_m: Option<f64>,
+    /// Altitude of the vehicle above the seabed used when the frame carries none, m.
+    pub default_altitude_m: f64,
+}
+
+impl Default for ProjectionConfig {
+    fn default() -> Self {
+        Self {
+            part_height_m: None,
+            default_altitude_m: 1.0,
+        }
+    }
+}
+
+/// Checks on each raw frame before it enters the pipeline.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct InputConfig {
+    /// Frames with more than this fraction of samples at 255 are saturated and skipped.
+    pub max_saturated_fraction: f64,
+    /// Frames with less than this fraction of non-zero samples are empty and skipped.
+    pub min_nonzero_fraction: f64,
+    /// A longer gap between two frames (or time going back) resets the detector's state, s.
+    pub max_frame_gap_s: f64,
+}
+
+impl Default for InputConfig {
+    fn default() -> Self {
+        Self {
+            max_saturated_fraction: 0.5,
+            min_nonzero_fraction: 0.01,
+            max_frame_gap_s: 2.0,
+        }
+    }
+}
+
+/// Configuration of [`crate::detector::LinkDetector`].
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DetectorConfig {
+    pub link: LinkDimensions,
+    pub image: ImageConfig,
+    pub templates: TemplateConfig,
+    pub matching: MatchingConfig,
+    pub grouping: GroupingConfig,
+    pub identify: IdentifyConfig,
+    pub projection: ProjectionConfig,
+    pub input: InputConfig,
+}
+
+impl DetectorConfig {
+    /// Parses YAML (any subset of the fields) and validates it.
+    pub fn from_yaml_str(text: &str) -> Result<Self, ConfigError> {
+        let cfg: DetectorConfig = if text.trim().is_empty() {
+            DetectorConfig::default()
+        } else {
+            serde_yaml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?
+        };
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Reads and validates a YAML file.
+    pub fn from_file(path: &std::path::Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Io {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })?;
+        Self::from_yaml_str(&text).map_err(|e| match e {
+            ConfigError::Parse(m) => ConfigError::Parse(format!("{}: {m}", path.display())),
+            other => other,
+        })
+    }
+
+    /// The config as YAML (every field, defaults included).
+    pub fn to_yaml(&self) -> String {
+        serde_yaml::to_string(self).unwrap_or_default()
+    }
+
+    /// Height of the matched echoes above the seabed, m.
+    pub fn part_height_m(&self) -> f64 {
+        self.projection
+            .part_height_m
+            .unwrap_or(0.5 * self.link.bar_diameter_m)
+    }
+
+    /// Checks every field; lists every problem.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let mut p = Vec::new();
+        let mut pos = |name: &str, v: f64| {
+            if !(v.is_finite() && v > 0.0) {
+                p.push(format!("{name}: must be a positive number, got {v}"));
+            }
+        };
+        pos("link.bar_diameter_m", self.link.bar_diameter_m);
+        pos("link.outer_length_m", self.link.outer_length_m);
+        pos("link.outer_width_m", self.link.outer_width_m);
+        pos("templates.blur_m", self.templates.blur_m);
+        pos("templates.echo_exponent", self.templates.echo_exponent);
+        pos("grouping.neighbourhood_radius_m", self.grouping.neighbourhood_radius_m);
+        pos("templates.margin_d", self.templates.margin_d);
+        pos("matching.peak_separation_d", self.matching.peak_separation_d);
+        pos(
+            "projection.default_altitude_m",
+            self.projection.default_altitude_m,
+        );
+        if let Some(r) = self.image.resolution_m {
+            pos("image.resolution_m", r);
+            if r.is_finite() && !(0.0005..=0.1).contains(&r) {
+                p.push(format!("image.resolution_m: {r} is outside 0.0005..=0.1"));
+            }
+        }
+        if let Some(h) = self.projection.part_height_m {
+            if !(h.is_finite() && h >= 0.0) {
+                p.push(format!("projection.part_height_m: must be >= 0, got {h}"));
+            }
+        }
+        let l = &self.link;
+        if l.outer_width_m.is_finite() && l.bar_diameter_m.is_finite() {
+            if l.outer_width_m <= 2.0 * l.bar_diameter_m {
+                p.push(format!(
+                    "link.outer_width_m ({}) must exceed twice the bar diameter ({})",
+                    l.outer_width_m, l.bar_diameter_m
+                ));
+            }
+            if l.outer_length_m < l.outer_width_m {
+                p.push(format!(
+                    "link.outer_length_m ({}) must be at least link.outer_width_m ({})",
+                    l.outer_length_m, l.outer_width_m
+                ));
+            }
+        }
+        let mut range = |name: &str, v: usize, lo: usize, hi: usize| {
+            if !(lo..=hi).contains(&v) {
+                p.push(format!("{name}: {v} is outside {lo}..={hi}"));
+            }
+        };
+        range(
+            "image.frames_per_enhanced",
+            self.image.frames_per_enhanced,
+            1,
+            32,
+        );
+        range(
+            "image.matching_downsample",
+            self.image.matching_downsample,
+            1,
+            8,
+        );
+        range("templates.orientations", self.templates.orientations, 1, 72);
+        range(
+            "matching.peaks_per_template",
+            self.matching.peaks_per_template,
+            1,
+            16,
+        );
+        range("grouping.images", self.grouping.images, 1, 64);
+        range(
+            "grouping.stride",
+            self.grouping.stride,
+            1,
+            self.grouping.images.max(1),
+        );
+        range(
+            "grouping.min_detections",
+            self.grouping.min_detections,
+            1,
+            10_000,
+        );
+        let mut unit = |name: &str, v: f64, lo: f64, hi: f64| {
+            if !(v.is_finite() && v >= lo && v <= hi) {
+                p.push(format!("{name}: {v} is outside {lo}..={hi}"));
+            }
+        };
+        unit("matching.min_score", self.matching.min_score, -1.0, 1.0);
+        unit(
+            "matching.min_window_coverage",
+            self.matching.min_window_coverage,
+            0.5,
+            1.0,
+        );
+        unit(
+            "matching.min_window_std",
+            self.matching.min_window_std,
+            0.0,
+            255.0,
+        );
+        unit(
+            "templates.grazing_rad",
+            self.templates.grazing_rad,
+            0.01,
+            1.5,
+        );
+        unit(
+            "templates.shadow_contrast",
+            self.templates.shadow_contrast,
+            0.0,
+            1.0,
+        );
+        unit(
+            "templates.corner_lead_d",
+            self.templates.corner_lead_d,
+            0.0,
+            3.0,
+        );
+        unit(
+            "identify.distance_tolerance",
+            self.identify.distance_tolerance,
+            0.01,
+            1.0,
+        );
+        unit(
+            "identify.angle_tolerance_rad",
+            self.identify.angle_tolerance_rad,
+            0.0,
+            std::f64::consts::FRAC_PI_2,
+        );
+        unit(
+            "identify.duplicate_fraction",
+            self.identify.duplicate_fraction,
+            0.0,
+            3.0,
+        );
+        unit(
+            "input.max_saturated_fraction",
+            self.input.max_saturated_fraction,
+            0.0,
+            1.0,
+        );
+        unit(
+            "input.min_nonzero_fraction",
+            self.input.min_nonzero_fraction,
+            0.0,
+            1.0,
+        );
+        unit(
+            "input.max_frame_gap_s",
+            self.input.max_frame_gap_s,
+            0.01,
+            3600.0,
+        );
+        unit(
+            "grouping.angle_tolerance_rad",
+            self.grouping.angle_tolerance_rad,
+            0.0,
+            std::f64::consts::PI,
+        );
+        if p.is_empty() {
+            Ok(())
+        } else {
+            Err(ConfigError::Invalid(p))
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_the_papers_and_valid() {
+        let c = DetectorConfig::default();
+        assert_eq!(c.image.frames_per_enhanced, 3);
+        assert_eq!(c.grouping.images, 4);
+        assert_eq!(c.grouping.min_detections, 4);
+        assert!((c.link.outer_length_m / c.link.bar_diameter_m - 6.0).abs() < 1e-12);
+        assert!((c.link.outer_width_m / c.link.bar_diameter_m - 3.35).abs() < 1e-12);
+        c.validate().unwrap();
+    }
+
+    #[test]
+    fn partial_yaml_keeps_other_defaults_and_round_trips() {
+        let c = DetectorConfig::from_yaml_str("grouping: { images: 6, stride: 2 }\n").unwrap();
+        assert_eq!(c.grouping.images, 6);
+        assert_eq!(c.grouping.stride, 2);
+        assert_eq!(c.grouping.min_detections, 4);
+        let back = DetectorConfig::from_yaml_str(&c.to_yaml()).unwrap();
+        assert_eq!(back, c);
+        assert_eq!(
+            DetectorConfig::from_yaml_str("").unwrap(),
+            DetectorConfig::default()
+        );
+    }
+
+    #[test]
+    fn unknown_fields_and_bad_values_are_reported_with_their_path() {
+        let e = DetectorConfig::from_yaml_str("grouping: { imags: 3 }").unwrap_err();
+        assert!(e.to_string().contains("imags"), "{e}");
+        let e = DetectorConfig::from_yaml_str(
+            "grouping: { images: 0 }\nlink: { bar_diameter_m: -1, outer_length_m: 0.8, outer_width_m: 0.4 }\nmatching: { min_score: 2.0 }",
+        )
+        .unwrap_err();
+        let text = e.to_string();
+        assert!(text.contains("grouping.images"), "{text}");
+        assert!(text.contains("link.bar_diameter_m"), "{text}");
+        assert!(text.contains("matching.min_score"), "{text}");
+    }
+
+    #[test]
+    fn link_dimensions_default_to_studless_of_the_given_diameter() {
+        let c = DetectorConfig::from_yaml_str("link: { bar_diameter_m: 0.1 }").unwrap();
+        assert!((c.link.outer_length_m - 0.6).abs() < 1e-12);
+        assert!((c.link.outer_width_m - 0.335).abs() < 1e-12);
+        let c = DetectorConfig::from_yaml_str("link: { bar_diameter_m: 0.1, outer_width_m: 0.36 }")
+            .unwrap();
+        assert!((c.link.outer_width_m - 0.36).abs() < 1e-12);
+    }
+
+    #[test]
+    fn link_geometry_helpers() {
+        let l = LinkDimensions::studless(0.1);
+        assert!((l.half_straight_m() - 0.1325).abs() < 1e-12);
+        assert!((l.centreline_radius_m() - 0.1175).abs() < 1e-12);
+    }
+}

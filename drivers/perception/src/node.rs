@@ -1,0 +1,276 @@
+//! `catena node perception`: the FLS link detector on the bus.
+//!
+//! Inputs: `sensors/fls` ([`FlsFrameHeader`] + samples), `nav/state` ([`NavState`], only for
+//! the altitude when a frame carries none). Output: `perception/links` ([`LinkDetections`])
+//! after every detector cycle, also with `count == 0`, stamped with the ping time of the
+//! newest frame of the cycle.
+//!
+//! Pipelining (`pipeline_steps = L`, default 4): a frame taken in step k is processed by a
+//! worker thread while the simulator renders the next frames, and its result is published in
+//! step k + L — the node blocks in that step until the worker is done, so the output schedule
+//! depends only on the inputs and every lockstep run is identical. `L = 0` processes in the
+//! step itself.
+//!
+//! Parameters (`--param key=value`):
+//! - `config`: YAML file with a [`DetectorConfig`] (any subset of fields; default: the paper's);
+//! - `det.<section>.<field>`: overrides one config field (e.g. `det.grouping.min_detections=3`);
+//! - `pipeline_steps`: L (0..=1000);
+//! - `altitude_m`: altitude used when neither the frame nor `nav/state` gives one (default:
+//!   the config's `projection.default_altitude_m`).
+
+use crate::config::{ConfigError, DetectorConfig};
+use crate::detector::{FrameError, LinkDetector};
+use catena_bus::msg::{FlsFrameHeader, LinkDetection, LinkDetections, NavState, MAX_DETECTIONS};
+use catena_bus::{services, BusError, BusNode, NodeConfig, ParamError, Params, Step};
+use std::collections::VecDeque;
+use std::sync::mpsc;
+
+/// Why the perception node stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum NodeError {
+    #[error(transparent)]
+    Bus(#[from] BusError),
+    #[error(transparent)]
+    Param(#[from] ParamError),
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// The worker thread ended without answering (it panicked).
+    #[error("perception: the detector worker thread stopped unexpectedly")]
+    Worker,
+}
+
+/// The detector configuration from the node parameters: `config` file, then `det.*` overrides.
+pub fn config_from_params(params: &Params) -> Result<DetectorConfig, NodeError> {
+    let path = params.get_str("config", "")?;
+    let mut doc: serde_yaml::Value = if path.is_empty() {
+        serde_yaml::Value::Mapping(Default::default())
+    } else {
+        let text = std::fs::read_to_string(&path).map_err(|e| ConfigError::Io {
+            path: path.clone(),
+            message: e.to_string(),
+        })?;
+        if text.trim().is_empty() {
+            serde_yaml::Value::Mapping(Default::default())
+        } else {
+            serde_yaml::from_str(&text)
+                .map_err(|e| ConfigError::Parse(format!("{path}: {e}")))?
+        }
+    };
+    for (key, value) in params.iter() {
+        let Some(rest) = key.strip_prefix("det.") else {
+            continue;
+        };
+        let parsed: serde_yaml::Value = serde_yaml::from_str(value)
+            .unwrap_or_else(|_| serde_yaml::Value::String(value.to_string()));
+        let mut node = &mut doc;
+        let parts: Vec<&str> = rest.split('.').collect();
+        for (i, part) in parts.iter().enumerate() {
+            if !node.is_mapping() {
+                *node = serde_yaml::Value::Mapping(Default::default());
+            }
+            let serde_yaml::Value::Mapping(map) = node else {
+                break;
+            };
+            let k = serde_yaml::Value::String(part.to_string());
+            if i + 1 == parts.len() {
+                map.insert(k, parsed.clone());
+                break;
+            }
+            node = map
+                .entry(k)
+                .or_insert_with(|| serde_yaml::Value::Mapping(Default::default()));
+        }
+    }
+    let text = serde_yaml::to_string(&doc).map_err(|e| ConfigError::Parse(e.to_string()))?;
+    Ok(DetectorConfig::from_yaml_str(&text)?)
+}
+
+/// Work for the detector thread.
+struct Job {
+    header: FlsFrameHeader,
+    samples: Vec<u8>,
+    altitude_m: Option<f64>,
+}
+
+/// What the worker sends back for one job.
+struct Done {
+    frame_index: u64,
+    result: Result<Option<(FlsFrameHeader, Vec<LinkDetection>)>, FrameError>,
+    stats: crate::detector::DetectorStats,
+}
+
+/// The bus message of one detector cycle.
+pub fn detections_message(header: &FlsFrameHeader, dets: &[LinkDetection]) -> LinkDetections {
+    let mut msg = LinkDetections {
+        frame_index: header.frame_index,
+        ..Default::default()
+    };
+    msg.header.stamp_ns = header.header.stamp_ns;
+    let n = dets.len().min(MAX_DETECTIONS);
+    msg.detections[..n].copy_from_slice(&dets[..n]);
+    msg.count = n as u32;
+    if header.nav_valid == 1 {
+        msg.nav_position_ned_m = header.nav_position_ned_m;
+        msg.nav_orientation_rad = header.nav_orientation_rad;
+    }
+    msg
+}
+
+/// Runs the perception node until the bus shuts down.
+pub fn run_node(cfg: &NodeConfig, params: &Params) -> Result<(), NodeError> {
+    let config = config_from_params(params)?;
+    let pipeline = params.get_u64("pipeline_steps", 4)?.min(1000);
+    let fallback_altitude = params.get_f64("altitude_m", config.projection.default_altitude_m)?;
+    tracing::info!(pipeline_steps = pipeline, "perception: detector config\n{}", config.to_yaml());
+
+    let mut node = BusNode::open(cfg)?;
+    let mut fls = node.fls_subscriber()?;
+    let mut nav = node.subscriber::<NavState>(services::NAV)?;
+    let mut links = node.publisher::<LinkDetections>(services::LINK_DETECTIONS)?;
+    node.ready()?;
+
+    let (job_tx, job_rx) = mpsc::channel::<Job>();
+    let (done_tx, done_rx) = mpsc::channel::<Done>();
+    let worker = std::thread::Builder::new()
+        .name("perception-detector".into())
+        .spawn(move || {
+            let mut det = LinkDetector::new(config);
+            for job in job_rx {
+                det.set_altitude(job.altitude_m);
+                let frame_index = job.header.frame_index;
+                let result = det
+                    .process_frame(&job.header, &job.samples)
+                    .map(|out| out.cycle.map(|c| (job.header, c.detections)));
+                if done_tx
+                    .send(Done {
+                        frame_index,
+                        result,
+                        stats: det.stats(),
+                    })
+                    .is_err()
+                {
+                    break;
+                }
+            }
+        })
+        .map_err(|_| NodeError::Worker)?;
+
+    let mut altitude = None::<f64>;
+    // Due step of every job sent, oldest first.
+    let mut due: VecDeque<u64> = VecDeque::new();
+    let mut rejected_logged = 0u32;
+    let outcome = (|| -> Result<(), NodeError> {
+        while let Some(step) = node.next_step()? {
+            if let Some(n) = nav.latest(&step) {
+                if n.altitude_valid == 1 && n.altitude_m.is_finite() {
+                    altitude = Some(n.altitude_m);
+                }
+            }
+            for f in fls.take(&step) {
+                let job = Job {
+                    header: f.header,
+                    samples: f.samples,
+                    altitude_m: altitude.or(Some(fallback_altitude)),
+                };
+                job_tx.send(job).map_err(|_| NodeError::Worker)?;
+                due.push_back(step.index + pipeline);
+            }
+            publish_due(&step, &mut due, &done_rx, &mut links, &mut node, &mut rejected_logged)?;
+            node.step_done(&step)?;
+        }
+        Ok(())
+    })();
+    drop(job_tx);
+    let _ = worker.join();
+    outcome
+}
+
+/// Collects (blocking) every result due in `step` and publishes the completed cycles.
+fn publish_due(
+    step: &Step,
+    due: &mut VecDeque<u64>,
+    done_rx: &mpsc::Receiver<Done>,
+    links: &mut catena_bus::Publisher<LinkDetections>,
+    node: &mut BusNode,
+    rejected_logged: &mut u32,
+) -> Result<(), NodeError> {
+    while due.front().is_some_and(|&d| d <= step.index) {
+        due.pop_front();
+        let done = done_rx.recv().map_err(|_| NodeError::Worker)?;
+        match done.result {
+            Ok(Some((header, dets))) => {
+                let msg = detections_message(&header, &dets);
+                links.publish(step, &msg)?;
+                tracing::debug!(frame = done.frame_index, links = msg.count, "link detections");
+            }
+            Ok(None) => {}
+            Err(e) => {
+                if *rejected_logged < 10 {
+                    tracing::warn!("perception: {e} (frame skipped)");
+                    *rejected_logged += 1;
+                } else {
+                    tracing::debug!("perception: {e} (frame skipped)");
+                }
+            }
+        }
+        let s = done.stats;
+        node.set_status(&format!(
+            "frames {} rejected {} cycles {} links {}",
+            s.frames, s.frames_rejected, s.cycles, s.links
+        ));
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn config_file_and_overrides() {
+        let dir = std::env::temp_dir().join(format!("percdet-node-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("det.yaml");
+        std::fs::write(&path, "grouping: { images: 6, stride: 3 }\n").unwrap();
+        let p = Params::new()
+            .with("config", path.display().to_string())
+            .with("det.grouping.min_detections", "2")
+            .with("det.link.bar_diameter_m", "0.1");
+        let c = config_from_params(&p).unwrap();
+        assert_eq!(c.grouping.images, 6);
+        assert_eq!(c.grouping.stride, 3);
+        assert_eq!(c.grouping.min_detections, 2);
+        assert!((c.link.outer_length_m - 0.6).abs() < 1e-12);
+        // A bad override is a located config error.
+        let bad = Params::new().with("det.grouping.imags", "2");
+        let e = config_from_params(&bad).unwrap_err().to_string();
+        assert!(e.contains("imags"), "{e}");
+        let missing = Params::new().with("config", "/nonexistent/det.yaml");
+        assert!(config_from_params(&missing).is_err());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn message_carries_the_cycle() {
+        let mut h = FlsFrameHeader {
+            frame_index: 42,
+            nav_valid: 1,
+            nav_position_ned_m: [1.0, 2.0, 3.0],
+            ..Default::default()
+        };
+        h.header.stamp_ns = 123;
+        let d = LinkDetection {
+            score: 0.5,
+            ..Default::default()
+        };
+        let m = detections_message(&h, &vec![d; 20]);
+        assert_eq!(m.count as usize, MAX_DETECTIONS);
+        assert_eq!(m.frame_index, 42);
+        assert_eq!(m.header.stamp_ns, 123);
+        assert_eq!(m.nav_position_ned_m, [1.0, 2.0, 3.0]);
+        use catena_bus::Validate;
+        assert!(m.validate().is_ok());
+        let empty = detections_message(&h, &[]);
+        assert_eq!(empty.count, 0);
+    }
+}
