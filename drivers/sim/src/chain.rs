@@ -260,7 +260,11 @@ pub fn bar_centreline_link_frame(spec: &ChainSpec, n: usize) -> Vec<Vector3<f64>
     // right straight (y = +r), front half circle (x > 0), left straight, back half circle
     for i in 0..per_part {
         let t = i as f64 / per_part as f64;
-        v.push(Vector3::new(-half_straight + 2.0 * half_straight * t, r, 0.0));
+        v.push(Vector3::new(
+            -half_straight + 2.0 * half_straight * t,
+            r,
+            0.0,
+        ));
     }
     for i in 0..per_part {
         let a = PI / 2.0 - PI * i as f64 / per_part as f64;
@@ -268,7 +272,11 @@ pub fn bar_centreline_link_frame(spec: &ChainSpec, n: usize) -> Vec<Vector3<f64>
     }
     for i in 0..per_part {
         let t = i as f64 / per_part as f64;
-        v.push(Vector3::new(half_straight - 2.0 * half_straight * t, -r, 0.0));
+        v.push(Vector3::new(
+            half_straight - 2.0 * half_straight * t,
+            -r,
+            0.0,
+        ));
     }
     for i in 0..per_part {
         let a = -PI / 2.0 - PI * i as f64 / per_part as f64;
@@ -557,6 +565,9 @@ mod tests {
         // a quarter period: full amplitude to the north, scaled by the link's depth below the top
         let frac = (bottom.z - 2.0) / s.length_m();
         let expect = s.length_m() * (0.5 / s.length_m()).atan().tan() * frac;
-        assert!((bottom.x - 3.0 - expect).abs() < 0.02, "{bottom:?} {expect}");
+        assert!(
+            (bottom.x - 3.0 - expect).abs() < 0.02,
+            "{bottom:?} {expect}"
+        );
     }
 }

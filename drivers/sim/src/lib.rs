@@ -10,12 +10,14 @@
 pub mod chain;
 pub mod fls;
 pub mod multibeam;
+pub mod node;
 pub mod noise;
 pub mod scene;
 pub mod sensors;
 pub mod simulator;
 pub mod truth;
 pub mod vehicle;
+pub mod viz;
 pub mod world;
 pub mod yaml;
 

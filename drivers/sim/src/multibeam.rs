@@ -192,7 +192,8 @@ impl Multibeam {
                     let cos_inc = hit.normal.dot(&-d).abs();
                     // Rough surfaces scatter back even at grazing incidence; smooth ones
                     // mostly when hit square on.
-                    let incidence = hit.roughness * cos_inc + (1.0 - hit.roughness) * cos_inc.powi(8);
+                    let incidence =
+                        hit.roughness * cos_inc + (1.0 - hit.roughness) * cos_inc.powi(8);
                     let speckle = rayleigh(&mut self.rng);
                     let spreading = 1.0 / (1.0 + (hit.t / c.max_range_m).powi(2));
                     let intensity = (hit.reflectivity * incidence * speckle * spreading).min(1.0);

@@ -283,7 +283,11 @@ impl AhrsSensor {
             pitch_rad: p + pitch_n,
             yaw_rad: wrap_pi(y + yaw_err + yaw_n),
             rate_body_rad_s: rate,
-            orientation_std_rad: [c.roll_pitch_noise_rad, c.roll_pitch_noise_rad, c.yaw_noise_rad],
+            orientation_std_rad: [
+                c.roll_pitch_noise_rad,
+                c.roll_pitch_noise_rad,
+                c.yaw_noise_rad,
+            ],
         })
     }
 }

@@ -19,8 +19,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use catena_bus::msg::{
-    Ahrs, Depth, Dvl, FlsFrameHeader, Header, MultibeamScan, NavState, SimTruth,
-    ThrusterSetpoints, Validate, NUM_THRUSTERS,
+    Ahrs, Depth, Dvl, FlsFrameHeader, Header, MultibeamScan, NavState, SimTruth, ThrusterSetpoints,
+    Validate, NUM_THRUSTERS,
 };
 
 use crate::fls::{FlsConfigError, FlsRenderer};
@@ -219,13 +219,19 @@ impl Simulator {
         };
         let mut vehicle = Vehicle::new(VehicleParams::default(), world.vehicle_start);
         vehicle.set_current(world.current_ned_m_s);
-        let dvl = DvlSensor::new(world.sensors.dvl.clone(), rng_stream(cfg.seed, streams::DVL));
+        let dvl = DvlSensor::new(
+            world.sensors.dvl.clone(),
+            rng_stream(cfg.seed, streams::DVL),
+        );
         let mut truth = GroundTruth::of_world(&world, cfg.seed);
         truth.dvl_bias_m_s = dvl.bias_m_s();
         truth.trajectory_rate_hz = cfg.trajectory_rate_hz;
         let static_scene = (!world.is_dynamic()).then(|| Arc::new(world.scene.clone()));
         Ok(Simulator {
-            ahrs: AhrsSensor::new(world.sensors.ahrs.clone(), rng_stream(cfg.seed, streams::AHRS)),
+            ahrs: AhrsSensor::new(
+                world.sensors.ahrs.clone(),
+                rng_stream(cfg.seed, streams::AHRS),
+            ),
             depth: DepthSensor::new(
                 world.sensors.depth.clone(),
                 rng_stream(cfg.seed, streams::DEPTH),
@@ -280,6 +286,12 @@ impl Simulator {
     /// True vehicle state.
     pub fn vehicle_state(&self) -> &VehicleState {
         self.vehicle.state()
+    }
+
+    /// Sets the step counter (and so the simulated time) without integrating: kinematic use
+    /// (`catena sim render`), where the caller places the vehicle itself.
+    pub fn set_step_index(&mut self, k: u64) {
+        self.step = k;
     }
 
     /// Places the vehicle (kinematic use: `catena sim render`, tests).
@@ -518,7 +530,11 @@ impl Simulator {
         Ok(())
     }
 
-    fn collect_fls(&mut self, k: u64, _out: &mut StepOutput) -> Result<Option<FlsFrameOut>, SimError> {
+    fn collect_fls(
+        &mut self,
+        k: u64,
+        _out: &mut StepOutput,
+    ) -> Result<Option<FlsFrameOut>, SimError> {
         if let Some(f) = self.inline_ready.take() {
             return Ok(Some(f));
         }
@@ -537,7 +553,9 @@ impl Simulator {
     pub fn render_fls_now(&mut self) -> Option<(FlsFrameOut, crate::fls::FlsImage)> {
         let scene = self.scene_now();
         let renderer = self.renderer.as_deref()?;
-        let pose = renderer.config().sonar_pose_world(&pose_of(self.vehicle.state()));
+        let pose = renderer
+            .config()
+            .sonar_pose_world(&pose_of(self.vehicle.state()));
         let links = renderer.links_in_footprint(&scene, &pose);
         let rng = match &mut self.fls {
             Some(FlsEngine::Inline(_, rng)) => rng,

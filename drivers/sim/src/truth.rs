@@ -335,7 +335,11 @@ pub fn flat_seabed_footprint(
         return None;
     }
     let near = h / hi.sin();
-    let far = if lo > 0.0 { h / lo.sin() } else { f64::INFINITY };
+    let far = if lo > 0.0 {
+        h / lo.sin()
+    } else {
+        f64::INFINITY
+    };
     let s0 = near.max(range_m.0);
     let s1 = far.min(range_m.1);
     if s0 >= s1 {

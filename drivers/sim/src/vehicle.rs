@@ -192,7 +192,11 @@ impl Vehicle {
     /// received at the vehicle's current time.
     pub fn command(&mut self, setpoints: &[f64; NUM_THRUSTERS]) {
         for (c, s) in self.commanded.iter_mut().zip(setpoints) {
-            *c = if s.is_finite() { s.clamp(-1.0, 1.0) } else { 0.0 };
+            *c = if s.is_finite() {
+                s.clamp(-1.0, 1.0)
+            } else {
+                0.0
+            };
         }
         self.commanded_at_s = Some(self.time_s);
     }
@@ -219,8 +223,7 @@ impl Vehicle {
 
     /// Thrust of each thruster now, N.
     pub fn thrust_n(&self) -> [f64; NUM_THRUSTERS] {
-        self.actual
-            .map(|a| self.params.max_thrust_n * a * a.abs())
+        self.actual.map(|a| self.params.max_thrust_n * a * a.abs())
     }
 
     /// Number of steps in which the hull touched the seabed (and was stopped by it).
@@ -333,8 +336,7 @@ impl Vehicle {
         let mut acc = [0.0; 6];
         for i in 0..3 {
             acc[i] = (tau[i] - c_lin[i] - d(i, nu_r[i]) + f[i]) / m[i];
-            acc[i + 3] =
-                (tau[i + 3] - c_rot[i] - d(i + 3, omega[i]) + m_restoring[i]) / inertia[i];
+            acc[i + 3] = (tau[i + 3] - c_rot[i] - d(i + 3, omega[i]) + m_restoring[i]) / inertia[i];
         }
         // nu = nu_r + nu_c and d(nu_c)/dt = -omega x nu_c for a constant world current.
         let dnu_c = -omega.cross(&nu_c);
@@ -433,8 +435,14 @@ mod tests {
         let u = v.state().velocity_body_m_s[0];
         // 2 x 100 N against 148 u^2: sqrt(200/148) = 1.16 m/s (Girona 500: ~1 m/s class)
         assert!((u - (200.0f64 / 148.0).sqrt()).abs() < 0.02, "u = {u}");
-        assert!(v.state().orientation_rad[2].abs() < 1e-6, "symmetric thrust must not turn");
-        assert!(v.state().orientation_rad[1].abs() < 0.05, "pitch stays small");
+        assert!(
+            v.state().orientation_rad[2].abs() < 1e-6,
+            "symmetric thrust must not turn"
+        );
+        assert!(
+            v.state().orientation_rad[1].abs() < 0.05,
+            "pitch stays small"
+        );
     }
 
     #[test]
@@ -454,7 +462,10 @@ mod tests {
     fn differential_surge_turns_to_starboard_and_positive_buoyancy_rises() {
         let mut v = Vehicle::new(VehicleParams::default(), start());
         run(&mut v, 3.0, Some([0.6, -0.6, 0.0, 0.0, 0.0]));
-        assert!(v.state().rate_body_rad_s[2] > 0.05, "port forward -> +yaw rate");
+        assert!(
+            v.state().rate_body_rad_s[2] > 0.05,
+            "port forward -> +yaw rate"
+        );
         let mut v = Vehicle::new(VehicleParams::default(), start());
         run(&mut v, 10.0, Some([0.0; 5]));
         assert!(v.state().position_ned_m[2] < 4.5, "rises: B > W");

@@ -18,8 +18,8 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::chain::{self, Chain, ChainLayout, ChainPath, ChainSpec};
 use crate::fls::{BackscatterConfig, BeamTable, FlsConfig};
-use crate::noise::NoiseConfig;
 use crate::multibeam::MultibeamConfig;
+use crate::noise::NoiseConfig;
 use crate::scene::{Object, ObjectKind, Scene, Seabed, Shape};
 use crate::sensors::{AhrsConfig, DepthConfig, DvlConfig};
 use crate::vehicle::VehicleState;
@@ -332,9 +332,9 @@ fn read_world(root: &Node, issues: &Issues, _file: &str) -> Option<World> {
         let s = m.map("seabed");
         let sb = Seabed {
             depth_m: depth,
-            slope: s
-                .as_ref()
-                .map_or([0.0; 2], |s| s.vec_or::<2>("slope", [0.0; 2], range(-0.5, 0.5, ""))),
+            slope: s.as_ref().map_or([0.0; 2], |s| {
+                s.vec_or::<2>("slope", [0.0; 2], range(-0.5, 0.5, ""))
+            }),
             reflectivity: s
                 .as_ref()
                 .map_or(0.3, |s| s.f64_or("reflectivity", 0.3, UNIT)),
@@ -458,7 +458,10 @@ fn read_world(root: &Node, issues: &Issues, _file: &str) -> Option<World> {
     if let Some((t, _, pos)) = &tank {
         let [x, y, _] = vehicle_start.position_ned_m;
         if !t.contains(x, y) {
-            issues.push(*pos, format!("tank: the vehicle start ({x}, {y}) is outside the tank"));
+            issues.push(
+                *pos,
+                format!("tank: the vehicle start ({x}, {y}) is outside the tank"),
+            );
         }
         if let Some(c) = &chain {
             if c.links
@@ -587,7 +590,10 @@ fn scatter_rocks(
                 center_ned_m: Vector3::new(x, y, z),
                 radius_m: r,
             },
-            reflectivity: spec.reflectivity * rng.gen_range(0.6..1.2f64).min(1.0 / spec.reflectivity.max(1e-6)),
+            reflectivity: spec.reflectivity
+                * rng
+                    .gen_range(0.6..1.2f64)
+                    .min(1.0 / spec.reflectivity.max(1e-6)),
             roughness: 0.9,
             velocity_ned_m_s: Vector3::zeros(),
             visible_s: None,
@@ -645,7 +651,9 @@ fn read_chain(c: &MapReader, depth: f64) -> Option<(ChainSpec, Pos, Vec<Object>)
     let reflectivity = c.f64_or("reflectivity", 0.9, UNIT);
     let roughness = c.f64_or("roughness", 0.4, UNIT);
     let growth = c.f64_or("marine_growth_m", 0.0, range(0.0, 0.05, "m"));
-    let tilt = c.f64_or("tilt_std_deg", 3.0, range(0.0, 45.0, "deg")).to_radians();
+    let tilt = c
+        .f64_or("tilt_std_deg", 3.0, range(0.0, 45.0, "deg"))
+        .to_radians();
     let twist = c
         .f64_or("twist_std_deg", 3.0, range(0.0, 45.0, "deg"))
         .to_radians();
@@ -658,7 +666,10 @@ fn read_chain(c: &MapReader, depth: f64) -> Option<(ChainSpec, Pos, Vec<Object>)
             return None;
         }
         (None, None) => {
-            issues.push(c.pos, "chain: missing `seabed` (lying) or `hanging` (vertical) layout");
+            issues.push(
+                c.pos,
+                "chain: missing `seabed` (lying) or `hanging` (vertical) layout",
+            );
             return None;
         }
         (Some(s), None) => {
@@ -818,14 +829,21 @@ fn read_path(p: &MapReader) -> Option<ChainPath> {
         "polyline" => {
             let items = p.seq("points_ned_m");
             if items.is_none() && !p.has("points_ned_m") {
-                p.issues
-                    .push(p.pos, "chain.seabed.path: missing required key `points_ned_m`");
+                p.issues.push(
+                    p.pos,
+                    "chain.seabed.path: missing required key `points_ned_m`",
+                );
             }
             let items = items?;
             let mut pts = Vec::new();
             let mut ok = true;
             for (i, it) in items.iter().enumerate() {
-                match yaml::vector::<2>(it, &format!("chain.seabed.path.points_ned_m[{i}]"), COORD, p.issues) {
+                match yaml::vector::<2>(
+                    it,
+                    &format!("chain.seabed.path.points_ned_m[{i}]"),
+                    COORD,
+                    p.issues,
+                ) {
                     Some(v) => pts.push(v),
                     None => ok = false,
                 }
@@ -843,7 +861,10 @@ fn read_path(p: &MapReader) -> Option<ChainPath> {
             let start = p.vec_req::<2>("start_ned_m", COORD);
             let h = p.f64_req("heading_deg", HEADING);
             let r = p.f64_req("radius_m", range(0.5, 10_000.0, "m"));
-            let turn = p.choice("turn", &["starboard", "port"]).map(|t| t.0).unwrap_or("starboard");
+            let turn = p
+                .choice("turn", &["starboard", "port"])
+                .map(|t| t.0)
+                .unwrap_or("starboard");
             let sign = if turn == "port" { -1.0 } else { 1.0 };
             Some(ChainPath::Arc {
                 start: start?,
@@ -876,7 +897,10 @@ fn read_object(node: &Node, i: usize, issues: &Issues) -> Option<Object> {
     if kind.is_none() && !m.has("type") {
         issues.push(
             m.pos,
-            format!("{path}: missing required key `type` (one of: {})", kinds.join(", ")),
+            format!(
+                "{path}: missing required key `type` (one of: {})",
+                kinds.join(", ")
+            ),
         );
     }
     let reflectivity = m.f64_opt("reflectivity", UNIT);
@@ -1034,15 +1058,23 @@ fn read_sensors(s: &MapReader) -> SensorSettings {
     if let Some(mb) = s.map("multibeam") {
         let c = &mut out.multibeam;
         c.enabled = mb.bool_or("enabled", c.enabled);
-        c.num_beams = mb.u64_or("beams", c.num_beams as u64, 1, catena_bus::msg::MB_MAX_BEAMS as u64) as usize;
+        c.num_beams = mb.u64_or(
+            "beams",
+            c.num_beams as u64,
+            1,
+            catena_bus::msg::MB_MAX_BEAMS as u64,
+        ) as usize;
         c.swath_rad = mb
-            .f64_or("swath_deg", c.swath_rad.to_degrees(), range(1.0, 180.0, "deg"))
+            .f64_or(
+                "swath_deg",
+                c.swath_rad.to_degrees(),
+                range(1.0, 180.0, "deg"),
+            )
             .to_radians();
         c.rate_hz = mb.f64_or("rate_hz", c.rate_hz, range(0.5, 40.0, "Hz"));
         c.max_range_m = mb.f64_or("max_range_m", c.max_range_m, range(1.0, 100.0, "m"));
         c.range_noise_m = mb.f64_or("range_noise_m", c.range_noise_m, range(0.0, 1.0, "m"));
-        c.spurious_probability =
-            mb.f64_or("spurious_probability", c.spurious_probability, UNIT);
+        c.spurious_probability = mb.f64_or("spurious_probability", c.spurious_probability, UNIT);
         c.vertical_beam_width_rad = mb
             .f64_or(
                 "vertical_beam_width_deg",
@@ -1050,15 +1082,22 @@ fn read_sensors(s: &MapReader) -> SensorSettings {
                 range(0.0, 30.0, "deg"),
             )
             .to_radians();
-        c.mounting.position_body_m =
-            mb.vec_or::<3>("position_body_m", c.mounting.position_body_m, range(-2.0, 2.0, "m"));
+        c.mounting.position_body_m = mb.vec_or::<3>(
+            "position_body_m",
+            c.mounting.position_body_m,
+            range(-2.0, 2.0, "m"),
+        );
         c.mounting.orientation_rad = read_orientation(&mb, c.mounting.orientation_rad);
         mb.finish();
     }
     if let Some(d) = s.map("dvl") {
         let c = &mut out.dvl;
         c.rate_hz = d.f64_or("rate_hz", c.rate_hz, range(0.5, 50.0, "Hz"));
-        c.velocity_noise_m_s = d.f64_or("velocity_noise_m_s", c.velocity_noise_m_s, range(0.0, 1.0, "m/s"));
+        c.velocity_noise_m_s = d.f64_or(
+            "velocity_noise_m_s",
+            c.velocity_noise_m_s,
+            range(0.0, 1.0, "m/s"),
+        );
         c.bias_std_m_s = d.f64_or("bias_std_m_s", c.bias_std_m_s, range(0.0, 0.5, "m/s"));
         c.dropout_probability = d.f64_or("dropout_probability", c.dropout_probability, UNIT);
         c.max_range_m = d.f64_or("max_range_m", c.max_range_m, range(1.0, 500.0, "m"));
@@ -1067,9 +1106,17 @@ fn read_sensors(s: &MapReader) -> SensorSettings {
     if let Some(a) = s.map("ahrs") {
         let c = &mut out.ahrs;
         c.rate_hz = a.f64_or("rate_hz", c.rate_hz, range(1.0, 200.0, "Hz"));
-        c.roll_pitch_noise_rad = a.f64_or("roll_pitch_noise_rad", c.roll_pitch_noise_rad, range(0.0, 0.2, "rad"));
+        c.roll_pitch_noise_rad = a.f64_or(
+            "roll_pitch_noise_rad",
+            c.roll_pitch_noise_rad,
+            range(0.0, 0.2, "rad"),
+        );
         c.yaw_noise_rad = a.f64_or("yaw_noise_rad", c.yaw_noise_rad, range(0.0, 0.2, "rad"));
-        c.yaw_drift_std_rad_s = a.f64_or("yaw_drift_std_rad_s", c.yaw_drift_std_rad_s, range(0.0, 0.01, "rad/s"));
+        c.yaw_drift_std_rad_s = a.f64_or(
+            "yaw_drift_std_rad_s",
+            c.yaw_drift_std_rad_s,
+            range(0.0, 0.01, "rad/s"),
+        );
         a.finish();
     }
     if let Some(d) = s.map("depth") {
@@ -1080,7 +1127,6 @@ fn read_sensors(s: &MapReader) -> SensorSettings {
     }
     out
 }
-
 
 fn read_fls(f: &MapReader, out: &mut SensorSettings) {
     out.fls_enabled = f.bool_or("enabled", out.fls_enabled);
@@ -1093,8 +1139,11 @@ fn read_fls(f: &MapReader, out: &mut SensorSettings) {
     let roll = f.f64_or("roll_deg", 0.0, range(-180.0, 180.0, "deg"));
     let yaw = f.f64_or("yaw_deg", 0.0, range(-180.0, 180.0, "deg"));
     c.mounting_orientation_rad = [roll.to_radians(), tilt.to_radians(), yaw.to_radians()];
-    c.mounting_position_body_m =
-        f.vec_or::<3>("position_body_m", c.mounting_position_body_m, range(-2.0, 2.0, "m"));
+    c.mounting_position_body_m = f.vec_or::<3>(
+        "position_body_m",
+        c.mounting_position_body_m,
+        range(-2.0, 2.0, "m"),
+    );
     c.elevation_aperture_rad = f
         .f64_or(
             "aperture_deg",
@@ -1120,7 +1169,10 @@ fn read_fls(f: &MapReader, out: &mut SensorSettings) {
     c.fps = f.f64_or("fps", c.fps, range(1.0, 15.0, "frames/s"));
     c.elevation_rays = f.u64_or("elevation_rays", c.elevation_rays as u64, 16, 1024) as usize;
     c.azimuth_subrays = f.u64_or("azimuth_subrays", c.azimuth_subrays as u64, 1, 8) as usize;
-    if let Some((b, _)) = f.choice("beams", &["aris3000_128", "aris3000_64", "aris_telephoto_48"]) {
+    if let Some((b, _)) = f.choice(
+        "beams",
+        &["aris3000_128", "aris3000_64", "aris_telephoto_48"],
+    ) {
         c.beams = match b {
             "aris3000_64" => BeamTable::Aris3000_64,
             "aris_telephoto_48" => BeamTable::ArisTelephoto48,
@@ -1133,8 +1185,7 @@ fn read_fls(f: &MapReader, out: &mut SensorSettings) {
         }
     }
     if let Some(n) = f.get("backscatter") {
-        if let Some(v) =
-            serde_section::<BackscatterConfig>(n, "sensors.fls.backscatter", f.issues)
+        if let Some(v) = serde_section::<BackscatterConfig>(n, "sensors.fls.backscatter", f.issues)
         {
             c.backscatter = v;
         }

@@ -39,7 +39,10 @@ pub struct Node {
 #[derive(Debug, Clone)]
 pub enum NodeKind {
     /// A scalar; `quoted` when it was written in quotes (never a number or a null then).
-    Scalar { text: String, quoted: bool },
+    Scalar {
+        text: String,
+        quoted: bool,
+    },
     Seq(Vec<Node>),
     /// Key/value pairs in file order.
     Map(Vec<(Node, Node)>),
@@ -152,8 +155,7 @@ impl MarkedEventReceiver for Builder {
                 }
             }
             Event::MappingStart(anchor, _) => {
-                self.stack
-                    .push(Frame::Map(pos, Vec::new(), None, anchor))
+                self.stack.push(Frame::Map(pos, Vec::new(), None, anchor))
             }
             Event::MappingEnd => {
                 if let Some(Frame::Map(p, pairs, _, anchor)) = self.stack.pop() {
@@ -294,7 +296,12 @@ pub fn number_in(node: &Node, what: &str, r: Range, issues: &Issues) -> Option<f
 }
 
 /// Reads a fixed-length list of numbers, each checked against `r`.
-pub fn vector<const N: usize>(node: &Node, what: &str, r: Range, issues: &Issues) -> Option<[f64; N]> {
+pub fn vector<const N: usize>(
+    node: &Node,
+    what: &str,
+    r: Range,
+    issues: &Issues,
+) -> Option<[f64; N]> {
     match &node.kind {
         NodeKind::Seq(items) if items.len() == N => {
             let mut out = [0.0; N];
@@ -310,14 +317,20 @@ pub fn vector<const N: usize>(node: &Node, what: &str, r: Range, issues: &Issues
         NodeKind::Seq(items) => {
             issues.push(
                 node.pos,
-                format!("{what}: expected a list of {N} numbers, got {}", items.len()),
+                format!(
+                    "{what}: expected a list of {N} numbers, got {}",
+                    items.len()
+                ),
             );
             None
         }
         _ => {
             issues.push(
                 node.pos,
-                format!("{what}: expected a list of {N} numbers, got {}", node.type_name()),
+                format!(
+                    "{what}: expected a list of {N} numbers, got {}",
+                    node.type_name()
+                ),
             );
             None
         }
@@ -516,7 +529,11 @@ impl<'a> MapReader<'a> {
     }
 
     /// One of `choices`; pushes an issue listing them otherwise.
-    pub fn choice(&self, key: &'static str, choices: &[&'static str]) -> Option<(&'static str, Pos)> {
+    pub fn choice(
+        &self,
+        key: &'static str,
+        choices: &[&'static str],
+    ) -> Option<(&'static str, Pos)> {
         let n = self.get(key)?;
         let text = n.scalar().unwrap_or("");
         match choices.iter().find(|c| **c == text) {
@@ -540,7 +557,12 @@ impl<'a> MapReader<'a> {
             .and_then(|n| vector::<N>(n, &self.field_path(key), r, self.issues))
     }
 
-    pub fn vec_or<const N: usize>(&self, key: &'static str, default: [f64; N], r: Range) -> [f64; N] {
+    pub fn vec_or<const N: usize>(
+        &self,
+        key: &'static str,
+        default: [f64; N],
+        r: Range,
+    ) -> [f64; N] {
         self.vec_opt(key, r).unwrap_or(default)
     }
 
@@ -563,7 +585,11 @@ impl<'a> MapReader<'a> {
             _ => {
                 self.issues.push(
                     n.pos,
-                    format!("{}: expected a list, got {}", self.field_path(key), n.type_name()),
+                    format!(
+                        "{}: expected a list, got {}",
+                        self.field_path(key),
+                        n.type_name()
+                    ),
                 );
                 None
             }
@@ -656,7 +682,9 @@ mod tests {
 
     #[test]
     fn reader_reports_every_problem() {
-        let root = parse("depth_m: -3\ntilt: x\nlinks: 2.5\ndeptj: 1\n").unwrap().unwrap();
+        let root = parse("depth_m: -3\ntilt: x\nlinks: 2.5\ndeptj: 1\n")
+            .unwrap()
+            .unwrap();
         let issues = Issues::default();
         let m = MapReader::new(&root, "", &issues).unwrap();
         assert!(m.f64_req("depth_m", range(0.5, 100.0, "m")).is_none());

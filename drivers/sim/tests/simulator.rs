@@ -19,7 +19,10 @@ fn run(sim: &mut Simulator, steps: usize) -> Vec<StepOutput> {
 fn std_dev(v: &[f64]) -> (f64, f64) {
     let n = v.len() as f64;
     let m = v.iter().sum::<f64>() / n;
-    (m, (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt())
+    (
+        m,
+        (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt(),
+    )
 }
 
 /// Keeps the (positively buoyant) vehicle still with a little down thrust.
@@ -36,7 +39,10 @@ fn sensors_come_at_their_rates() {
     assert!(near(count(&|o| o.ahrs.is_some()), 200), "AHRS 20 Hz");
     assert!(near(count(&|o| o.dvl.is_some()), 50), "DVL 5 Hz");
     assert!(near(count(&|o| o.depth.is_some()), 50), "depth 5 Hz");
-    assert!(near(count(&|o| o.multibeam.is_some()), 100), "multibeam 10 Hz");
+    assert!(
+        near(count(&|o| o.multibeam.is_some()), 100),
+        "multibeam 10 Hz"
+    );
     assert_eq!(count(&|o| o.fls.is_some()), 0, "FLS disabled");
     for o in &out {
         assert_eq!(o.truth.header.step, o.step);
@@ -51,7 +57,14 @@ fn sensors_come_at_their_rates() {
 fn sensor_noise_matches_the_configured_statistics() {
     let world = World::builtin("harbor-horizontal").unwrap();
     let dvl_cfg = world.sensors.dvl.clone();
-    let mut sim = Simulator::new(world, SimConfig { seed: 5, ..no_fls() }).unwrap();
+    let mut sim = Simulator::new(
+        world,
+        SimConfig {
+            seed: 5,
+            ..no_fls()
+        },
+    )
+    .unwrap();
     let (mut dz, mut du, mut dalt, mut dyaw, mut dropouts, mut dvl_n) =
         (vec![], vec![], vec![], vec![], 0, 0);
     for _ in 0..60_000 {
@@ -75,15 +88,27 @@ fn sensor_noise_matches_the_configured_statistics() {
         }
     }
     let (mz, sz) = std_dev(&dz);
-    assert!(mz.abs() < 0.002 && (sz - 0.01).abs() < 0.001, "depth {mz} {sz}");
+    assert!(
+        mz.abs() < 0.002 && (sz - 0.01).abs() < 0.001,
+        "depth {mz} {sz}"
+    );
     let (mu, su) = std_dev(&du);
     let bias = sim.truth().dvl_bias_m_s[0];
     assert!((mu - bias).abs() < 0.001, "DVL bias {mu} vs {bias}");
-    assert!((su - dvl_cfg.velocity_noise_m_s).abs() < 0.001, "DVL noise {su}");
+    assert!(
+        (su - dvl_cfg.velocity_noise_m_s).abs() < 0.001,
+        "DVL noise {su}"
+    );
     let rate = dropouts as f64 / dvl_n as f64;
-    assert!((rate - dvl_cfg.dropout_probability).abs() < 0.01, "dropouts {rate}");
+    assert!(
+        (rate - dvl_cfg.dropout_probability).abs() < 0.01,
+        "dropouts {rate}"
+    );
     let (ma, sa) = std_dev(&dalt);
-    assert!(ma.abs() < 0.02 && sa < 0.03, "altitude from the beams {ma} {sa}");
+    assert!(
+        ma.abs() < 0.02 && sa < 0.03,
+        "altitude from the beams {ma} {sa}"
+    );
     // 10 minutes: the yaw error drifts slowly (a few mrad), white noise ~1 mrad
     let first = std_dev(&dyaw[..200]).0;
     let last = std_dev(&dyaw[dyaw.len() - 200..]).0;
@@ -132,7 +157,10 @@ fn multibeam_sees_a_wall_at_the_right_range_and_beam() {
         if b.range_m > 0.0 {
             hits += 1;
             let expect = d / (b.angle_rad as f64).cos();
-            assert!((b.range_m as f64 - expect).abs() < 0.05 + 0.01 * expect, "{b:?} vs {expect}");
+            assert!(
+                (b.range_m as f64 - expect).abs() < 0.05 + 0.01 * expect,
+                "{b:?} vs {expect}"
+            );
         }
     }
     // beyond +-60 deg the wall would be > 9.9 m: inside 20 m range, so (almost) all beams hit
@@ -217,7 +245,10 @@ fn fls_frames_are_deterministic_and_the_worker_matches_inline() {
         "tank-horizontal",
         135,
     );
-    assert_eq!(a, c, "the threaded pipeline delivers the same frames, 5 steps later");
+    assert_eq!(
+        a, c,
+        "the threaded pipeline delivers the same frames, 5 steps later"
+    );
     let (d, _) = fls_run(SimConfig { seed: 10, ..cfg }, "tank-horizontal", 130);
     assert_ne!(a, d, "another seed, other speckle");
 }
@@ -227,7 +258,14 @@ fn sensor_streams_are_independent() {
     let dvl = |mb: bool| {
         let mut w = World::builtin("tank-horizontal").unwrap();
         w.sensors.multibeam.enabled = mb;
-        let mut sim = Simulator::new(w, SimConfig { seed: 3, ..no_fls() }).unwrap();
+        let mut sim = Simulator::new(
+            w,
+            SimConfig {
+                seed: 3,
+                ..no_fls()
+            },
+        )
+        .unwrap();
         run(&mut sim, 300)
             .into_iter()
             .filter_map(|o| o.dvl.map(|d| d.velocity_body_m_s))

@@ -20,8 +20,15 @@ fn shipped_worlds_reproduce_the_paper_setups() {
     let t = World::builtin("tank-horizontal").unwrap();
     let c = t.chain.as_ref().unwrap();
     assert_eq!(c.links.len(), 13);
-    assert!((c.spec.length_m() - 7.0).abs() < 0.1, "~7 m: {}", c.spec.length_m());
-    assert!((c.spec.outer_width_m() - 0.4355).abs() < 1e-9, "links ~40 cm wide");
+    assert!(
+        (c.spec.length_m() - 7.0).abs() < 0.1,
+        "~7 m: {}",
+        c.spec.length_m()
+    );
+    assert!(
+        (c.spec.outer_width_m() - 0.4355).abs() < 1e-9,
+        "links ~40 cm wide"
+    );
     assert!(t.tank.is_some());
     assert_eq!(
         t.scene
@@ -39,12 +46,18 @@ fn shipped_worlds_reproduce_the_paper_setups() {
     assert!((area.max_ned_m[0] - area.min_ned_m[0] - 20.0).abs() < 1e-9);
     assert!((area.max_ned_m[1] - area.min_ned_m[1] - 12.0).abs() < 1e-9);
     for l in &h.scene.links {
-        assert!(area.contains(l.center_ned_m.x, l.center_ned_m.y), "chain inside the area");
+        assert!(
+            area.contains(l.center_ned_m.x, l.center_ned_m.y),
+            "chain inside the area"
+        );
     }
     let out = World::builtin("harbor-horizontal-outside").unwrap();
     let area = out.survey_area.unwrap();
     for l in &out.scene.links {
-        assert!(!area.contains(l.center_ned_m.x, l.center_ned_m.y), "chain outside the area");
+        assert!(
+            !area.contains(l.center_ned_m.x, l.center_ned_m.y),
+            "chain outside the area"
+        );
     }
     let bend = World::builtin("harbor-horizontal-bend").unwrap();
     let first = bend.scene.links[0].rotation * nalgebra::Vector3::x();
@@ -55,9 +68,18 @@ fn shipped_worlds_reproduce_the_paper_setups() {
     let v = World::builtin("harbor-vertical").unwrap();
     let c = v.chain.as_ref().unwrap();
     let bottom = c.links.last().unwrap().center_ned_m.z + c.spec.outer_length_m() / 2.0;
-    assert!((v.water_depth_m - bottom - 2.0).abs() < 0.1, "ends ~2 m above the seabed");
-    assert!(World::builtin("tank-vertical-empty").unwrap().chain.is_none());
-    assert!(World::builtin("tank-vertical-buoy").unwrap().chain.is_none());
+    assert!(
+        (v.water_depth_m - bottom - 2.0).abs() < 0.1,
+        "ends ~2 m above the seabed"
+    );
+    assert!(World::builtin("tank-vertical-empty")
+        .unwrap()
+        .chain
+        .is_none());
+    assert!(World::builtin("tank-vertical-buoy")
+        .unwrap()
+        .chain
+        .is_none());
     let cb = World::builtin("tank-vertical-chain-buoy").unwrap();
     assert!(cb.chain.is_some());
     assert!(cb
@@ -148,13 +170,19 @@ fn syntax_errors_and_inconsistencies_are_located() {
     let both = "name: x\nwater: {depth_m: 10}\nvehicle: {position_ned_m: [0, 0, 5]}\n\
                 chain:\n  nominal_diameter_m: 0.1\n  links: 3\n  seabed: {path: {type: straight, start_ned_m: [0, 0], heading_deg: 0}}\n  hanging: {top_ned_m: [0, 0, 1]}\n";
     let e = World::from_yaml(both, "b.yaml").unwrap_err();
-    assert!(e.to_string().contains("either `seabed` or `hanging`"), "{e}");
+    assert!(
+        e.to_string().contains("either `seabed` or `hanging`"),
+        "{e}"
+    );
 
     let deep = "name: x\nwater: {depth_m: 5}\nvehicle: {position_ned_m: [0, 0, 2]}\n\
                 chain:\n  nominal_diameter_m: 0.13\n  links: 13\n  hanging: {top_ned_m: [3, 0, 1]}\n";
     let e = World::from_yaml(deep, "d.yaml").unwrap_err();
     assert!(e.to_string().contains("d.yaml:7:"), "{e}");
-    assert!(e.to_string().contains("between the surface and the seabed"), "{e}");
+    assert!(
+        e.to_string().contains("between the surface and the seabed"),
+        "{e}"
+    );
 
     let short = "name: x\nwater: {depth_m: 10}\nvehicle: {position_ned_m: [0, 0, 5]}\n\
                  chain:\n  nominal_diameter_m: 0.1\n  links: 30\n  seabed:\n    path: {type: polyline, points_ned_m: [[0, 0], [2, 0]]}\n";
@@ -165,16 +193,19 @@ fn syntax_errors_and_inconsistencies_are_located() {
     let window = "name: x\nwater: {depth_m: 10}\nvehicle: {position_ned_m: [0, 0, 5]}\n\
                   sensors:\n  fls: {range_start_m: 3, range_end_m: 2}\n";
     let e = World::from_yaml(window, "w.yaml").unwrap_err();
-    assert!(e.to_string().contains("must be larger than range_start_m"), "{e}");
+    assert!(
+        e.to_string().contains("must be larger than range_start_m"),
+        "{e}"
+    );
 
     let e = World::from_yaml("", "e.yaml").unwrap_err();
     assert!(e.to_string().starts_with("e.yaml:1:1:"), "{e}");
 }
 
-
 #[test]
 fn fls_noise_and_backscatter_sections_are_checked_and_located() {
-    let base = "name: x\nwater: {depth_m: 10}\nvehicle: {position_ned_m: [0, 0, 5]}\nsensors:\n  fls:\n";
+    let base =
+        "name: x\nwater: {depth_m: 10}\nvehicle: {position_ned_m: [0, 0, 5]}\nsensors:\n  fls:\n";
     let unknown = format!("{base}    noise:\n      speckle_looks: 2\n      bogus: 1\n");
     let e = World::from_yaml(&unknown, "n.yaml").unwrap_err();
     assert!(e.to_string().contains("n.yaml:8:"), "{e}");

@@ -102,18 +102,16 @@ fn dispatch(name: &str, cfg: &NodeConfig, params: &Params) -> anyhow::Result<()>
         "navigator" => catena_navigator::node::run_node(cfg, params).context("navigator")?,
         "planner" => catena_planner::node::run_node(cfg, params).context("planner")?,
         "controller" => catena_controller::node::run_node(cfg, params).context("controller")?,
+        "sim" => catena_sim::node::run_node(cfg, params).context("sim")?,
         // Diagnostic nodes.
         "clock" => diag::run_clock(cfg, params)?,
         "talker" => diag::run_talker(cfg, params)?,
         "listener" => diag::run_listener(cfg, params)?,
         "fls-echo" => diag::run_fls_echo(cfg, params)?,
-        "sim" | "perception" => bail!(
-            "node '{name}' is not available in this build yet (its crate has no run_node)"
-        ),
-        other => bail!(
-            "unknown node '{other}'; known: {}",
-            NODE_KINDS.join(", ")
-        ),
+        "perception" => {
+            bail!("node '{name}' is not available in this build yet (its crate has no run_node)")
+        }
+        other => bail!("unknown node '{other}'; known: {}", NODE_KINDS.join(", ")),
     }
     Ok(())
 }
