@@ -48,8 +48,9 @@ main:
                     altitude_m: "{altitude_m}"
                     new_links: "{new_links}"
                 - SetBlackboard: { key: phase, value: follow }
-                # New links found: follow them (restart the stage); none: the chain ends here.
-                - CheckBlackboard: { key: "{new_links}", op: "==", value: false }
+                # Nothing new after the look-around: the chain ends here. A new waypoint makes
+                # this fail, which restarts the stage and follows it.
+                - AtLastWaypoint
       - SetBlackboard: { key: phase, value: done }
       - Hold: { duration_s: 2.0 }
 

@@ -1,0 +1,133 @@
+//! The horizontal scenario end to end: `catena run trees/horizontal.yaml` with real processes
+//! (simulator, navigator, perception, planner, controller) in lockstep, judged by the run's
+//! `report.json` against the simulator's ground truth.
+//!
+//! Each test starts whole missions, so they run one at a time (a lock), whatever the test
+//! harness's thread count.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::Mutex;
+
+use serde_json::Value;
+
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("catena-e2e-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+/// Runs the horizontal mission and returns (exit success, report.json).
+fn run_mission(name: &str, args: &[&str]) -> (bool, Value, PathBuf) {
+    let out = scratch(name);
+    let output = Command::new(env!("CARGO_BIN_EXE_catena"))
+        .current_dir(repo())
+        .arg("run")
+        .arg("trees/horizontal.yaml")
+        .arg("--out")
+        .arg(&out)
+        .args(args)
+        .env("RUST_LOG", "warn")
+        .output()
+        .expect("start catena");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    let report_path = out.join("report.json");
+    let text = std::fs::read_to_string(&report_path).unwrap_or_else(|e| {
+        panic!("{name}: no report at {} ({e}); stderr:\n{stderr}", report_path.display())
+    });
+    let report: Value = serde_json::from_str(&text).expect("report.json is JSON");
+    eprintln!("{name}: {}", summary(&report));
+    (output.status.success(), report, out)
+}
+
+fn summary(r: &Value) -> String {
+    format!(
+        "outcome {} reason {:?} links {}/{} visited {} waypoints {} false {} mean error {} cross-track rms {} max {} sim {} s wall {} s",
+        r["outcome"], r["reason"], r["links_detected"], r["links_total"], r["links_visited"],
+        r["waypoints"].as_array().map(|a| a.len()).unwrap_or(0), r["false_waypoints"],
+        r["mean_waypoint_error_m"], r["cross_track_rms_m"], r["cross_track_max_m"],
+        r["sim_time_s"], r["wall_time_s"]
+    )
+}
+
+fn f(r: &Value, key: &str) -> f64 {
+    r[key].as_f64().unwrap_or_else(|| panic!("report has no number '{key}': {}", summary(r)))
+}
+
+fn u(r: &Value, key: &str) -> u64 {
+    r[key].as_u64().unwrap_or_else(|| panic!("report has no count '{key}': {}", summary(r)))
+}
+
+/// The paper's targets for a successful following run.
+fn assert_followed(r: &Value) {
+    assert_eq!(r["outcome"], "success", "{}", summary(r));
+    assert_eq!(u(r, "links_visited"), u(r, "links_total"), "every link visited: {}", summary(r));
+    assert_eq!(u(r, "false_waypoints"), 0, "no false waypoints: {}", summary(r));
+    assert!(f(r, "mean_waypoint_error_m") <= 0.05, "mean waypoint error: {}", summary(r));
+    assert!(f(r, "cross_track_rms_m") <= 0.15, "cross-track: {}", summary(r));
+}
+
+#[test]
+fn the_main_job_follows_every_link_and_the_same_seed_gives_the_same_report() {
+    let _g = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let (ok, a, dir_a) = run_mission("main-a", &["--seed", "1"]);
+    assert!(ok, "exit status: {}", summary(&a));
+    assert_followed(&a);
+    for file in ["log.mcap", "track.png"] {
+        assert!(dir_a.join(file).is_file(), "{file} written");
+    }
+    let (_, b, dir_b) = run_mission("main-b", &["--seed", "1"]);
+    let strip = |mut v: Value| {
+        for k in ["wall_time_s", "speedup"] {
+            v.as_object_mut().map(|o| o.remove(k));
+        }
+        v
+    };
+    assert_eq!(strip(a), strip(b), "same seed, same report");
+    let _ = std::fs::remove_dir_all(dir_a);
+    let _ = std::fs::remove_dir_all(dir_b);
+}
+
+#[test]
+fn following_at_three_times_the_papers_speed() {
+    let _g = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let (ok, r, dir) = run_mission("fast", &["--set", "follow_speed_m_s=0.3"]);
+    assert!(ok);
+    assert_followed(&r);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn a_chain_outside_the_survey_ends_with_chain_not_found() {
+    let _g = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let (ok, r, dir) = run_mission("outside", &["--world", "harbor-horizontal-outside"]);
+    assert!(!ok, "a failed mission exits non-zero");
+    assert_eq!(r["outcome"], "failure", "{}", summary(&r));
+    assert_eq!(r["reason"], "chain_not_found", "{}", summary(&r));
+    assert_eq!(u(&r, "links_detected"), 0, "{}", summary(&r));
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn a_sharp_bend_is_followed_through_turn_arounds() {
+    let _g = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let (ok, r, dir) = run_mission("bend", &["--world", "harbor-horizontal-bend"]);
+    assert!(ok);
+    assert_followed(&r);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn twenty_percent_of_fls_frames_dropped_still_succeeds() {
+    let _g = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let (ok, r, dir) = run_mission("drop", &["--set", "sim.fls_drop=0.2"]);
+    assert!(ok);
+    assert_followed(&r);
+    let _ = std::fs::remove_dir_all(dir);
+}

@@ -1,0 +1,18 @@
+# Links are still in view at the last waypoint: following goes on without a turn-around.
+tree: ../horizontal.yaml
+tick_s: 0.1
+ticks: 200
+mocks:
+  WaitForNavigation: [success]
+  LawnmowerSearch: [success]
+  DetectLinks: [running]
+  ComputeWaypoints: [running]
+  CenterLastLinkInView: [running]
+  FollowLinkWaypoints: [running, success, running, success]
+  LinksInView: [success, failure]
+  TurnAround: [success]
+  AtLastWaypoint: [success]
+  Hold: [success]
+expect:
+  status: success
+  ticked: { LinksInView: 2, TurnAround: 1, FollowLinkWaypoints: 4 }
