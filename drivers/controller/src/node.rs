@@ -16,8 +16,17 @@ use crate::config::ControllerConfig;
 use crate::controller::Controller;
 use crate::error::ConfigError;
 
-/// Node-level parameters (not configuration fields).
-const NODE_PARAMS: &[&str] = &["rate_hz"];
+/// Parameters that are not controller configuration: the node's own, and the ones the
+/// launcher gives every node (`catena run`).
+const NODE_PARAMS: &[&str] = &[
+    "rate_hz",
+    "world",
+    "seed",
+    "out",
+    "dt_s",
+    "participants",
+    "realtime",
+];
 
 /// Errors that end the controller node.
 #[derive(Debug, thiserror::Error)]
