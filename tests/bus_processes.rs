@@ -49,7 +49,14 @@ fn node(name: &str, ns: &str, params: &[&str]) -> Child {
 fn diag_run(out: &Path, namespace: &str, seed: u64, extra: &[&str]) -> Command {
     let mut c = catena();
     c.current_dir(out.parent().unwrap())
-        .args(["run", "diag", "--nodes", "clock,talker,listener", "--clock-owner", "clock"])
+        .args([
+            "run",
+            "diag",
+            "--nodes",
+            "clock,talker,listener",
+            "--clock-owner",
+            "clock",
+        ])
         .args(["--seed", &seed.to_string(), "--namespace", namespace])
         .arg("--out")
         .arg(out)
@@ -86,7 +93,11 @@ fn a_frame_published_by_one_process_arrives_intact_in_another() {
             &ns,
             &["participants=talker,fls-echo,test", "dt_s=0.01"],
         ),
-        node("talker", &ns, &["seed=5", "fls_every=2", "beams=128", "samples=2000"]),
+        node(
+            "talker",
+            &ns,
+            &["seed=5", "fls_every=2", "beams=128", "samples=2000"],
+        ),
         node("fls-echo", &ns, &[]),
     ]);
     let mut bus = BusNode::open(&NodeConfig::lockstep("test", &ns)).unwrap();
@@ -99,13 +110,21 @@ fn a_frame_published_by_one_process_arrives_intact_in_another() {
         for f in direct.take(&step) {
             assert_eq!((f.header.num_beams, f.header.num_samples), (128, 2000));
             fill_fls_pattern(5, f.header.frame_index, &mut expect);
-            assert!(f.samples == expect, "frame {} differs", f.header.frame_index);
+            assert!(
+                f.samples == expect,
+                "frame {} differs",
+                f.header.frame_index
+            );
             assert_eq!(f.header.frame_index, n_direct);
             n_direct += 1;
         }
         echoed.visit(&step, |h, s| {
             fill_fls_pattern(5, h.frame_index, &mut expect);
-            assert!(s == expect.as_slice(), "echoed frame {} differs", h.frame_index);
+            assert!(
+                s == expect.as_slice(),
+                "echoed frame {} differs",
+                h.frame_index
+            );
             n_echo += 1;
         });
         bus.step_done(&step).unwrap();
@@ -167,7 +186,10 @@ fn two_runs_started_at_once_do_not_see_each_other() {
         for (i, (step, d)) in depths.iter().enumerate() {
             assert_eq!(*step, i as u64 + 2, "one depth per step, in order");
             let want = talker_depth_m(seed, step - 1);
-            assert!((d - want).abs() < 1e-9, "depth {d} is not this run's ({want})");
+            assert!(
+                (d - want).abs() < 1e-9,
+                "depth {d} is not this run's ({want})"
+            );
         }
     }
     assert_no_files(&ns_a);
@@ -323,9 +345,14 @@ fn log_info_reads_a_log_cut_short_by_kill_9_and_the_next_start_cleans_up() {
     });
     // Files of a namespace without any node are only removed once they are 1 s old.
     std::thread::sleep(Duration::from_millis(1200));
-    let o = diag_run(&dir.join("next"), &ns("cutnext"), 1, &["--set", "duration_s=0.2"])
-        .output()
-        .unwrap();
+    let o = diag_run(
+        &dir.join("next"),
+        &ns("cutnext"),
+        1,
+        &["--set", "duration_s=0.2"],
+    )
+    .output()
+    .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_no_files(&ns_killed);
 }

@@ -95,7 +95,7 @@ fn remove_files(files: &[PathBuf]) -> usize {
         let norm = PathBuf::from(d.to_string_lossy().trim_end_matches('/'));
         let is_top = keep
             .iter()
-            .any(|k| PathBuf::from(k.to_string_lossy().trim_end_matches('/')) == norm);
+            .any(|k| norm == Path::new(k.to_string_lossy().trim_end_matches('/')));
         if !is_top {
             let _ = std::fs::remove_dir(&d); // fails (harmlessly) unless empty
         }

@@ -64,7 +64,11 @@ pub fn fls_pattern_header(frame_index: u64, beams: u32, samples: u32) -> FlsFram
     let half = 15f32.to_radians();
     for b in 0..n {
         // Beam 0 is the right-most (starboard, largest bearing).
-        let t = if n > 1 { b as f32 / (n - 1) as f32 } else { 0.5 };
+        let t = if n > 1 {
+            b as f32 / (n - 1) as f32
+        } else {
+            0.5
+        };
         h.beam_bearing_rad[b] = half - t * 2.0 * half;
     }
     h
@@ -137,7 +141,7 @@ pub fn run_talker(cfg: &NodeConfig, params: &Params) -> Result<(), DiagError> {
             depth_std_m: 0.01,
             ..Default::default()
         };
-        if invalid_every > 0 && step.index % invalid_every == 0 {
+        if invalid_every > 0 && step.index.is_multiple_of(invalid_every) {
             depth.depth_m = f64::NAN;
         }
         depth_pub.publish(&step, &depth)?;
@@ -148,7 +152,7 @@ pub fn run_talker(cfg: &NodeConfig, params: &Params) -> Result<(), DiagError> {
             ..Default::default()
         };
         nav_pub.publish(&step, &nav)?;
-        if fls_every > 0 && step.index % fls_every == 0 {
+        if fls_every > 0 && step.index.is_multiple_of(fls_every) {
             let header = fls_pattern_header(frame_index, beams, samples);
             fls_pub.publish_in_place(&step, &header, |buf| {
                 fill_fls_pattern(seed, frame_index, buf)

@@ -69,7 +69,13 @@ fn base64(data: &[u8]) -> String {
 }
 
 /// A `foxglove.RawImage` (mono8): `width` columns x `height` rows, row-major `data`.
-pub fn raw_image_mono8(stamp_ns: u64, frame_id: &str, width: u32, height: u32, data: &[u8]) -> Vec<u8> {
+pub fn raw_image_mono8(
+    stamp_ns: u64,
+    frame_id: &str,
+    width: u32,
+    height: u32,
+    data: &[u8],
+) -> Vec<u8> {
     // Built as text: the base64 image is large and need not pass through a Value.
     let head = json!({
         "timestamp": time(stamp_ns),
@@ -101,7 +107,14 @@ pub struct CloudPoint {
 pub fn point_cloud(stamp_ns: u64, frame_id: &str, points: &[CloudPoint]) -> Vec<u8> {
     let mut data = Vec::with_capacity(points.len() * 24);
     for p in points {
-        for v in [p.xyz[0], p.xyz[1], p.xyz[2], p.intensity, p.angle_rad, p.range_m] {
+        for v in [
+            p.xyz[0],
+            p.xyz[1],
+            p.xyz[2],
+            p.intensity,
+            p.angle_rad,
+            p.range_m,
+        ] {
             data.extend_from_slice(&v.to_le_bytes());
         }
     }
@@ -123,7 +136,12 @@ pub fn point_cloud(stamp_ns: u64, frame_id: &str, points: &[CloudPoint]) -> Vec<
 }
 
 /// A `foxglove.PoseInFrame`.
-pub fn pose_in_frame(stamp_ns: u64, frame_id: &str, position: &[f64; 3], rpy: &[f64; 3]) -> Vec<u8> {
+pub fn pose_in_frame(
+    stamp_ns: u64,
+    frame_id: &str,
+    position: &[f64; 3],
+    rpy: &[f64; 3],
+) -> Vec<u8> {
     json!({
         "timestamp": time(stamp_ns),
         "frame_id": frame_id,

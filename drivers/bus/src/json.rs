@@ -125,7 +125,11 @@ macro_rules! json_message {
     )*};
 }
 
-json_struct!(Header { step, stamp_ns, seq });
+json_struct!(Header {
+    step,
+    stamp_ns,
+    seq
+});
 json_struct!(ClockStep {
     header,
     step,
@@ -350,7 +354,10 @@ mod tests {
             num_beams: 3,
             ..Default::default()
         };
-        assert_eq!(f.to_json()["beam_bearing_rad"].as_array().map(Vec::len), Some(3));
+        assert_eq!(
+            f.to_json()["beam_bearing_rad"].as_array().map(Vec::len),
+            Some(3)
+        );
     }
 
     #[test]
@@ -370,7 +377,10 @@ mod tests {
         let s = NavState::json_schema();
         assert_eq!(s["title"], json!("catena.NavState"));
         assert_eq!(s["properties"]["position_ned_m"]["maxItems"], json!(3));
-        assert_eq!(s["properties"]["header"]["properties"]["seq"]["type"], json!("integer"));
+        assert_eq!(
+            s["properties"]["header"]["properties"]["seq"]["type"],
+            json!("integer")
+        );
     }
 
     #[test]

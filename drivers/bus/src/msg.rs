@@ -879,7 +879,10 @@ impl Validate for Dvl {
 }
 impl Validate for Ahrs {
     fn validate(&self) -> Result<(), InvalidMessage> {
-        finite("orientation", &[self.roll_rad, self.pitch_rad, self.yaw_rad])?;
+        finite(
+            "orientation",
+            &[self.roll_rad, self.pitch_rad, self.yaw_rad],
+        )?;
         finite("rate_body_rad_s", &self.rate_body_rad_s)?;
         finite("orientation_std_rad", &self.orientation_std_rad)
     }

@@ -190,8 +190,8 @@ mod tests {
 
     #[test]
     fn typed_getters_and_located_errors() {
-        let p = Params::parse(["seed=x", "dt_s=0.01", "on=Yes", "list= a, b ,,c", "eq=a=b"])
-            .unwrap();
+        let p =
+            Params::parse(["seed=x", "dt_s=0.01", "on=Yes", "list= a, b ,,c", "eq=a=b"]).unwrap();
         assert_eq!(
             p.get_u64("seed", 1).unwrap_err().to_string(),
             "param 'seed': expected a non-negative integer, got \"x\""

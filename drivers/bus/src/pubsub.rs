@@ -197,7 +197,10 @@ impl Intake {
         if let Some(last) = self.last_seq.insert(origin, seq) {
             if seq > last + 1 {
                 let lost = seq - last - 1;
-                self.shared.status.dropped.fetch_add(lost, Ordering::Relaxed);
+                self.shared
+                    .status
+                    .dropped
+                    .fetch_add(lost, Ordering::Relaxed);
                 if let Some(n) = self.warn_gap.allow() {
                     tracing::warn!(
                         "'{}' on '{}': {lost} message(s) lost (sequence {last} -> {seq}; {n} more not shown)",
@@ -420,7 +423,13 @@ impl FlsPublisher {
             .loan_slice_uninit(len)
             .map_err(|e| BusError::iox(format!("loaning an FLS slice on {}", self.service), e))?;
         *sample.user_header_mut() = h;
-        let mut sample = sample.write_from_fn(|_| 0u8);
+        let slice = sample.payload_mut();
+        // SAFETY: `slice` is `len` elements of loaned memory; zeroing every byte initialises it
+        // (u8 has no invalid bit patterns), which is what `assume_init` requires.
+        let mut sample = unsafe {
+            std::ptr::write_bytes(slice.as_mut_ptr(), 0, slice.len());
+            sample.assume_init()
+        };
         fill(sample.payload_mut());
         let delivered = sample
             .send()

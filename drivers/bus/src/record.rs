@@ -191,15 +191,30 @@ impl Topic for FlsTopic {
                     "vehicle",
                     "fls",
                     &h.mounting.position_body_m,
-                    &h.mounting.orientation_rad,
+                    &mounting_rpy(&h.mounting),
                 ),
             );
         });
     }
 }
 
+/// A [`Mounting`]'s pitch is positive *down* (sensor to body = Rz(yaw) Ry(-pitch) Rx(roll)):
+/// as plain roll-pitch-yaw for [`foxglove::quat_from_rpy`] the pitch changes sign.
+fn mounting_rpy(m: &Mounting) -> [f64; 3] {
+    [
+        m.orientation_rad[0],
+        -m.orientation_rad[1],
+        m.orientation_rad[2],
+    ]
+}
+
 fn nav_pose(m: &NavState) -> Vec<u8> {
-    foxglove::pose_in_frame(m.header.stamp_ns, "world", &m.position_ned_m, &m.orientation_rad)
+    foxglove::pose_in_frame(
+        m.header.stamp_ns,
+        "world",
+        &m.position_ned_m,
+        &m.orientation_rad,
+    )
 }
 fn nav_tf(m: &NavState) -> Vec<u8> {
     foxglove::frame_transform(
@@ -211,7 +226,12 @@ fn nav_tf(m: &NavState) -> Vec<u8> {
     )
 }
 fn truth_pose(m: &SimTruth) -> Vec<u8> {
-    foxglove::pose_in_frame(m.header.stamp_ns, "world", &m.position_ned_m, &m.orientation_rad)
+    foxglove::pose_in_frame(
+        m.header.stamp_ns,
+        "world",
+        &m.position_ned_m,
+        &m.orientation_rad,
+    )
 }
 fn truth_tf(m: &SimTruth) -> Vec<u8> {
     foxglove::frame_transform(
@@ -228,7 +248,11 @@ fn mb_cloud(m: &MultibeamScan) -> Vec<u8> {
         .iter()
         .filter(|b| b.range_m > 0.0)
         .map(|b| foxglove::CloudPoint {
-            xyz: [b.range_m * b.angle_rad.cos(), b.range_m * b.angle_rad.sin(), 0.0],
+            xyz: [
+                b.range_m * b.angle_rad.cos(),
+                b.range_m * b.angle_rad.sin(),
+                0.0,
+            ],
             intensity: b.intensity,
             angle_rad: b.angle_rad,
             range_m: b.range_m,
@@ -242,7 +266,7 @@ fn mb_tf(m: &MultibeamScan) -> Vec<u8> {
         "vehicle",
         "multibeam",
         &m.mounting.position_body_m,
-        &m.mounting.orientation_rad,
+        &mounting_rpy(&m.mounting),
     )
 }
 
@@ -325,7 +349,12 @@ impl Recorder {
         }
         let pose_schema = foxglove::pose_in_frame_schema;
 
-        topics.push(json_topic::<ClockStep>(node, &mut ch, services::CLOCK, vec![])?);
+        topics.push(json_topic::<ClockStep>(
+            node,
+            &mut ch,
+            services::CLOCK,
+            vec![],
+        )?);
         let truth_pose_ch = ch.channel("sim/truth/pose", "foxglove.PoseInFrame", pose_schema())?;
         topics.push(json_topic::<SimTruth>(
             node,
@@ -341,8 +370,11 @@ impl Recorder {
             FlsFrameHeader::SCHEMA_NAME,
             FlsFrameHeader::json_schema(),
         )?;
-        let image_channel =
-            ch.channel("sensors/fls/image", "foxglove.RawImage", foxglove::raw_image_schema())?;
+        let image_channel = ch.channel(
+            "sensors/fls/image",
+            "foxglove.RawImage",
+            foxglove::raw_image_schema(),
+        )?;
         topics.push(Box::new(FlsTopic {
             sub: node.fls_subscriber()?,
             header_channel,
@@ -373,8 +405,18 @@ impl Recorder {
             services::LINK_DETECTIONS,
             vec![],
         )?);
-        topics.push(json_topic::<BlobHypotheses>(node, &mut ch, services::BLOBS, vec![])?);
-        topics.push(json_topic::<Waypoints>(node, &mut ch, services::WAYPOINTS, vec![])?);
+        topics.push(json_topic::<BlobHypotheses>(
+            node,
+            &mut ch,
+            services::BLOBS,
+            vec![],
+        )?);
+        topics.push(json_topic::<Waypoints>(
+            node,
+            &mut ch,
+            services::WAYPOINTS,
+            vec![],
+        )?);
         topics.push(json_topic::<PlannerCommand>(
             node,
             &mut ch,
@@ -439,8 +481,8 @@ impl Recorder {
         }
         self.messages += batch.len() as u64;
         self.steps += 1;
-        let flush = self.options.flush_every_steps > 0
-            && self.steps % self.options.flush_every_steps == 0;
+        let flush =
+            self.options.flush_every_steps > 0 && self.steps.is_multiple_of(self.options.flush_every_steps);
         for cmd in batch.drain(..) {
             self.send(cmd)?;
         }
@@ -457,9 +499,10 @@ impl Recorder {
             Ok(())
         } else {
             // The writer thread stopped: report its error.
-            Err(self.join_writer().err().unwrap_or_else(|| {
-                mcap_err(&self.path, "the writer thread stopped")
-            }))
+            Err(self
+                .join_writer()
+                .err()
+                .unwrap_or_else(|| mcap_err(&self.path, "the writer thread stopped")))
         }
     }
 
@@ -602,9 +645,7 @@ pub fn read_log_info(path: &Path) -> Result<LogInfo, RecordError> {
                         channels.insert(c.id, (c.topic, c.schema_id, c.message_encoding));
                     }
                     Ok(mcap::records::Record::Message { header, .. }) => {
-                        let e = stats
-                            .entry(header.channel_id)
-                            .or_insert((0, u64::MAX, 0));
+                        let e = stats.entry(header.channel_id).or_insert((0, u64::MAX, 0));
                         e.0 += 1;
                         e.1 = e.1.min(header.log_time);
                         e.2 = e.2.max(header.log_time);

@@ -56,8 +56,13 @@ fn lockstep_messages_are_consumed_in_the_documented_step() {
     let mut node = BusNode::open(&NodeConfig::lockstep("owner", &ns)).unwrap();
     let mut depth = node.publisher::<Depth>(services::DEPTH).unwrap();
     let mut nav = node.subscriber::<NavState>(services::NAV).unwrap();
-    let mut owner =
-        ClockOwner::new(&mut node, &["p".to_string()], Duration::from_millis(10), false).unwrap();
+    let mut owner = ClockOwner::new(
+        &mut node,
+        &["p".to_string()],
+        Duration::from_millis(10),
+        false,
+    )
+    .unwrap();
     for k in 1..=steps {
         let step = owner.begin_step();
         assert_eq!(step.index, k);
@@ -90,7 +95,11 @@ fn lockstep_messages_are_consumed_in_the_documented_step() {
     drop((depth, nav, owner, node));
     let r = clean_namespace(&ns).unwrap();
     assert_eq!(r.alive_nodes, 0);
-    assert!(namespace_files(&ns).is_empty(), "{:?}", namespace_files(&ns));
+    assert!(
+        namespace_files(&ns).is_empty(),
+        "{:?}",
+        namespace_files(&ns)
+    );
 }
 
 #[test]
@@ -190,9 +199,13 @@ fn record_run(tag: &str, seed: u64, steps: u64) -> (PathBuf, String) {
     let mut depth = node.publisher::<Depth>(services::DEPTH).unwrap();
     let mut nav = node.publisher::<NavState>(services::NAV).unwrap();
     let mut fls = node.fls_publisher().unwrap();
-    let mut owner =
-        ClockOwner::new(&mut node, &["rec".to_string()], Duration::from_millis(10), false)
-            .unwrap();
+    let mut owner = ClockOwner::new(
+        &mut node,
+        &["rec".to_string()],
+        Duration::from_millis(10),
+        false,
+    )
+    .unwrap();
     for _ in 0..steps {
         let step = owner.begin_step();
         let k = step.index;
@@ -213,7 +226,7 @@ fn record_run(tag: &str, seed: u64, steps: u64) -> (PathBuf, String) {
             },
         )
         .unwrap();
-        if k % 5 == 0 {
+        if k.is_multiple_of(5) {
             let h = fls_pattern_header(k / 5, 128, 500);
             fls.publish_in_place(&step, &h, |b| fill_fls_pattern(seed, k / 5, b))
                 .unwrap();
@@ -235,7 +248,10 @@ fn recorded_logs_are_deterministic_and_readable_when_cut() {
     let bytes_b = std::fs::read(&b).unwrap();
     assert!(bytes_a == bytes_b, "two runs with one seed differ");
     let (c, _) = record_run("recc", 4, steps);
-    assert!(std::fs::read(&c).unwrap() != bytes_a, "another seed, same log");
+    assert!(
+        std::fs::read(&c).unwrap() != bytes_a,
+        "another seed, same log"
+    );
 
     let info = read_log_info(&a).unwrap();
     assert!(info.complete, "{:?}", info.problem);
@@ -261,8 +277,14 @@ fn recorded_logs_are_deterministic_and_readable_when_cut() {
             .find(|x| x.topic == t)
             .map(|x| x.schema.clone())
     };
-    assert_eq!(schema("sensors/fls/image").as_deref(), Some("foxglove.RawImage"));
-    assert_eq!(schema("nav/state/pose").as_deref(), Some("foxglove.PoseInFrame"));
+    assert_eq!(
+        schema("sensors/fls/image").as_deref(),
+        Some("foxglove.RawImage")
+    );
+    assert_eq!(
+        schema("nav/state/pose").as_deref(),
+        Some("foxglove.PoseInFrame")
+    );
     assert_eq!(schema("tf").as_deref(), Some("foxglove.FrameTransform"));
 
     // Cut the file in the middle: still readable, fewer messages, a problem reported.
@@ -271,7 +293,11 @@ fn recorded_logs_are_deterministic_and_readable_when_cut() {
     let part = read_log_info(&cut).unwrap();
     assert!(!part.complete);
     assert!(part.problem.is_some());
-    assert!(part.messages > 0 && part.messages < info.messages, "{}", part.messages);
+    assert!(
+        part.messages > 0 && part.messages < info.messages,
+        "{}",
+        part.messages
+    );
     // Not MCAP at all: an error.
     std::fs::write(&cut, b"hello").unwrap();
     assert!(read_log_info(&cut).is_err());

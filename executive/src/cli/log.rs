@@ -32,7 +32,11 @@ fn info(path: PathBuf) -> anyhow::Result<ExitCode> {
         path
     };
     let info = read_log_info(&path)?;
-    println!("file:      {} ({} bytes)", info.path.display(), info.file_bytes);
+    println!(
+        "file:      {} ({} bytes)",
+        info.path.display(),
+        info.file_bytes
+    );
     match (info.start_ns, info.end_ns) {
         (Some(a), Some(b)) => println!(
             "time:      {} .. {} (bus time; {} long)",

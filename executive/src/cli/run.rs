@@ -96,6 +96,13 @@ impl TimedHook {
         if duration_s <= 0.0 {
             bail!("--set duration_s must be > 0, got {duration_s}");
         }
+        tracing::info!(
+            "mission '{}' (world {}, seed {}): {duration_s} s, run directory {}",
+            ctx.mission,
+            ctx.world,
+            ctx.seed,
+            ctx.out_dir.display()
+        );
         Ok(Self {
             duration_ns: (duration_s * 1e9).round() as u64,
             status: node.publisher::<MissionStatus>(services::MISSION_STATUS)?,
@@ -105,9 +112,13 @@ impl TimedHook {
 }
 
 impl MissionHook for TimedHook {
-    fn on_step(&mut self, step: &Step, _node: &mut BusNode) -> anyhow::Result<ControlFlow<Outcome>> {
+    fn on_step(
+        &mut self,
+        step: &Step,
+        _node: &mut BusNode,
+    ) -> anyhow::Result<ControlFlow<Outcome>> {
         let done = step.time_ns >= self.duration_ns;
-        if step.index % 10 == 0 || done {
+        if step.index.is_multiple_of(10) || done {
             self.ticks += 1;
             let status = MissionStatus {
                 phase: fixed_str(if done { "done" } else { "running" }),
@@ -163,7 +174,13 @@ fn mission_stem(mission: &str) -> String {
         .unwrap_or("mission");
     let s: String = stem
         .chars()
-        .map(|c| if c.is_ascii_alphanumeric() || c == '-' { c } else { '-' })
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' {
+                c
+            } else {
+                '-'
+            }
+        })
         .collect();
     if s.is_empty() {
         "mission".into()
@@ -256,6 +273,11 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
             return Ok(ExitCode::FAILURE);
         }
     };
+    tracing::debug!(
+        "session up: namespace {}, run directory {}",
+        session.namespace(),
+        session.out_dir().display()
+    );
     let outcome = match make_hook(&ctx, session.node()) {
         Ok(mut hook) => {
             let o = step_loop(&mut session, hook.as_mut());
@@ -296,7 +318,11 @@ fn print_outcome(out_dir: &Path, o: &Outcome, report: Option<&crate::launch::Ses
             r.namespace
         );
         if let Some(log) = &r.log {
-            println!("log:      {} ({} messages)", log.display(), r.logged_messages);
+            println!(
+                "log:      {} ({} messages)",
+                log.display(),
+                r.logged_messages
+            );
         }
     }
     if let Outcome::Failure(r) = o {

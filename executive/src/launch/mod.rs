@@ -133,9 +133,15 @@ pub fn unique_namespace() -> String {
 #[derive(Debug)]
 pub enum LaunchError {
     /// A child exited, or its heartbeat stopped for longer than the heartbeat timeout.
-    ProcessLost { name: String, detail: String },
+    ProcessLost {
+        name: String,
+        detail: String,
+    },
     /// A child's main thread stopped calling into the bus (heartbeat thread alive).
-    ProcessStalled { name: String, idle_s: f64 },
+    ProcessStalled {
+        name: String,
+        idle_s: f64,
+    },
     /// Ctrl-C / SIGTERM.
     Interrupted,
     /// Children not ready in time.
@@ -143,8 +149,14 @@ pub enum LaunchError {
     /// The clock owner stopped the clock.
     ClockStopped,
     Config(String),
-    Spawn { name: String, source: std::io::Error },
-    Io { context: String, source: std::io::Error },
+    Spawn {
+        name: String,
+        source: std::io::Error,
+    },
+    Io {
+        context: String,
+        source: std::io::Error,
+    },
     Bus(BusError),
     Record(RecordError),
 }
@@ -608,7 +620,10 @@ fn validate(cfg: &SessionConfig) -> Result<(), LaunchError> {
             )));
         }
         if !seen.insert(n.name.as_str()) {
-            return Err(LaunchError::Config(format!("node '{}' listed twice", n.name)));
+            return Err(LaunchError::Config(format!(
+                "node '{}' listed twice",
+                n.name
+            )));
         }
     }
     if !seen.contains(cfg.clock_owner.as_str()) {
