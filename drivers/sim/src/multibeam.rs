@@ -166,6 +166,15 @@ impl Multibeam {
         let c = &self.config;
         let pose = sensor_pose(vehicle_world, &c.mounting);
         let origin = pose.translation.vector;
+        // Only what can be inside the fan's slab and range is worth casting against.
+        let local = cull_to_fan(
+            scene,
+            &origin,
+            &(pose.rotation * Vector3::z()),
+            c.max_range_m,
+            c.vertical_beam_width_rad / 2.0,
+        );
+        let scene = &local;
         let n = c.num_beams.min(MB_MAX_BEAMS);
         let k = c.rays_across.max(1);
         let mut scan = Box::new(MultibeamScan {
@@ -226,6 +235,40 @@ impl Multibeam {
             scan.beams[i] = beam;
         }
         scan
+    }
+}
+
+/// The part of `scene` whose bounding spheres reach into the slab `|normal . (p - origin)| <=
+/// max_range sin(half_thickness)` and the sphere of radius `max_range` around `origin`.
+pub fn cull_to_fan(
+    scene: &Scene,
+    origin: &Vector3<f64>,
+    normal: &Vector3<f64>,
+    max_range_m: f64,
+    half_thickness_rad: f64,
+) -> Scene {
+    let slab = max_range_m * half_thickness_rad.sin().abs();
+    let keep = |c: &Vector3<f64>, r: f64| {
+        let d = c - origin;
+        d.dot(normal).abs() <= slab + r && d.norm() <= max_range_m + r
+    };
+    Scene {
+        seabed: scene.seabed.clone(),
+        links: scene
+            .links
+            .iter()
+            .filter(|l| keep(&l.center_ned_m, 0.5 * l.outer_length_m + l.growth_m.max(0.0)))
+            .cloned()
+            .collect(),
+        objects: scene
+            .objects
+            .iter()
+            .filter(|o| {
+                let (c, r) = o.shape.bounding_sphere();
+                keep(&c, r)
+            })
+            .cloned()
+            .collect(),
     }
 }
 
