@@ -98,9 +98,13 @@ impl PortType {
         })
     }
 
-    /// Type names accepted by [`PortType::parse`] (for suggestions).
-    pub const NAMES: &'static [&'static str] = &[
-        "f64", "i64", "bool", "string", "points2", "points3", "any", "condition",
+    /// Type names of subtree ports.
+    pub const NAMES: &'static [&'static str] =
+        &["f64", "i64", "bool", "string", "points2", "points3", "any"];
+    /// Every spelling [`PortType::parse`] accepts (for suggestions).
+    pub const SPELLINGS: &'static [&'static str] = &[
+        "f64", "float", "double", "number", "i64", "int", "integer", "bool", "boolean", "string",
+        "str", "points2", "points3", "any",
     ];
 
     /// Whether a value of this type may flow into a port of type `to`.

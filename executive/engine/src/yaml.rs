@@ -73,6 +73,10 @@ impl YNode {
             YValue::Bool(b) => format!("the bool {b}"),
             YValue::Int(i) => format!("the integer {i}"),
             YValue::Float(x) => format!("the number {}", Value::Float(*x)),
+            YValue::Str(s, _) if s.chars().count() > 40 => {
+                let head: String = s.chars().take(37).collect();
+                format!("the string {:?}", head + "...")
+            }
             YValue::Str(s, _) => format!("the string {s:?}"),
             YValue::Seq(_) => "a list".into(),
             YValue::Map(_) => "a map".into(),

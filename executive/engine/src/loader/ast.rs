@@ -36,6 +36,10 @@ pub(crate) struct NodeAst {
     pub params: Vec<ParamAst>,
     pub children: Vec<NodeAst>,
     pub form: ChildForm,
+    /// Some child had an error already reported (do not count children).
+    pub broken: bool,
+    /// The params had an error already reported (do not report missing ports).
+    pub bad_params: bool,
 }
 
 impl NodeAst {
@@ -146,6 +150,8 @@ pub(crate) fn parse_node(y: &YNode, d: &mut Vec<Diagnostic>) -> Option<NodeAst> 
         params: Vec::new(),
         children: Vec::new(),
         form: ChildForm::None,
+        broken: false,
+        bad_params: false,
     };
     let Some(body) = body else {
         return Some(node);
@@ -155,6 +161,7 @@ pub(crate) fn parse_node(y: &YNode, d: &mut Vec<Diagnostic>) -> Option<NodeAst> 
         YValue::Seq(items) => {
             node.form = ChildForm::Shorthand(body.span.clone());
             node.children = items.iter().filter_map(|c| parse_node(c, d)).collect();
+            node.broken = node.children.len() != items.len();
         }
         YValue::Map(entries) => {
             for (k, v) in entries {
@@ -174,7 +181,8 @@ pub(crate) fn parse_node(y: &YNode, d: &mut Vec<Diagnostic>) -> Option<NodeAst> 
                         match &v.value {
                             YValue::Seq(items) => {
                                 node.children =
-                                    items.iter().filter_map(|c| parse_node(c, d)).collect()
+                                    items.iter().filter_map(|c| parse_node(c, d)).collect();
+                                node.broken = node.children.len() != items.len();
                             }
                             YValue::Null => {}
                             _ => err(
@@ -190,6 +198,8 @@ pub(crate) fn parse_node(y: &YNode, d: &mut Vec<Diagnostic>) -> Option<NodeAst> 
                             err(d, &v.span, "child takes one node, not a list (use children:)");
                         } else if let Some(c) = parse_node(v, d) {
                             node.children.push(c);
+                        } else {
+                            node.broken = true;
                         }
                     }
                     _ => node.params.push(ParamAst {
@@ -200,7 +210,9 @@ pub(crate) fn parse_node(y: &YNode, d: &mut Vec<Diagnostic>) -> Option<NodeAst> 
                 }
             }
         }
-        _ => err(
+        _ => {
+            node.bad_params = true;
+            err(
             d,
             &body.span,
             format!(
@@ -209,7 +221,8 @@ pub(crate) fn parse_node(y: &YNode, d: &mut Vec<Diagnostic>) -> Option<NodeAst> 
                 node.kind,
                 body.describe()
             ),
-        ),
+        )
+        }
     }
     Some(node)
 }
@@ -237,7 +250,7 @@ fn parse_port_decl(k: &crate::yaml::YKey, v: &YNode, d: &mut Vec<Diagnostic>) ->
                 format!(
                     "unknown port type {}{}; types: {}",
                     n.describe(),
-                    did_you_mean(s, PortType::NAMES.iter().copied()),
+                    did_you_mean(s, PortType::SPELLINGS.iter().copied()),
                     PortType::NAMES.join(", ")
                 ),
             );

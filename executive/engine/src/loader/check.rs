@@ -166,11 +166,16 @@ impl<'a> Checker<'a> {
         self.check_children(node, category, &kref);
         match &specs {
             Some(specs) => {
+                // Ports suggested for misspelt ones: their "missing" error would repeat it.
+                let mut suggested: Vec<String> = Vec::new();
                 for p in &node.params {
                     match specs.iter().find(|s| s.name == p.name) {
                         Some(s) => self.check_param(s, p, t, &label),
                         None => {
                             let names: Vec<&str> = specs.iter().map(|s| s.name.as_str()).collect();
+                            if let Some(sug) = crate::diag::suggest(&p.name, names.iter().copied()) {
+                                suggested.push(sug.to_string());
+                            }
                             let list = if names.is_empty() {
                                 " (it has no ports)".to_string()
                             } else {
@@ -186,7 +191,12 @@ impl<'a> Checker<'a> {
                     }
                 }
                 for s in specs {
-                    if s.required && s.default.is_none() && node.param(&s.name).is_none() {
+                    if s.required
+                        && s.default.is_none()
+                        && node.param(&s.name).is_none()
+                        && !suggested.contains(&s.name)
+                        && !node.bad_params
+                    {
                         let msg = format!(
                             "missing required port '{}' of {label} ({}: {})",
                             s.name, s.ty, s.doc
@@ -214,7 +224,8 @@ impl<'a> Checker<'a> {
                         let sp = StaticParams {
                             values: lits.iter().map(|(n, v)| (*n, v.as_ref())).collect(),
                         };
-                        if let Err(e) = check(&sp, node.children.len()) {
+                        if node.broken {
+                        } else if let Err(e) = check(&sp, node.children.len()) {
                             self.err(&node.kind_span, e);
                         }
                     }
@@ -238,6 +249,9 @@ impl<'a> Checker<'a> {
 
     fn check_children(&mut self, node: &NodeAst, category: Category, kref: &Option<KindRef<'_>>) {
         let n = node.children.len();
+        if node.broken {
+            return;
+        }
         match (category, kref) {
             (Category::Control, Some(KindRef::Builtin(b))) => {
                 if let ChildForm::Child(span) = &node.form {

@@ -5,6 +5,7 @@ use std::path::Path;
 
 use catena_engine::{LoadOptions, Mission, MockHandle, MockSpec, Mocks, NodeInfo, Registry, Status, Tree};
 
+#[allow(unused_imports)]
 pub use catena_engine::Status::{Failure as F, Running as R, Skipped as K, Success as S};
 
 pub struct Fixture {
