@@ -529,6 +529,30 @@ mod tests {
     }
 
     #[test]
+    fn arc_keeps_links_on_the_circle() {
+        let s = ChainSpec {
+            num_links: 12,
+            ..spec(ChainLayout::Seabed {
+                path: ChainPath::Arc {
+                    start: [0.0, 0.0],
+                    heading_rad: 0.0,
+                    signed_radius_m: -3.0, // to port
+                },
+            })
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let c = generate(&s, &flat_seabed(10.0), &mut rng).unwrap();
+        // centre of the circle 3 m to port (west) of the start
+        for l in &c.links {
+            let r = (l.center_ned_m.xy() - nalgebra::Vector2::new(0.0, -3.0)).norm();
+            // the chord midpoint lies slightly inside the circle
+            let sagitta = 3.0 - (9.0f64 - 0.2f64.powi(2)).sqrt();
+            assert!((r - (3.0 - sagitta)).abs() < 1e-3, "{r}");
+        }
+        assert!(c.links[11].center_ned_m.y < -0.5, "turns to port");
+    }
+
+    #[test]
     fn polyline_too_short_is_an_error() {
         let s = spec(ChainLayout::Seabed {
             path: ChainPath::Polyline {

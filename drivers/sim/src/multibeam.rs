@@ -257,7 +257,12 @@ pub fn cull_to_fan(
         links: scene
             .links
             .iter()
-            .filter(|l| keep(&l.center_ned_m, 0.5 * l.outer_length_m + l.growth_m.max(0.0)))
+            .filter(|l| {
+                keep(
+                    &l.center_ned_m,
+                    0.5 * l.outer_length_m + l.growth_m.max(0.0),
+                )
+            })
             .cloned()
             .collect(),
         objects: scene

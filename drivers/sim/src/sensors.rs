@@ -220,9 +220,8 @@ impl DvlSensor {
             msg.altitude_valid = 1;
             if !dropout && alt_dvl >= c.min_altitude_m {
                 let v = truth.velocity_body_m_s;
-                for i in 0..3 {
-                    msg.velocity_body_m_s[i] =
-                        v[i] + self.bias[i] + gauss(&mut self.rng, c.velocity_noise_m_s);
+                for ((out, v), b) in msg.velocity_body_m_s.iter_mut().zip(v).zip(self.bias) {
+                    *out = v + b + gauss(&mut self.rng, c.velocity_noise_m_s);
                 }
                 msg.velocity_valid = 1;
             }

@@ -114,7 +114,7 @@ struct Worker {
 }
 
 enum FlsEngine {
-    Inline(Box<FlsRenderer>, ChaCha8Rng),
+    Inline(Box<FlsRenderer>, Box<ChaCha8Rng>),
     Threaded(Worker),
 }
 
@@ -195,7 +195,7 @@ impl Simulator {
         let fls = if !fls_on {
             None
         } else if cfg.fls_latency_steps == 0 {
-            Some(FlsEngine::Inline(renderer.clone(), fls_rng))
+            Some(FlsEngine::Inline(renderer.clone(), Box::new(fls_rng)))
         } else {
             let (jtx, jrx) = mpsc::channel::<FlsJob>();
             let (rtx, rrx) = mpsc::channel::<FlsFrameOut>();

@@ -24,12 +24,16 @@ fn the_sim_node_drives_a_participant_in_lockstep() {
     });
 
     let mut probe = BusNode::open(&NodeConfig::lockstep("probe", ns)).unwrap();
-    let mut thr = probe.publisher::<ThrusterSetpoints>(services::THRUSTERS).unwrap();
+    let mut thr = probe
+        .publisher::<ThrusterSetpoints>(services::THRUSTERS)
+        .unwrap();
     let mut nav = probe.publisher::<NavState>(services::NAV).unwrap();
     let mut ahrs = probe.subscriber::<Ahrs>(services::AHRS).unwrap();
     let mut dvl = probe.subscriber::<Dvl>(services::DVL).unwrap();
     let mut depth = probe.subscriber::<Depth>(services::DEPTH).unwrap();
-    let mut mb = probe.subscriber::<MultibeamScan>(services::MULTIBEAM).unwrap();
+    let mut mb = probe
+        .subscriber::<MultibeamScan>(services::MULTIBEAM)
+        .unwrap();
     let mut truth = probe.subscriber::<SimTruth>(services::SIM_TRUTH).unwrap();
     let mut fls = probe.fls_subscriber().unwrap();
     probe.ready().unwrap();
@@ -77,7 +81,10 @@ fn the_sim_node_drives_a_participant_in_lockstep() {
     assert!((19..=21).contains(&n_mb), "multibeam {n_mb}");
     assert!((15..=17).contains(&n_fls), "FLS {n_fls}");
     let last = truths.last().unwrap();
-    assert!(last.velocity_body_m_s[0] > 0.2, "the setpoints drove the vehicle: {last:?}");
+    assert!(
+        last.velocity_body_m_s[0] > 0.2,
+        "the setpoints drove the vehicle: {last:?}"
+    );
     let t = catena_sim::truth::GroundTruth::load(&dir.join("truth.json")).unwrap();
     assert_eq!(t.steps, 200);
     assert_eq!(t.links.len(), 13);
