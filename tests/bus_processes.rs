@@ -356,3 +356,45 @@ fn log_info_reads_a_log_cut_short_by_kill_9_and_the_next_start_cleans_up() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_no_files(&ns_killed);
 }
+
+#[test]
+fn ctrl_c_holds_the_vehicle_stops_the_children_and_closes_the_log() {
+    let dir = tmp("int");
+    let ns = ns("int");
+    let out = dir.join("run");
+    let run = diag_run(&out, &ns, 1, &["--set", "duration_s=100000", "--realtime"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let run_pid = run.id();
+    wait_for(Duration::from_secs(20), || {
+        (children_of(run_pid, " listener ").len() == 1).then_some(())
+    });
+    std::thread::sleep(Duration::from_millis(700));
+    catena_bus::os::send_signal(run_pid, catena_bus::os::SIGINT).unwrap();
+    let (o, took) = wait_output(run, Duration::from_secs(10));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(!o.status.success());
+    assert!(stdout.contains("failure: interrupted"), "{stdout}");
+    assert!(took < Duration::from_secs(3), "took {took:?}");
+    assert!(children_of(run_pid, "catena").is_empty());
+    assert_no_files(&ns);
+    // The log was closed properly and ends with the hold goal.
+    let info = catena_bus::read_log_info(&out.join("log.mcap")).unwrap();
+    assert!(info.complete, "{:?}", info.problem);
+    let msgs = messages(&out.join("log.mcap"));
+    let goals: Vec<_> = msgs.iter().filter(|(t, ..)| t == "control/goal").collect();
+    assert_eq!(goals.len(), 1);
+    assert_eq!(goals[0].2["mode"], serde_json::json!(0), "hold");
+    let last_step = msgs
+        .iter()
+        .filter(|(t, ..)| t == "clock/step")
+        .map(|(_, ts, _)| *ts)
+        .max()
+        .unwrap();
+    assert_eq!(
+        goals[0].1, last_step,
+        "the hold is consumed in the final step"
+    );
+}

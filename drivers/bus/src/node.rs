@@ -608,7 +608,7 @@ impl BusNode {
         let index = w.index;
         loop {
             if os::shutdown_requested() {
-                self.end();
+                self.shared.status.set_state(NodeState::Stopping);
                 return Ok(None);
             }
             self.shared.status.touch();
@@ -633,7 +633,8 @@ impl BusNode {
         let deadline = Instant::now() + timeout;
         loop {
             if os::shutdown_requested() {
-                self.end();
+                // Not final: a launcher may clear the flag to run its last step.
+                self.shared.status.set_state(NodeState::Stopping);
                 return Ok(StepWait::Shutdown);
             }
             self.shared.status.touch();

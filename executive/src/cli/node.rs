@@ -103,14 +103,12 @@ fn dispatch(name: &str, cfg: &NodeConfig, params: &Params) -> anyhow::Result<()>
         "planner" => catena_planner::node::run_node(cfg, params).context("planner")?,
         "controller" => catena_controller::node::run_node(cfg, params).context("controller")?,
         "sim" => catena_sim::node::run_node(cfg, params).context("sim")?,
+        "perception" => catena_perception::node::run_node(cfg, params).context("perception")?,
         // Diagnostic nodes.
         "clock" => diag::run_clock(cfg, params)?,
         "talker" => diag::run_talker(cfg, params)?,
         "listener" => diag::run_listener(cfg, params)?,
         "fls-echo" => diag::run_fls_echo(cfg, params)?,
-        "perception" => {
-            bail!("node '{name}' is not available in this build yet (its crate has no run_node)")
-        }
         other => bail!("unknown node '{other}'; known: {}", NODE_KINDS.join(", ")),
     }
     Ok(())

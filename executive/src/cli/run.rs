@@ -29,8 +29,8 @@ pub struct RunArgs {
     /// Run directory (default runs/<mission>-<seed>-<n>, first free n).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// A setting: `KEY=VALUE` for the mission and every node, `NODE.KEY=VALUE` for one node
-    /// (repeatable).
+    /// A setting (repeatable): `NODE.KEY=VALUE` is parameter KEY of the launched node NODE
+    /// (e.g. `controller.limits.max_surge_m_s=0.3`); any other `KEY=VALUE` is for the mission.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
     /// Pace the simulation at wall-clock speed.
@@ -213,7 +213,8 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
     if !(a.dt_s.is_finite() && (1e-4..=1.0).contains(&a.dt_s)) {
         bail!("--dt-s must be within 1e-4..=1 s, got {}", a.dt_s);
     }
-    // --set: NODE.KEY=VALUE for a launched node, KEY=VALUE for the mission and every node.
+    // --set: NODE.KEY=VALUE for a launched node, any other KEY=VALUE for the mission. Every
+    // node gets the run's world, seed, out, dt_s (+ participants, realtime from the session).
     let mut common = Params::new();
     let mut per_node: std::collections::BTreeMap<String, Params> = Default::default();
     for item in &a.set {
@@ -231,7 +232,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
         Some(d) => d.clone(),
         None => default_out_dir(&a.mission, a.seed)?,
     };
-    let mut node_common = common.clone();
+    let mut node_common = Params::new();
     node_common
         .set("world", a.world.clone())
         .set("seed", a.seed.to_string())
