@@ -485,6 +485,16 @@ mod tests {
     }
 
     #[test]
+    fn roll_and_pitch_are_passively_restored() {
+        let mut s = start();
+        s.orientation_rad = [0.3, -0.2, 1.0];
+        let mut v = Vehicle::new(VehicleParams::default(), s);
+        run(&mut v, 15.0, Some([0.5, 0.5, 0.3, 0.3, 0.4]));
+        let [r, p, _] = v.state().orientation_rad;
+        assert!(r.abs() < 0.01 && p.abs() < 0.03, "roll {r} pitch {p}");
+    }
+
+    #[test]
     fn the_seabed_and_the_surface_stop_the_vehicle() {
         let mut v = Vehicle::new(VehicleParams::default(), start());
         for _ in 0..2000 {
