@@ -8,11 +8,13 @@
 //!   into a [`crate::scene::Scene`] (see `fls/render.rs` for the image-formation model and
 //!   [`crate::noise`] for the noise model).
 //! - [`links_in_footprint`]: ground truth, which links lie inside the sonar's footprint.
+//! - [`stats`]: image statistics to compare simulated and real frames.
 //!
 //! Intensities: 0..255 maps linearly to 0..80 dB ([`IMAGE_DB_RANGE`]), as in `.aris` files.
 
 mod config;
 mod render;
+pub mod stats;
 
 pub use catena_aris::BeamTable;
 pub use config::{BackscatterConfig, FlsConfig, FlsConfigError};

@@ -64,15 +64,15 @@ pub struct NoiseConfig {
 impl Default for NoiseConfig {
     fn default() -> Self {
         NoiseConfig {
-            speckle_looks: 2.0,
-            pixel_jitter_db: 2.0,
-            range_correlation: 0.2,
-            beam_correlation: 0.06,
+            speckle_looks: 1.2,
+            pixel_jitter_db: 1.0,
+            range_correlation: 0.08,
+            beam_correlation: 0.01,
             noise_floor_db: 2.0,
             beam_gain_ripple_db: 0.7,
             fan_edge_loss_db: 4.0,
             crosstalk_db: [-17.0, -24.0, -30.0],
-            arc_db: -42.0,
+            arc_db: -46.0,
             glint_flicker_db: 3.0,
             flash_probability: 0.02,
             flash_gain_db: 12.0,

@@ -46,7 +46,7 @@ impl Default for BackscatterConfig {
         BackscatterConfig {
             gain_db: 74.0,
             specular_lobe_rad: 0.06,
-            specular_gain: 1.0,
+            specular_gain: 2.0,
             absorption_db_per_m: 0.5,
             tvg_db_per_decade: 20.0,
             tvg_absorption_db_per_m: 0.5,

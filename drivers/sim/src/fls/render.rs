@@ -508,7 +508,8 @@ impl FlsRenderer {
                             let cos_b = -h.normal.dot(&d);
                             let e = ray.weight * backscatter_over_cos(b, &h, cos_b, glint);
                             let gap = match h.kind {
-                                HitKind::Seabed => 1.0,
+                                // A plane is continuous between any two of its hits.
+                                HitKind::Seabed => f64::INFINITY,
                                 HitKind::Link(i) => scene.links[i].bar_diameter_m,
                                 HitKind::Object(_) => 0.3,
                             };
