@@ -12,8 +12,9 @@ blackboard:
   area: [[0.0, 0.0], [20.0, 12.0]]
   survey_spacing_m: 2.0
   survey_speed_m_s: 0.3
-  # At 15 deg FLS tilt and a 1-3.5 m window the seabed is in view below ~1.3 m altitude.
-  altitude_m: 1.0
+  # At 15 deg FLS tilt and a 1-3.5 m window the seabed fills most of the window at 0.9 m
+  # altitude (`catena sim footprint --world harbor-horizontal`): ground 1.2-3.5 m ahead.
+  altitude_m: 0.9
   follow_speed_m_s: 0.1
   arrival_tolerance_m: 0.3
   turn_angle_deg: 45.0
