@@ -398,3 +398,35 @@ fn ctrl_c_holds_the_vehicle_stops_the_children_and_closes_the_log() {
         "the hold is consumed in the final step"
     );
 }
+
+#[test]
+fn a_frozen_child_is_lost_when_its_heartbeat_stops() {
+    let dir = tmp("stop");
+    let ns = ns("stop");
+    let run = diag_run(
+        &dir.join("run"),
+        &ns,
+        1,
+        &["--set", "duration_s=100000", "--realtime"],
+    )
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped())
+    .spawn()
+    .unwrap();
+    let run_pid = run.id();
+    let listener = wait_for(Duration::from_secs(20), || {
+        children_of(run_pid, " listener ").first().copied()
+    });
+    std::thread::sleep(Duration::from_millis(500));
+    // SIGSTOP freezes every thread, the heartbeat thread too: no exit, just silence.
+    catena_bus::os::send_signal(listener, catena_bus::os::SIGSTOP).unwrap();
+    let (o, took) = wait_output(run, Duration::from_secs(10));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(stderr.contains("process_lost:listener"), "{stderr}");
+    assert!(stderr.contains("no heartbeat"), "{stderr}");
+    // 1 s heartbeat timeout + 1 s grace before SIGKILL of the frozen process.
+    assert!(took < Duration::from_secs(4), "took {took:?}");
+    assert!(children_of(run_pid, "catena").is_empty());
+    assert_no_files(&ns);
+}

@@ -143,5 +143,7 @@ pub fn signal_group(pgid: u32, signal: i32) -> std::io::Result<()> {
 pub const SIGTERM: i32 = libc::SIGTERM;
 /// SIGKILL, as a number for [`send_signal`].
 pub const SIGKILL: i32 = libc::SIGKILL;
+/// SIGSTOP (freezes a process; tests of liveness), as a number for [`send_signal`].
+pub const SIGSTOP: i32 = libc::SIGSTOP;
 /// SIGINT, as a number for [`send_signal`].
 pub const SIGINT: i32 = libc::SIGINT;
