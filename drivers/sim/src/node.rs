@@ -17,7 +17,7 @@
 //! | `realtime` | false | pace steps at wall-clock speed |
 //! | `fls_fps` | the world's | FLS frame rate, 1..15 |
 //! | `fls_drop` | 0 | probability of dropping an FLS frame |
-//! | `fls_latency_steps` | 5 | FLS frames render in a worker and go out this many steps after the ping (0 = inline) |
+//! | `fls_latency_steps` | 10 | FLS frames render in a worker and go out this many steps after the ping (0 = inline) |
 //! | `duration_s` | 0 | stop after this much simulated time (0 = until shut down) |
 
 use std::path::PathBuf;
@@ -37,7 +37,7 @@ use crate::world::{World, WorldError};
 pub enum SimNodeError {
     #[error(transparent)]
     Param(#[from] ParamError),
-    #[error("world: {0}")]
+    #[error(transparent)]
     World(#[from] WorldError),
     #[error(transparent)]
     Sim(#[from] SimError),
@@ -95,7 +95,7 @@ impl SimNodeParams {
             realtime: p.get_bool("realtime", false)?,
             fls_fps,
             fls_drop: range("fls_drop", p.get_f64("fls_drop", 0.0)?, 0.0, 1.0)?,
-            fls_latency_steps: p.get_u64("fls_latency_steps", 5)?.min(1000),
+            fls_latency_steps: p.get_u64("fls_latency_steps", 10)?.min(1000),
             duration_s: range("duration_s", p.get_f64("duration_s", 0.0)?, 0.0, 1e7)?,
         })
     }
@@ -289,7 +289,7 @@ mod tests {
         let s = SimNodeParams::from_params(&p).unwrap();
         assert_eq!(s.seed, Some(7));
         assert_eq!(s.participants, vec!["navigator", "controller"]);
-        assert_eq!(s.fls_latency_steps, 5);
+        assert_eq!(s.fls_latency_steps, 10);
         assert_eq!(s.fls_fps, None);
     }
 }
