@@ -2,7 +2,9 @@
 //! value: 1.0`); succeeds if the comparison holds, else fails with reason `check_failed`.
 //! Numbers compare by value, strings lexicographically; `==`/`!=` work on any values.
 
-use catena_engine::{compare, CmpOp, Leaf, LeafCtx, LeafKind, LeafResult, PortSpec, PortType, Status};
+use catena_engine::{
+    compare, CmpOp, Leaf, LeafCtx, LeafKind, LeafResult, PortSpec, PortType, Status,
+};
 
 pub fn kind() -> LeafKind {
     LeafKind::condition(
@@ -10,9 +12,16 @@ pub fn kind() -> LeafKind {
         "Succeeds if blackboard `key` compares true with `value` (op: == != < <= > >=)",
         |_| Ok(Box::new(CheckBlackboard)),
     )
-    .port(PortSpec::input_key("key", "the key to check: altitude_m or \"{altitude_m}\""))
+    .port(PortSpec::input_key(
+        "key",
+        "the key to check: altitude_m or \"{altitude_m}\"",
+    ))
     .port(PortSpec::input("op", PortType::Enum(CmpOp::NAMES), "comparison").with_default("=="))
-    .port(PortSpec::input("value", PortType::Any, "a literal, or \"{other}\" to compare two keys"))
+    .port(PortSpec::input(
+        "value",
+        PortType::Any,
+        "a literal, or \"{other}\" to compare two keys",
+    ))
 }
 
 struct CheckBlackboard;
@@ -20,8 +29,12 @@ struct CheckBlackboard;
 impl Leaf for CheckBlackboard {
     fn start(&mut self, ctx: &mut LeafCtx<'_>) -> LeafResult {
         let op_text: String = ctx.input("op")?;
-        let op = CmpOp::parse(&op_text)
-            .ok_or_else(|| ctx.failure("bad_input", format!("op {op_text:?}: use one of {}", CmpOp::NAMES.join(" "))))?;
+        let op = CmpOp::parse(&op_text).ok_or_else(|| {
+            ctx.failure(
+                "bad_input",
+                format!("op {op_text:?}: use one of {}", CmpOp::NAMES.join(" ")),
+            )
+        })?;
         let key = ctx.input_key("key").unwrap_or("key").to_string();
         let lhs = ctx.input_value("key")?;
         let rhs = ctx.input_value("value")?;

@@ -88,7 +88,14 @@ pub(crate) mod testing {
         let link = std::rc::Rc::new(std::cell::RefCell::new(super::vehicle::VehicleLink::new()));
         assert_eq!(super::chain::register(&mut reg, &link), Ok(()));
         let names: Vec<&str> = reg.leaves().map(|k| k.name()).collect();
-        for n in ["Wait", "Log", "SetBlackboard", "CheckBlackboard", "AlwaysSuccess", "AlwaysFailure"] {
+        for n in [
+            "Wait",
+            "Log",
+            "SetBlackboard",
+            "CheckBlackboard",
+            "AlwaysSuccess",
+            "AlwaysFailure",
+        ] {
             assert!(names.contains(&n), "{n}");
         }
     }

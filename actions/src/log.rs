@@ -6,9 +6,17 @@ use catena_engine::{Blackboard, Leaf, LeafCtx, LeafKind, LeafResult, PortSpec, P
 const LEVELS: &[&str] = &["trace", "debug", "info", "warn", "error"];
 
 pub fn kind() -> LeafKind {
-    LeafKind::action("Log", "Logs a message ({key} replaced by its value) and succeeds", |_| Ok(Box::new(Log)))
-        .port(PortSpec::input("message", PortType::Str, "text; {key} is replaced by the blackboard value"))
-        .port(PortSpec::input("level", PortType::Enum(LEVELS), "log level").with_default("info"))
+    LeafKind::action(
+        "Log",
+        "Logs a message ({key} replaced by its value) and succeeds",
+        |_| Ok(Box::new(Log)),
+    )
+    .port(PortSpec::input(
+        "message",
+        PortType::Str,
+        "text; {key} is replaced by the blackboard value",
+    ))
+    .port(PortSpec::input("level", PortType::Enum(LEVELS), "log level").with_default("info"))
 }
 
 struct Log;
@@ -67,8 +75,14 @@ mod tests {
         let mut bb = Blackboard::new();
         bb.set("alt", 1.5);
         bb.set("phase", "survey");
-        assert_eq!(interpolate("at {alt} m in {phase}", &bb), "at 1.5 m in survey");
-        assert_eq!(interpolate("{missing} {not a key} {", &bb), "{missing} {not a key} {");
+        assert_eq!(
+            interpolate("at {alt} m in {phase}", &bb),
+            "at 1.5 m in survey"
+        );
+        assert_eq!(
+            interpolate("{missing} {not a key} {", &bb),
+            "{missing} {not a key} {"
+        );
     }
 
     #[test]

@@ -4,11 +4,24 @@
 use catena_engine::{Leaf, LeafCtx, LeafKind, LeafResult, PortSpec, PortType, Status};
 
 pub fn kind() -> LeafKind {
-    LeafKind::action("SetBlackboard", "Sets blackboard key `key` to `value` and succeeds", |_| {
-        Ok(Box::new(SetBlackboard))
-    })
-    .port(PortSpec::output("key", PortType::Any, "the key to write: phase or \"{phase}\"").required())
-    .port(PortSpec::input("value", PortType::Any, "a literal, or \"{other}\" to copy a key"))
+    LeafKind::action(
+        "SetBlackboard",
+        "Sets blackboard key `key` to `value` and succeeds",
+        |_| Ok(Box::new(SetBlackboard)),
+    )
+    .port(
+        PortSpec::output(
+            "key",
+            PortType::Any,
+            "the key to write: phase or \"{phase}\"",
+        )
+        .required(),
+    )
+    .port(PortSpec::input(
+        "value",
+        PortType::Any,
+        "a literal, or \"{other}\" to copy a key",
+    ))
 }
 
 struct SetBlackboard;

@@ -8,7 +8,11 @@ pub fn kind() -> LeafKind {
         "Succeeds after duration_s seconds of engine time (running until then)",
         |_| Ok(Box::new(Wait { until_s: 0.0 })),
     )
-    .port(PortSpec::input("duration_s", PortType::F64, "seconds of engine time, >= 0"))
+    .port(PortSpec::input(
+        "duration_s",
+        PortType::F64,
+        "seconds of engine time, >= 0",
+    ))
 }
 
 struct Wait {

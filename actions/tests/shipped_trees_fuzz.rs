@@ -11,7 +11,10 @@ struct Lcg(u64);
 impl Lcg {
     fn next(&mut self) -> u64 {
         // Knuth's MMIX constants.
-        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         self.0 >> 33
     }
     fn below(&mut self, n: usize) -> usize {
@@ -20,9 +23,39 @@ impl Lcg {
 }
 
 const SNIPPETS: &[&str] = &[
-    ":", "- ", "{", "}", "[", "]", "\"", "'", "\n", "  ", "&a ", "*a", "\"{x}\"", "-1", "0", "1e309",
-    "-.inf", ".nan", "children: []", "child: AlwaysSuccess", "name: n", "Sequence", "Parallel",
-    "Wait", "\t", "#", "null", "[[0, 0]]", "[1, 2, 3]", "true", "\"{area}\"", "-0.5", "99999999",
+    ":",
+    "- ",
+    "{",
+    "}",
+    "[",
+    "]",
+    "\"",
+    "'",
+    "\n",
+    "  ",
+    "&a ",
+    "*a",
+    "\"{x}\"",
+    "-1",
+    "0",
+    "1e309",
+    "-.inf",
+    ".nan",
+    "children: []",
+    "child: AlwaysSuccess",
+    "name: n",
+    "Sequence",
+    "Parallel",
+    "Wait",
+    "\t",
+    "#",
+    "null",
+    "[[0, 0]]",
+    "[1, 2, 3]",
+    "true",
+    "\"{area}\"",
+    "-0.5",
+    "99999999",
 ];
 
 fn shipped() -> Vec<(PathBuf, String)> {
@@ -56,12 +89,20 @@ fn mutate(text: &str, rng: &mut Lcg) -> String {
             3 => {
                 // Replace a number or word with a snippet.
                 let p = rng.below(n.max(1));
-                let end = s[p.min(n)..].iter().position(|c| c.is_whitespace() || *c == ',').map_or(n, |i| p + i);
+                let end = s[p.min(n)..]
+                    .iter()
+                    .position(|c| c.is_whitespace() || *c == ',')
+                    .map_or(n, |i| p + i);
                 let snip = SNIPPETS[rng.below(SNIPPETS.len())];
                 s.splice(p.min(n)..end, snip.chars());
             }
             _ => {
-                let lines: Vec<String> = s.iter().collect::<String>().lines().map(str::to_string).collect();
+                let lines: Vec<String> = s
+                    .iter()
+                    .collect::<String>()
+                    .lines()
+                    .map(str::to_string)
+                    .collect();
                 if lines.len() > 1 {
                     let mut lines = lines;
                     let a = rng.below(lines.len());

@@ -5,7 +5,10 @@
 
 use std::path::Path;
 
-use catena_engine::{Leaf, LeafCtx, LeafKind, LeafResult, LoadOptions, Mission, PortSpec, PortType, Registry, Status, Tree};
+use catena_engine::{
+    Leaf, LeafCtx, LeafKind, LeafResult, LoadOptions, Mission, PortSpec, PortType, Registry,
+    Status, Tree,
+};
 use criterion::{black_box, criterion_group, criterion_main, Criterion, Throughput};
 
 /// A condition reading a port: succeeds while `{level} > threshold`.
@@ -14,7 +17,11 @@ impl Leaf for Above {
     fn start(&mut self, ctx: &mut LeafCtx<'_>) -> LeafResult {
         let v: f64 = ctx.input("value")?;
         let t: f64 = ctx.input("threshold")?;
-        Ok(if v > t { Status::Success } else { Status::Failure })
+        Ok(if v > t {
+            Status::Success
+        } else {
+            Status::Failure
+        })
     }
 }
 
@@ -29,7 +36,11 @@ impl Leaf for Busy {
     }
     fn running(&mut self, _ctx: &mut LeafCtx<'_>) -> LeafResult {
         self.left -= 1;
-        Ok(if self.left == 0 { Status::Success } else { Status::Running })
+        Ok(if self.left == 0 {
+            Status::Success
+        } else {
+            Status::Running
+        })
     }
 }
 
@@ -48,8 +59,12 @@ fn registry() -> Registry {
             .port(PortSpec::input("threshold", PortType::F64, "").with_default(0.0)),
     )
     .expect("register");
-    r.register(LeafKind::action("Busy", "", |_| Ok(Box::new(Busy { left: 0 })))).expect("register");
-    r.register(LeafKind::action("Done", "", |_| Ok(Box::new(Done)))).expect("register");
+    r.register(LeafKind::action("Busy", "", |_| {
+        Ok(Box::new(Busy { left: 0 }))
+    }))
+    .expect("register");
+    r.register(LeafKind::action("Done", "", |_| Ok(Box::new(Done))))
+        .expect("register");
     r
 }
 
@@ -65,7 +80,9 @@ fn mission_yaml(n: usize) -> String {
         match (fallback_like, slot % 3) {
             (false, 0) => "{ Above: { value: \"{level}\" } }",
             (false, 1) => "{ Above: { value: 2.0, threshold: 1.0 } }",
-            (false, _) => "{ Inverter: { child: { Above: { value: \"{level}\", threshold: 5.0 } } } }",
+            (false, _) => {
+                "{ Inverter: { child: { Above: { value: \"{level}\", threshold: 5.0 } } } }"
+            }
             (true, 0) => "{ Above: { value: \"{level}\", threshold: 5.0 } }",
             (true, 1) => "{ Above: { value: 0.5, threshold: 1.0 } }",
             (true, _) => "{ Inverter: { child: { Above: { value: \"{level}\" } } } }",
@@ -106,7 +123,8 @@ fn mission_yaml(n: usize) -> String {
 fn build(n: usize) -> Tree {
     let reg = registry();
     let opts = LoadOptions::default();
-    let m = Mission::from_source(Path::new("bench.yaml"), &mission_yaml(n), &reg, &opts).unwrap_or_else(|e| panic!("{e}"));
+    let m = Mission::from_source(Path::new("bench.yaml"), &mission_yaml(n), &reg, &opts)
+        .unwrap_or_else(|e| panic!("{e}"));
     m.build(&reg, &opts).unwrap_or_else(|e| panic!("{e}"))
 }
 
@@ -140,7 +158,11 @@ fn bench(c: &mut Criterion) {
     }
     let dt = start.elapsed().as_secs_f64();
     let nt = (tree.node_ticks() - n0) as f64;
-    eprintln!("{:.1} ns per node-tick, {:.1} M node-ticks/s", dt * 1e9 / nt, nt / dt / 1e6);
+    eprintln!(
+        "{:.1} ns per node-tick, {:.1} M node-ticks/s",
+        dt * 1e9 / nt,
+        nt / dt / 1e6
+    );
 }
 
 criterion_group! {

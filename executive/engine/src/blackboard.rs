@@ -89,12 +89,17 @@ impl Blackboard {
 
     /// Every known key (also those without a value), in key order, without private keys.
     pub fn keys(&self) -> impl Iterator<Item = &str> {
-        self.index.keys().map(|k| &**k).filter(|k| !k.starts_with('@'))
+        self.index
+            .keys()
+            .map(|k| &**k)
+            .filter(|k| !k.starts_with('@'))
     }
 
     /// A copy of the public values.
     pub fn snapshot(&self) -> BTreeMap<String, Value> {
-        self.iter().map(|(k, v)| (k.to_string(), v.clone())).collect()
+        self.iter()
+            .map(|(k, v)| (k.to_string(), v.clone()))
+            .collect()
     }
 }
 

@@ -17,7 +17,9 @@ impl BuildInput {
     /// The only child of a decorator (the loader guarantees there is one).
     pub fn child(&mut self) -> Result<Node, String> {
         if self.children.len() == 1 {
-            self.children.pop().ok_or_else(|| "decorator without child".to_string())
+            self.children
+                .pop()
+                .ok_or_else(|| "decorator without child".to_string())
         } else {
             Err(format!("expected one child, got {}", self.children.len()))
         }

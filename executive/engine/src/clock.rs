@@ -17,7 +17,9 @@ pub struct ManualClock {
 
 impl ManualClock {
     pub fn new(start_s: f64) -> Self {
-        ManualClock { t: Cell::new(start_s) }
+        ManualClock {
+            t: Cell::new(start_s),
+        }
     }
     pub fn set(&self, t_s: f64) {
         self.t.set(t_s);

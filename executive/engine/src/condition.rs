@@ -53,7 +53,9 @@ pub struct CondExpr {
 
 fn key_at(s: &str) -> Result<(&str, &str), String> {
     let Some(rest) = s.strip_prefix('{') else {
-        return Err(format!("condition {s:?}: expected \"{{key}}\" at the start"));
+        return Err(format!(
+            "condition {s:?}: expected \"{{key}}\" at the start"
+        ));
     };
     let Some(end) = rest.find('}') else {
         return Err(format!("condition {s:?}: missing '}}'"));
@@ -100,10 +102,14 @@ impl CondExpr {
                 CmpOp::NAMES.join(" ")
             ));
         };
-        let op = CmpOp::parse(&rest[..op_len]).ok_or_else(|| format!("condition {text:?}: bad operator"))?;
+        let op = CmpOp::parse(&rest[..op_len])
+            .ok_or_else(|| format!("condition {text:?}: bad operator"))?;
         let rhs_text = rest[op_len..].trim();
         if rhs_text.is_empty() {
-            return Err(format!("condition {text:?}: missing value after {}", op.as_str()));
+            return Err(format!(
+                "condition {text:?}: missing value after {}",
+                op.as_str()
+            ));
         }
         if rhs_text.starts_with(['=', '<', '>', '!']) {
             return Err(format!("condition {text:?}: unknown operator"));
@@ -111,7 +117,9 @@ impl CondExpr {
         let rhs = if rhs_text.starts_with('{') {
             let (k, tail) = key_at(rhs_text)?;
             if !tail.is_empty() {
-                return Err(format!("condition {text:?}: unexpected {tail:?} at the end"));
+                return Err(format!(
+                    "condition {text:?}: unexpected {tail:?} at the end"
+                ));
             }
             RhsSyntax::Key(k.to_string())
         } else {
@@ -130,7 +138,11 @@ impl CondExpr {
     }
 
     /// Binds a parsed condition; `slot_of` gives the slot of a key in the node's scope.
-    pub(crate) fn bind(text: &str, syn: &CondSyntax, mut slot_of: impl FnMut(&str) -> Slot) -> Self {
+    pub(crate) fn bind(
+        text: &str,
+        syn: &CondSyntax,
+        mut slot_of: impl FnMut(&str) -> Slot,
+    ) -> Self {
         CondExpr {
             text: Arc::from(text),
             negate: syn.negate,
@@ -157,7 +169,10 @@ impl CondExpr {
         let missing = |k: &str| {
             Failure::new(
                 "missing_input",
-                format!("condition {:?}: blackboard key '{k}' has no value", &*self.text),
+                format!(
+                    "condition {:?}: blackboard key '{k}' has no value",
+                    &*self.text
+                ),
             )
         };
         let lhs = bb.get_slot(self.slot).ok_or_else(|| missing(&self.key))?;
@@ -218,14 +233,25 @@ mod tests {
         assert_eq!(eval("!{ok}", &mut bb), Ok(false));
         assert_eq!(eval("{mode} == search", &mut bb), Ok(true));
         assert_eq!(eval("{mode} != 'search'", &mut bb), Ok(false));
-        assert_eq!(eval("{nothing}", &mut bb).unwrap_err().code, "missing_input");
+        assert_eq!(
+            eval("{nothing}", &mut bb).unwrap_err().code,
+            "missing_input"
+        );
         assert_eq!(eval("{mode}", &mut bb).unwrap_err().code, "bad_input");
         assert_eq!(eval("{mode} < 3", &mut bb).unwrap_err().code, "bad_input");
     }
 
     #[test]
     fn syntax_errors() {
-        for bad in ["alt > 1", "{alt} >> 1", "{alt} >", "{alt} ~ 3", "!{a} == 1", "{a b} == 1", "{alt} == [1]"] {
+        for bad in [
+            "alt > 1",
+            "{alt} >> 1",
+            "{alt} >",
+            "{alt} ~ 3",
+            "!{a} == 1",
+            "{a b} == 1",
+            "{alt} == [1]",
+        ] {
             assert!(CondExpr::parse_syntax(bad).is_err(), "{bad}");
         }
         let s = CondExpr::parse_syntax("{a} >= {b}").unwrap();

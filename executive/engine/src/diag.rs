@@ -108,9 +108,7 @@ impl fmt::Display for LoadError {
 
 /// Orders by file, line, column; errors before warnings at one place; removes duplicates.
 pub fn sort_diagnostics(d: &mut Vec<Diagnostic>) {
-    d.sort_by(|a, b| {
-        (&a.span, a.severity, &a.message).cmp(&(&b.span, b.severity, &b.message))
-    });
+    d.sort_by(|a, b| (&a.span, a.severity, &a.message).cmp(&(&b.span, b.severity, &b.message)));
     d.dedup();
 }
 
@@ -140,7 +138,9 @@ pub fn suggest<'a>(word: &str, candidates: impl IntoIterator<Item = &'a str>) ->
             continue;
         }
         let d = edit_distance(word, c);
-        let close = d <= limit || c.to_ascii_lowercase().starts_with(&word.to_ascii_lowercase());
+        let close = d <= limit
+            || c.to_ascii_lowercase()
+                .starts_with(&word.to_ascii_lowercase());
         if close && best.is_none_or(|(bd, bc)| d < bd || (d == bd && c < bc)) {
             best = Some((d, c));
         }
@@ -175,13 +175,19 @@ mod tests {
         assert_eq!(suggest("wait", kinds), Some("Wait"));
         assert_eq!(suggest("Fallbak", kinds), Some("Fallback"));
         assert_eq!(suggest("Zzzzzz", kinds), None);
-        assert_eq!(did_you_mean("duraton_s", ["duration_s"]), " (did you mean 'duration_s'?)");
+        assert_eq!(
+            did_you_mean("duraton_s", ["duration_s"]),
+            " (did you mean 'duration_s'?)"
+        );
     }
 
     #[test]
     fn diagnostics_print_file_line_col() {
         let f: Arc<str> = Arc::from("trees/x.yaml");
         let d = Diagnostic::error(&Span::new(&f, 3, 7), "unknown node kind 'Foo'");
-        assert_eq!(d.to_string(), "trees/x.yaml:3:7: error: unknown node kind 'Foo'");
+        assert_eq!(
+            d.to_string(),
+            "trees/x.yaml:3:7: error: unknown node kind 'Foo'"
+        );
     }
 }

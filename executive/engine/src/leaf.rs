@@ -62,7 +62,10 @@ impl<'a> LeafCtx<'a> {
         self.ports.find(name).ok_or_else(|| {
             Failure::new(
                 "logic_error",
-                format!("{} has no port '{name}' (declare it in its LeafKind)", self.kind),
+                format!(
+                    "{} has no port '{name}' (declare it in its LeafKind)",
+                    self.kind
+                ),
             )
             .at(self.path)
         })
@@ -80,7 +83,11 @@ impl<'a> LeafCtx<'a> {
         let p = self.port(name)?;
         match p.binding.value(self.bb) {
             None => Ok(None),
-            Some(_) => p.binding.get(self.bb, name).map(Some).map_err(|f| f.at(self.path)),
+            Some(_) => p
+                .binding
+                .get(self.bb, name)
+                .map(Some)
+                .map_err(|f| f.at(self.path)),
         }
     }
 
@@ -95,7 +102,9 @@ impl<'a> LeafCtx<'a> {
     /// Evaluates a `condition` port.
     pub fn condition(&self, name: &str) -> Result<bool, Failure> {
         let p = self.port(name)?;
-        p.binding.condition(self.bb, name).map_err(|f| f.at(self.path))
+        p.binding
+            .condition(self.bb, name)
+            .map_err(|f| f.at(self.path))
     }
 
     /// The blackboard key a port is bound to, if any (for messages).
@@ -194,9 +203,9 @@ impl Behavior for LeafNode {
         };
         match r {
             Ok(Status::Failure) => ctx.fail(Failure::new("failed", GENERIC_FAILURE).at(&self.path)),
-            Ok(Status::Idle) => ctx.fail(
-                Failure::new("logic_error", "leaf returned idle").at(&self.path),
-            ),
+            Ok(Status::Idle) => {
+                ctx.fail(Failure::new("logic_error", "leaf returned idle").at(&self.path))
+            }
             Ok(s) => s,
             Err(f) => ctx.fail(f.at(&self.path)),
         }

@@ -105,7 +105,11 @@ pub struct MockHandle {
 impl MockHandle {
     /// One record per replaced node, in build order.
     pub fn instances(&self) -> Vec<MockRecord> {
-        self.records.borrow().iter().map(|r| r.borrow().clone()).collect()
+        self.records
+            .borrow()
+            .iter()
+            .map(|r| r.borrow().clone())
+            .collect()
     }
     /// How many nodes the rule replaced.
     pub fn matched(&self) -> usize {
@@ -113,7 +117,11 @@ impl MockHandle {
     }
     /// Ticks over all replaced nodes.
     pub fn ticks(&self) -> usize {
-        self.records.borrow().iter().map(|r| r.borrow().ticks.len()).sum()
+        self.records
+            .borrow()
+            .iter()
+            .map(|r| r.borrow().ticks.len())
+            .sum()
     }
     /// Halt requests over all replaced nodes.
     pub fn halts(&self) -> u32 {

@@ -172,7 +172,11 @@ impl Node {
         if s != prev {
             ctx.transition(&self.meta, prev.into(), s.into());
         }
-        self.status = if s == Status::Skipped { Status::Idle } else { s };
+        self.status = if s == Status::Skipped {
+            Status::Idle
+        } else {
+            s
+        };
         s
     }
 

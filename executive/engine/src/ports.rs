@@ -266,7 +266,10 @@ pub fn parse_key_ref(s: &str) -> Option<&str> {
 #[derive(Clone, Debug)]
 pub enum Binding {
     Literal(Value),
-    Key { slot: Slot, key: Arc<str> },
+    Key {
+        slot: Slot,
+        key: Arc<str>,
+    },
     Condition(Box<CondExpr>),
     /// Not set and no default (optional ports).
     Unset,
@@ -384,7 +387,9 @@ mod tests {
         let pts = Value::from_yaml_str("[[0, 0], [1, 2]]").unwrap();
         assert!(PortType::Points2.check(&pts).is_ok());
         assert!(PortType::Points3.check(&pts).is_err());
-        let e = PortType::Enum(&["info", "warn"]).check(&"wanr".into()).unwrap_err();
+        let e = PortType::Enum(&["info", "warn"])
+            .check(&"wanr".into())
+            .unwrap_err();
         assert!(e.contains("did you mean 'warn'"), "{e}");
         assert!(PortType::Condition.check(&"{a} > 1.0".into()).is_ok());
         assert!(PortType::Condition.check(&"{a} >> 1.0".into()).is_err());

@@ -28,7 +28,10 @@ impl LeafInit<'_> {
 
 /// Builds one leaf instance per node. May capture shared, non-`Send` state
 /// (`Rc<RefCell<VehicleLink>>`). An `Err` becomes a located load error.
-pub type LeafFactory = Box<dyn Fn(&LeafInit<'_>) -> Result<Box<dyn Leaf>, String>>;
+pub type LeafFactory = Box<FactoryFn>;
+
+/// The factory function type.
+pub type FactoryFn = dyn Fn(&LeafInit<'_>) -> Result<Box<dyn Leaf>, String>;
 
 /// Whether a leaf acts or only checks (for display; both behave the same).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -44,7 +47,7 @@ pub struct LeafKind {
     pub(crate) doc: String,
     pub(crate) role: LeafRole,
     pub(crate) ports: Vec<PortSpec>,
-    pub(crate) factory: Rc<dyn Fn(&LeafInit<'_>) -> Result<Box<dyn Leaf>, String>>,
+    pub(crate) factory: Rc<FactoryFn>,
 }
 
 impl LeafKind {
@@ -209,20 +212,38 @@ mod tests {
     fn registration_rules() {
         let mut r = Registry::new();
         assert_eq!(r.register(nop()), Ok(()));
-        assert_eq!(r.register(nop()), Err(RegistryError::Duplicate("Nop".into())));
+        assert_eq!(
+            r.register(nop()),
+            Err(RegistryError::Duplicate("Nop".into()))
+        );
         let seq = LeafKind::action("Sequence", "", |_| Ok(Box::new(Nop)));
-        assert_eq!(r.register(seq), Err(RegistryError::Builtin("Sequence".into())));
+        assert_eq!(
+            r.register(seq),
+            Err(RegistryError::Builtin("Sequence".into()))
+        );
         let bad = LeafKind::action("9lives", "", |_| Ok(Box::new(Nop)));
         assert!(matches!(r.register(bad), Err(RegistryError::BadName(_))));
-        let reserved = LeafKind::action("A", "", |_| Ok(Box::new(Nop)))
-            .port(PortSpec::input("name", PortType::Str, ""));
-        assert!(matches!(r.register(reserved), Err(RegistryError::BadPort { .. })));
+        let reserved = LeafKind::action("A", "", |_| Ok(Box::new(Nop))).port(PortSpec::input(
+            "name",
+            PortType::Str,
+            "",
+        ));
+        assert!(matches!(
+            r.register(reserved),
+            Err(RegistryError::BadPort { .. })
+        ));
         let bad_default = LeafKind::action("B", "", |_| Ok(Box::new(Nop)))
             .port(PortSpec::input("x", PortType::F64, "").with_default("fast"));
-        assert!(matches!(r.register(bad_default), Err(RegistryError::BadPort { .. })));
+        assert!(matches!(
+            r.register(bad_default),
+            Err(RegistryError::BadPort { .. })
+        ));
         let ref_default = LeafKind::action("C", "", |_| Ok(Box::new(Nop)))
             .port(PortSpec::input("x", PortType::F64, "").with_default("{speed}"));
         assert_eq!(r.register(ref_default), Ok(()));
-        assert_eq!(r.leaves().map(|k| k.name()).collect::<Vec<_>>(), ["C", "Nop"]);
+        assert_eq!(
+            r.leaves().map(|k| k.name()).collect::<Vec<_>>(),
+            ["C", "Nop"]
+        );
     }
 }

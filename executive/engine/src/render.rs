@@ -43,7 +43,11 @@ pub fn text(tree: &Tree) -> String {
         open.truncate(n.depth);
         if n.depth > 0 {
             for d in 1..n.depth {
-                out.push_str(if open.get(d).copied().unwrap_or(false) { "│   " } else { "    " });
+                out.push_str(if open.get(d).copied().unwrap_or(false) {
+                    "│   "
+                } else {
+                    "    "
+                });
             }
             out.push_str(if last { "└── " } else { "├── " });
         }

@@ -170,7 +170,10 @@ mod tests {
     #[test]
     fn failure_display_names_code_message_and_path() {
         let f = Failure::new("chain_not_found", "no chain in 30 s").at(&Arc::from("m/Find"));
-        assert_eq!(f.to_string(), "chain_not_found: no chain in 30 s (at m/Find)");
+        assert_eq!(
+            f.to_string(),
+            "chain_not_found: no chain in 30 s (at m/Find)"
+        );
         // A path set by the leaf is kept.
         let g = f.clone().at(&Arc::from("other"));
         assert_eq!(&*g.node_path, "m/Find");

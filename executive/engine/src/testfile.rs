@@ -33,7 +33,15 @@ use crate::value::Value;
 use crate::yaml::{YNode, YValue};
 
 const TEST_KEYS: &[&str] = &["tree", "tick_s", "ticks", "mocks", "expect", "set", "name"];
-const EXPECT_KEYS: &[&str] = &["status", "reason", "ticks", "trace", "ticked", "halted", "blackboard"];
+const EXPECT_KEYS: &[&str] = &[
+    "status",
+    "reason",
+    "ticks",
+    "trace",
+    "ticked",
+    "halted",
+    "blackboard",
+];
 const MOCK_KEYS: &[&str] = &["statuses", "status", "outputs", "reason", "halt_ticks"];
 
 #[derive(Debug, Default)]
@@ -106,8 +114,15 @@ fn fmt_trace(t: &[Status]) -> String {
     let mut parts: Vec<String> = Vec::new();
     let mut i = 0;
     while i < t.len() {
-        let j = t[i..].iter().position(|s| *s != t[i]).map_or(t.len(), |p| i + p);
-        parts.push(if j - i > 2 { format!("{} x{}", t[i], j - i) } else { vec![t[i].as_str(); j - i].join(", ") });
+        let j = t[i..]
+            .iter()
+            .position(|s| *s != t[i])
+            .map_or(t.len(), |p| i + p);
+        parts.push(if j - i > 2 {
+            format!("{} x{}", t[i], j - i)
+        } else {
+            vec![t[i].as_str(); j - i].join(", ")
+        });
         i = j;
     }
     format!("[{}]", parts.join(", "))
@@ -133,7 +148,11 @@ impl Parser<'_> {
                 let w = n.as_str().unwrap_or_default();
                 self.err(
                     &n.span,
-                    format!("expected a status (running, success, failure, skipped), got {}{}", n.describe(), did_you_mean(w, names)),
+                    format!(
+                        "expected a status (running, success, failure, skipped), got {}{}",
+                        n.describe(),
+                        did_you_mean(w, names)
+                    ),
                 );
                 None
             }
@@ -142,12 +161,16 @@ impl Parser<'_> {
     fn statuses(&mut self, n: &YNode, allow_idle: bool) -> Option<Vec<Status>> {
         match &n.value {
             YValue::Seq(items) => {
-                let v: Vec<Option<Status>> = items.iter().map(|i| self.status(i, allow_idle)).collect();
+                let v: Vec<Option<Status>> =
+                    items.iter().map(|i| self.status(i, allow_idle)).collect();
                 v.into_iter().collect()
             }
             YValue::Str(..) => self.status(n, allow_idle).map(|s| vec![s]),
             _ => {
-                self.err(&n.span, format!("expected a list of statuses, got {}", n.describe()));
+                self.err(
+                    &n.span,
+                    format!("expected a list of statuses, got {}", n.describe()),
+                );
                 None
             }
         }
@@ -156,14 +179,23 @@ impl Parser<'_> {
         match n.value {
             YValue::Int(i) if i >= 0 => Some(i as u64),
             _ => {
-                self.err(&n.span, format!("{what} must be a non-negative integer, got {}", n.describe()));
+                self.err(
+                    &n.span,
+                    format!(
+                        "{what} must be a non-negative integer, got {}",
+                        n.describe()
+                    ),
+                );
                 None
             }
         }
     }
     fn counts(&mut self, n: &YNode, what: &str) -> Vec<(String, u64)> {
         let Some(m) = n.as_map() else {
-            self.err(&n.span, format!("{what} must be a map of node name or kind -> count"));
+            self.err(
+                &n.span,
+                format!("{what} must be a map of node name or kind -> count"),
+            );
             return Vec::new();
         };
         m.iter()
@@ -171,7 +203,12 @@ impl Parser<'_> {
             .collect()
     }
     fn unknown(&mut self, k: &crate::yaml::YKey, keys: &[&str], what: &str) {
-        let msg = format!("unknown {what} key '{}'{}; keys: {}", k.name, did_you_mean(&k.name, keys.iter().copied()), keys.join(", "));
+        let msg = format!(
+            "unknown {what} key '{}'{}; keys: {}",
+            k.name,
+            did_you_mean(&k.name, keys.iter().copied()),
+            keys.join(", ")
+        );
         self.err(&k.span, msg);
     }
     fn reason(&mut self, n: &YNode) -> Option<(Option<String>, Option<String>, Option<String>)> {
@@ -194,7 +231,13 @@ impl Parser<'_> {
                 Some(r)
             }
             _ => {
-                self.err(&n.span, format!("reason must be a code or {{code, message, node}}, got {}", n.describe()));
+                self.err(
+                    &n.span,
+                    format!(
+                        "reason must be a code or {{code, message, node}}, got {}",
+                        n.describe()
+                    ),
+                );
                 None
             }
         }
@@ -212,7 +255,12 @@ impl Parser<'_> {
                             None => ok = false,
                         },
                         "outputs" => match v.as_map() {
-                            Some(o) => spec.outputs = o.iter().map(|(k, v)| (k.name.clone(), v.to_value())).collect(),
+                            Some(o) => {
+                                spec.outputs = o
+                                    .iter()
+                                    .map(|(k, v)| (k.name.clone(), v.to_value()))
+                                    .collect()
+                            }
                             None => {
                                 self.err(&v.span, "outputs must be a map of port or key -> value");
                                 ok = false;
@@ -249,8 +297,15 @@ impl Parser<'_> {
     }
 }
 
-fn node_count<'a>(nodes: &'a [NodeInfo], key: &str, f: impl Fn(&NodeInfo) -> u64) -> Option<(u64, &'a str)> {
-    let by_name: Vec<&NodeInfo> = nodes.iter().filter(|n| n.name.as_deref() == Some(key)).collect();
+fn node_count<'a>(
+    nodes: &'a [NodeInfo],
+    key: &str,
+    f: impl Fn(&NodeInfo) -> u64,
+) -> Option<(u64, &'a str)> {
+    let by_name: Vec<&NodeInfo> = nodes
+        .iter()
+        .filter(|n| n.name.as_deref() == Some(key))
+        .collect();
     if !by_name.is_empty() {
         return Some((by_name.iter().map(|n| f(n)).sum(), "name"));
     }
@@ -280,7 +335,13 @@ pub fn run_test_file(path: &Path, registry: &Registry) -> TestOutcome {
         Ok(t) => t,
         Err(e) => {
             let f: std::sync::Arc<str> = std::sync::Arc::from(path.to_string_lossy().as_ref());
-            return error_outcome(path, LoadError::new(vec![Diagnostic::error(&Span::file_start(&f), format!("cannot read: {e}"))]));
+            return error_outcome(
+                path,
+                LoadError::new(vec![Diagnostic::error(
+                    &Span::file_start(&f),
+                    format!("cannot read: {e}"),
+                )]),
+            );
         }
     };
     run_test_source(path, &text, registry)
@@ -292,14 +353,23 @@ pub fn run_test_source(path: &Path, text: &str, registry: &Registry) -> TestOutc
         Ok(Some(r)) => r,
         Ok(None) => {
             let f: std::sync::Arc<str> = std::sync::Arc::from(path.to_string_lossy().as_ref());
-            return error_outcome(path, LoadError::new(vec![Diagnostic::error(&Span::file_start(&f), "empty test file")]));
+            return error_outcome(
+                path,
+                LoadError::new(vec![Diagnostic::error(
+                    &Span::file_start(&f),
+                    "empty test file",
+                )]),
+            );
         }
         Err(d) => return error_outcome(path, LoadError::new(vec![d])),
     };
     let mut d = Vec::new();
     let mut p = Parser { d: &mut d };
     let Some(entries) = root.as_map() else {
-        p.err(&root.span, "a test file is a map (tree:, mocks:, expect:, ...)");
+        p.err(
+            &root.span,
+            "a test file is a map (tree:, mocks:, expect:, ...)",
+        );
         return error_outcome(path, LoadError::new(d));
     };
     let mut tree_file: Option<(String, Span)> = None;
@@ -390,10 +460,16 @@ pub fn run_test_source(path: &Path, text: &str, registry: &Registry) -> TestOutc
         }
     }
     if tree_file.is_some() && inline {
-        p.err(&root.span, "give either `tree:` or an inline `main:`, not both");
+        p.err(
+            &root.span,
+            "give either `tree:` or an inline `main:`, not both",
+        );
     }
     if tree_file.is_none() && !inline {
-        p.err(&root.span, "no tree: give `tree: file.yaml` or an inline `main:`");
+        p.err(
+            &root.span,
+            "no tree: give `tree: file.yaml` or an inline `main:`",
+        );
     }
     if !d.is_empty() {
         return error_outcome(path, LoadError::new(d));
@@ -405,10 +481,19 @@ pub fn run_test_source(path: &Path, text: &str, registry: &Registry) -> TestOutc
     };
     let mission = match &tree_file {
         Some((f, _)) => {
-            let mp = path.parent().map(|p| p.join(f)).unwrap_or_else(|| PathBuf::from(f));
+            let mp = path
+                .parent()
+                .map(|p| p.join(f))
+                .unwrap_or_else(|| PathBuf::from(f));
             Mission::load(&mp, registry, &opts)
         }
-        None => Mission::from_yaml(path, &root, &[TEST_KEYS, &["blackboard"]].concat(), registry, &opts),
+        None => Mission::from_yaml(
+            path,
+            &root,
+            &[TEST_KEYS, &["blackboard"]].concat(),
+            registry,
+            &opts,
+        ),
     };
     let mut tree = match mission.and_then(|m| m.build(registry, &opts)) {
         Ok(t) => t,
@@ -417,7 +502,10 @@ pub fn run_test_source(path: &Path, text: &str, registry: &Registry) -> TestOutc
     let mut unmatched = Vec::new();
     for (name, span, h) in &handles {
         if h.matched() == 0 {
-            unmatched.push(Diagnostic::error(span, format!("mock '{name}' matches no leaf or subtree of the tree (by name or kind)")));
+            unmatched.push(Diagnostic::error(
+                span,
+                format!("mock '{name}' matches no leaf or subtree of the tree (by name or kind)"),
+            ));
         }
     }
     if !unmatched.is_empty() {
@@ -460,13 +548,19 @@ fn run_loop(
     let mut mm = Vec::new();
     if let Some(s) = expect.status {
         if s != status {
-            let why = failure.as_ref().map(|f| format!(" ({f})")).unwrap_or_default();
+            let why = failure
+                .as_ref()
+                .map(|f| format!(" ({f})"))
+                .unwrap_or_default();
             mm.push(format!("status: expected {s}, got {status}{why}"));
         }
     }
     if let Some((code, msg, node)) = &expect.reason {
         match &failure {
-            None => mm.push(format!("reason: expected {}, but the root did not fail (status {status})", code.as_deref().unwrap_or("a failure"))),
+            None => mm.push(format!(
+                "reason: expected {}, but the root did not fail (status {status})",
+                code.as_deref().unwrap_or("a failure")
+            )),
             Some(f) => {
                 if let Some(c) = code {
                     if f.code != c.as_str() {
@@ -475,7 +569,10 @@ fn run_loop(
                 }
                 if let Some(m) = msg {
                     if !f.message.contains(m.as_str()) {
-                        mm.push(format!("reason: expected message containing {m:?}, got {:?}", f.message));
+                        mm.push(format!(
+                            "reason: expected message containing {m:?}, got {:?}",
+                            f.message
+                        ));
                     }
                 }
                 if let Some(n) = node {
@@ -489,13 +586,21 @@ fn run_loop(
     if let Some(t) = expect.ticks {
         let actual = finished_at.unwrap_or(ticks_run);
         if t != actual {
-            let how = if finished_at.is_some() { "finished on tick" } else { "still running after" };
+            let how = if finished_at.is_some() {
+                "finished on tick"
+            } else {
+                "still running after"
+            };
             mm.push(format!("ticks: expected {t}, {how} {actual}"));
         }
     }
     if let Some(t) = &expect.trace {
         if *t != trace {
-            let first = t.iter().zip(&trace).position(|(a, b)| a != b).unwrap_or(t.len().min(trace.len()));
+            let first = t
+                .iter()
+                .zip(&trace)
+                .position(|(a, b)| a != b)
+                .unwrap_or(t.len().min(trace.len()));
             mm.push(format!(
                 "trace: expected {} ({} ticks), got {} ({} ticks); first difference at tick {}",
                 fmt_trace(t),
@@ -508,13 +613,19 @@ fn run_loop(
     }
     let nodes = tree.nodes();
     for (what, list, f) in [
-        ("ticked", &expect.ticked, (|n: &NodeInfo| n.ticks) as fn(&NodeInfo) -> u64),
+        (
+            "ticked",
+            &expect.ticked,
+            (|n: &NodeInfo| n.ticks) as fn(&NodeInfo) -> u64,
+        ),
         ("halted", &expect.halted, |n: &NodeInfo| n.halts),
     ] {
         for (key, want) in list {
             match node_count(&nodes, key, f) {
                 Some((got, _)) if got == *want => {}
-                Some((got, by)) => mm.push(format!("{what} {key}: expected {want}, got {got} (by {by})")),
+                Some((got, by)) => mm.push(format!(
+                    "{what} {key}: expected {want}, got {got} (by {by})"
+                )),
                 None => mm.push(format!("{what} {key}: no node has this name or kind")),
             }
         }
@@ -524,7 +635,9 @@ fn run_loop(
             Some(got) if got.approx_eq(want) => {}
             None if want.is_null() => {}
             Some(got) => mm.push(format!("blackboard {k}: expected {want}, got {got}")),
-            None => mm.push(format!("blackboard {k}: expected {want}, but the key has no value")),
+            None => mm.push(format!(
+                "blackboard {k}: expected {want}, but the key has no value"
+            )),
         }
     }
     TestOutcome {

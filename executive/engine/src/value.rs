@@ -266,7 +266,9 @@ impl FromValue for Value {
 }
 impl FromValue for Vec<f64> {
     fn from_value(v: &Value) -> Result<Self, String> {
-        let l = v.as_list().ok_or_else(|| expected("a list of numbers", v))?;
+        let l = v
+            .as_list()
+            .ok_or_else(|| expected("a list of numbers", v))?;
         l.iter()
             .map(|x| x.as_f64().ok_or_else(|| expected("a list of numbers", v)))
             .collect()
@@ -275,7 +277,12 @@ impl FromValue for Vec<f64> {
 impl<const N: usize> FromValue for Vec<[f64; N]> {
     /// A list of points `[[x, y], ...]` (N = 2) or `[[x, y, z], ...]` (N = 3).
     fn from_value(v: &Value) -> Result<Self, String> {
-        let what = || format!("a list of [{}] points", ["x", "y", "z"][..N.min(3)].join(", "));
+        let what = || {
+            format!(
+                "a list of [{}] points",
+                ["x", "y", "z"][..N.min(3)].join(", ")
+            )
+        };
         let l = v.as_list().ok_or_else(|| expected(&what(), v))?;
         let mut out = Vec::with_capacity(l.len());
         for p in l {
@@ -460,9 +467,15 @@ mod tests {
 
     #[test]
     fn set_arguments_parse_as_yaml() {
-        assert_eq!(parse_set("altitude_m=2.5"), Ok(("altitude_m".into(), Value::Float(2.5))));
+        assert_eq!(
+            parse_set("altitude_m=2.5"),
+            Ok(("altitude_m".into(), Value::Float(2.5)))
+        );
         assert_eq!(parse_set("n=3"), Ok(("n".into(), Value::Int(3))));
-        assert_eq!(parse_set("mode=search"), Ok(("mode".into(), "search".into())));
+        assert_eq!(
+            parse_set("mode=search"),
+            Ok(("mode".into(), "search".into()))
+        );
         assert_eq!(parse_set("s='3'"), Ok(("s".into(), "3".into())));
         assert_eq!(parse_set("x="), Ok(("x".into(), Value::Null)));
         assert_eq!(
@@ -477,8 +490,18 @@ mod tests {
     #[test]
     fn display_round_trips_through_yaml() {
         for text in [
-            "null", "true", "-3", "2.5", "1e-7", "hello", "\"{key}\"", "\"1.5\"", "[1, [2, 3]]",
-            "{a: 1, b: [x, y]}", "\"\"", "\"with: colon\"",
+            "null",
+            "true",
+            "-3",
+            "2.5",
+            "1e-7",
+            "hello",
+            "\"{key}\"",
+            "\"1.5\"",
+            "[1, [2, 3]]",
+            "{a: 1, b: [x, y]}",
+            "\"\"",
+            "\"with: colon\"",
         ] {
             let v = Value::from_yaml_str(text).unwrap();
             let again = Value::from_yaml_str(&v.to_string()).unwrap();
@@ -496,7 +519,10 @@ mod tests {
         assert_eq!(compare(&"a".into(), CmpOp::Lt, &"b".into()), Ok(true));
         assert_eq!(compare(&"a".into(), CmpOp::Eq, &Value::Int(1)), Ok(false));
         assert!(compare(&"a".into(), CmpOp::Lt, &Value::Int(1)).is_err());
-        assert_eq!(compare(&Value::Bool(true), CmpOp::Ne, &Value::Bool(false)), Ok(true));
+        assert_eq!(
+            compare(&Value::Bool(true), CmpOp::Ne, &Value::Bool(false)),
+            Ok(true)
+        );
     }
 
     #[test]

@@ -132,7 +132,9 @@ pub fn resolve_plain(s: &str) -> Scalar {
     }
     let bytes = s.as_bytes();
     let digits = |b: &[u8]| !b.is_empty() && b.iter().all(u8::is_ascii_digit);
-    let unsigned = bytes.strip_prefix(b"-").or_else(|| bytes.strip_prefix(b"+"));
+    let unsigned = bytes
+        .strip_prefix(b"-")
+        .or_else(|| bytes.strip_prefix(b"+"));
     if digits(unsigned.unwrap_or(bytes)) {
         return match s.parse::<i64>() {
             Ok(i) => Scalar::Int(i),
@@ -516,7 +518,10 @@ mod tests {
     #[test]
     fn aliases_expand_and_bombs_are_refused() {
         let n = parse("a: &x [1, 2]\nb: *x\n");
-        assert_eq!(n.get("b").unwrap().to_value(), Value::from_yaml_str("[1, 2]").unwrap());
+        assert_eq!(
+            n.get("b").unwrap().to_value(),
+            Value::from_yaml_str("[1, 2]").unwrap()
+        );
         let mut bomb = String::from("a0: &a0 [x, x, x, x, x, x, x, x, x, x]\n");
         for i in 1..8 {
             let p = i - 1;

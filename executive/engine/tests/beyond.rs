@@ -34,7 +34,9 @@ fn the_same_clock_gives_the_same_run() {
             "main: { Sequence: [ { Delay: { delay_s: 0.25, child: A } }, { Timeout: { timeout_s: 0.5, child: B } } ] }",
             &[("A", m(&[S])), ("B", m(&[R]))],
         );
-        (0..20).map(|k| f.tree.tick(k as f64 * 0.05).status).collect::<Vec<_>>()
+        (0..20)
+            .map(|k| f.tree.tick(k as f64 * 0.05).status)
+            .collect::<Vec<_>>()
     };
     let a = run();
     assert_eq!(a, run());
@@ -46,7 +48,10 @@ fn the_same_clock_gives_the_same_run() {
 fn a_closure_is_a_clock() {
     let t = RefCell::new(0.0);
     let clock = || *t.borrow();
-    let mut f = Fixture::new("main: { Delay: { delay_s: 1.0, child: A } }", &[("A", m(&[S]))]);
+    let mut f = Fixture::new(
+        "main: { Delay: { delay_s: 1.0, child: A } }",
+        &[("A", m(&[S]))],
+    );
     assert_eq!(f.tree.tick_with(&clock).status, R);
     *t.borrow_mut() = 1.0;
     assert_eq!(clock.now_s(), 1.0);
@@ -70,11 +75,22 @@ fn a_parent_waits_for_a_slow_halt_before_starting_the_next_branch() {
     // halted; it needs 3 ticks to stop, and the parent returns Running without re-ticking.
     let mut f = Fixture::new(
         "main: { Fallback: [ { ReactiveSequence: [Ok, Survey] }, Surface ] }",
-        &[("Ok", m(&[S, F])), ("Survey", m(&[R]).halt_ticks(3)), ("Surface", m(&[S]))],
+        &[
+            ("Ok", m(&[S, F])),
+            ("Survey", m(&[R]).halt_ticks(3)),
+            ("Surface", m(&[S])),
+        ],
     );
     assert_eq!(f.run(4), [R, R, R, R]);
-    assert_eq!(f.ticks("Surface"), 0, "not started while Survey is stopping");
-    assert_eq!(f.node("Fallback/ReactiveSequence/Survey").state, NodeState::Halting);
+    assert_eq!(
+        f.ticks("Surface"),
+        0,
+        "not started while Survey is stopping"
+    );
+    assert_eq!(
+        f.node("Fallback/ReactiveSequence/Survey").state,
+        NodeState::Halting
+    );
     assert_eq!(f.tick(), S, "Survey stopped on tick 5: Surface runs");
     assert_eq!(f.ticks("Surface"), 1);
     assert_eq!(f.halts("Survey"), 1);
@@ -85,18 +101,27 @@ fn a_parent_waits_for_a_slow_halt_before_starting_the_next_branch() {
 fn a_failure_decided_during_a_slow_halt_keeps_its_reason() {
     let mut f = Fixture::new(
         "main: { ReactiveSequence: [Ok, Survey] }",
-        &[("Ok", m(&[S, F]).reason("too_deep", "depth limit")), ("Survey", m(&[R]).halt_ticks(2))],
+        &[
+            ("Ok", m(&[S, F]).reason("too_deep", "depth limit")),
+            ("Survey", m(&[R]).halt_ticks(2)),
+        ],
     );
     assert_eq!(f.run(3), [R, R, R]);
     let r = f.tree.tick(0.3);
     assert_eq!(r.status, F);
     let fail = r.failure.unwrap();
-    assert_eq!((&*fail.code, &*fail.node_path), ("too_deep", "ReactiveSequence/Ok"));
+    assert_eq!(
+        (&*fail.code, &*fail.node_path),
+        ("too_deep", "ReactiveSequence/Ok")
+    );
 }
 
 #[test]
 fn tree_halt_reports_halting_until_the_leaf_is_safe() {
-    let mut f = Fixture::new("main: { Sequence: [A, B] }", &[("A", m(&[S])), ("B", m(&[R]).halt_ticks(2))]);
+    let mut f = Fixture::new(
+        "main: { Sequence: [A, B] }",
+        &[("A", m(&[S])), ("B", m(&[R]).halt_ticks(2))],
+    );
     assert_eq!(f.tick(), R);
     assert_eq!(f.tree.halt(0.1), Halt::Halting);
     assert_eq!(f.tree.state(), NodeState::Halting);
@@ -108,7 +133,10 @@ fn tree_halt_reports_halting_until_the_leaf_is_safe() {
 
 #[test]
 fn ticking_during_a_tree_halt_only_continues_the_halt() {
-    let mut f = Fixture::new("main: { Sequence: [A, B] }", &[("A", m(&[S])), ("B", m(&[R]).halt_ticks(1))]);
+    let mut f = Fixture::new(
+        "main: { Sequence: [A, B] }",
+        &[("A", m(&[S])), ("B", m(&[R]).halt_ticks(1))],
+    );
     f.tick();
     assert_eq!(f.tree.halt(0.1), Halt::Halting);
     assert_eq!(f.tick(), R);
@@ -118,7 +146,10 @@ fn ticking_during_a_tree_halt_only_continues_the_halt() {
 
 #[test]
 fn timeout_with_a_slow_halt_fails_when_the_child_stopped() {
-    let mut f = Fixture::new("main: { Timeout: { timeout_s: 0.15, child: A } }", &[("A", m(&[R]).halt_ticks(2))]);
+    let mut f = Fixture::new(
+        "main: { Timeout: { timeout_s: 0.15, child: A } }",
+        &[("A", m(&[R]).halt_ticks(2))],
+    );
     assert_eq!(f.run(5), [R, R, R, R, F]);
 }
 
@@ -126,11 +157,19 @@ fn timeout_with_a_slow_halt_fails_when_the_child_stopped() {
 fn while_do_else_does_not_start_the_other_branch_while_one_is_stopping() {
     let mut f = Fixture::new(
         "main: { WhileDoElse: [C, D, E] }",
-        &[("C", m(&[S, F])), ("D", m(&[R]).halt_ticks(1)), ("E", m(&[S]))],
+        &[
+            ("C", m(&[S, F])),
+            ("D", m(&[R]).halt_ticks(1)),
+            ("E", m(&[S])),
+        ],
     );
     assert_eq!(f.run(3), [R, R, S]);
     assert_eq!(f.ticks("E"), 1);
-    assert_eq!(f.ticks("C"), 3, "the condition is re-checked once the halt is done");
+    assert_eq!(
+        f.ticks("C"),
+        3,
+        "the condition is re-checked once the halt is done"
+    );
 }
 
 // --- Failure reasons -----------------------------------------------------------------
@@ -152,7 +191,10 @@ fn a_leaf_reason_reaches_the_root_through_every_control() {
     let fail = r.failure.unwrap();
     assert_eq!(&*fail.code, "chain_not_found");
     assert_eq!(&*fail.message, "no link in 30 s");
-    assert_eq!(&*fail.node_path, "mission/RetryUntilSuccessful/Parallel/Finder");
+    assert_eq!(
+        &*fail.node_path,
+        "mission/RetryUntilSuccessful/Parallel/Finder"
+    );
     drop(f);
 }
 
@@ -160,19 +202,32 @@ fn a_leaf_reason_reaches_the_root_through_every_control() {
 fn controls_that_create_a_failure_name_themselves() {
     let mut f = Fixture::new("main: { Inverter: { child: A } }", &[("A", m(&[S]))]);
     let r = f.tree.tick(0.0);
-    assert_eq!(r.failure.map(|x| (x.code.to_string(), x.node_path.to_string())), Some(("inverted".into(), "Inverter".into())));
+    assert_eq!(
+        r.failure
+            .map(|x| (x.code.to_string(), x.node_path.to_string())),
+        Some(("inverted".into(), "Inverter".into()))
+    );
     let mut g = Fixture::new("main: { ForceFailure: { child: A } }", &[("A", m(&[S]))]);
     assert_eq!(g.tree.tick(0.0).failure.unwrap().code, "forced_failure");
-    let mut h = Fixture::new("main: { Sequence: [ { Precondition: { if: false, child: A } } ] }", &[("A", m(&[S]))]);
+    let mut h = Fixture::new(
+        "main: { Sequence: [ { Precondition: { if: false, child: A } } ] }",
+        &[("A", m(&[S]))],
+    );
     let fail = h.tree.tick(0.0).failure.unwrap();
-    assert_eq!((&*fail.code, &*fail.node_path), ("precondition_false", "Sequence/Precondition"));
+    assert_eq!(
+        (&*fail.code, &*fail.node_path),
+        ("precondition_false", "Sequence/Precondition")
+    );
 }
 
 #[test]
 fn parallel_all_reports_the_first_failure() {
     let mut f = Fixture::new(
         "main: { ParallelAll: { max_failures: 1, children: [A, B] } }",
-        &[("A", m(&[R, F]).reason("late", "")), ("B", m(&[F]).reason("early", ""))],
+        &[
+            ("A", m(&[R, F]).reason("late", "")),
+            ("B", m(&[F]).reason("early", "")),
+        ],
     );
     assert_eq!(f.tick(), R);
     assert_eq!(f.tree.tick(0.1).failure.unwrap().code, "early");
@@ -182,10 +237,16 @@ fn parallel_all_reports_the_first_failure() {
 
 #[test]
 fn status_transitions_are_reported_with_path_and_engine_time() {
-    let mut f = Fixture::new("main: { Sequence: { name: m, children: [A, B] } }", &[("A", m(&[S])), ("B", m(&[R, S]))]);
+    let mut f = Fixture::new(
+        "main: { Sequence: { name: m, children: [A, B] } }",
+        &[("A", m(&[S])), ("B", m(&[R, S]))],
+    );
     let log: Rc<RefCell<Vec<String>>> = Rc::default();
     let l = log.clone();
-    f.tree.set_observer(move |t| l.borrow_mut().push(format!("{} {}->{} @{}", t.path, t.from, t.to, t.now_s)));
+    f.tree.set_observer(move |t| {
+        l.borrow_mut()
+            .push(format!("{} {}->{} @{}", t.path, t.from, t.to, t.now_s))
+    });
     f.tree.tick(1.0);
     f.tree.tick(2.0);
     let log = log.borrow();
@@ -210,11 +271,19 @@ fn halting_is_visible_to_observers() {
     let log: Rc<RefCell<Vec<String>>> = Rc::default();
     let l = log.clone();
     f.tick();
-    f.tree.set_observer(move |t| l.borrow_mut().push(format!("{} {}->{}", t.path, t.from, t.to)));
+    f.tree.set_observer(move |t| {
+        l.borrow_mut()
+            .push(format!("{} {}->{}", t.path, t.from, t.to))
+    });
     f.tree.halt(0.1);
     f.tree.halt(0.2);
     assert_eq!(
         *log.borrow(),
-        ["Sequence/A running->halting", "Sequence running->halting", "Sequence/A halting->idle", "Sequence halting->idle"]
+        [
+            "Sequence/A running->halting",
+            "Sequence running->halting",
+            "Sequence/A halting->idle",
+            "Sequence halting->idle"
+        ]
     );
 }

@@ -48,13 +48,32 @@ enum Mutation {
 
 fn mutation() -> impl Strategy<Value = Mutation> {
     let snippet = prop_oneof![
-        Just(":".to_string()), Just("- ".to_string()), Just("{".to_string()), Just("}".to_string()),
-        Just("[".to_string()), Just("]".to_string()), Just("\"".to_string()), Just("'".to_string()),
-        Just("\n".to_string()), Just("  ".to_string()), Just("&a ".to_string()), Just("*a".to_string()),
-        Just("{key}".to_string()), Just("\"{x}\"".to_string()), Just("-1".to_string()), Just("1e309".to_string()),
-        Just("children: []".to_string()), Just("child: X".to_string()), Just("name: n".to_string()),
-        Just("Sequence".to_string()), Just("Parallel".to_string()), Just("!!str".to_string()),
-        Just("\t".to_string()), Just("#".to_string()), Just("null".to_string()), Just("ü".to_string()),
+        Just(":".to_string()),
+        Just("- ".to_string()),
+        Just("{".to_string()),
+        Just("}".to_string()),
+        Just("[".to_string()),
+        Just("]".to_string()),
+        Just("\"".to_string()),
+        Just("'".to_string()),
+        Just("\n".to_string()),
+        Just("  ".to_string()),
+        Just("&a ".to_string()),
+        Just("*a".to_string()),
+        Just("{key}".to_string()),
+        Just("\"{x}\"".to_string()),
+        Just("-1".to_string()),
+        Just("1e309".to_string()),
+        Just("children: []".to_string()),
+        Just("child: X".to_string()),
+        Just("name: n".to_string()),
+        Just("Sequence".to_string()),
+        Just("Parallel".to_string()),
+        Just("!!str".to_string()),
+        Just("\t".to_string()),
+        Just("#".to_string()),
+        Just("null".to_string()),
+        Just("ü".to_string()),
         "[a-zA-Z_{}\\[\\]:,\"' -]{1,8}",
     ];
     prop_oneof![
@@ -77,7 +96,10 @@ fn apply(text: &str, m: &Mutation) -> String {
         Mutation::Delete(p, l) => {
             let p = p % n;
             let e = (p + l).min(chars.len());
-            chars[..p.min(chars.len())].iter().chain(&chars[e..]).collect()
+            chars[..p.min(chars.len())]
+                .iter()
+                .chain(&chars[e..])
+                .collect()
         }
         Mutation::Insert(p, s) => {
             let p = p % (chars.len() + 1);
@@ -108,8 +130,14 @@ fn apply(text: &str, m: &Mutation) -> String {
         Mutation::Truncate(p) => chars[..p % n].iter().collect(),
         Mutation::ReplaceWord(p, s) => {
             let p = p % n;
-            let start = chars[..p].iter().rposition(|c| c.is_whitespace()).map_or(0, |i| i + 1);
-            let end = chars[p..].iter().position(|c| c.is_whitespace()).map_or(chars.len(), |i| p + i);
+            let start = chars[..p]
+                .iter()
+                .rposition(|c| c.is_whitespace())
+                .map_or(0, |i| i + 1);
+            let end = chars[p..]
+                .iter()
+                .position(|c| c.is_whitespace())
+                .map_or(chars.len(), |i| p + i);
             chars[..start].iter().collect::<String>() + s + &chars[end..].iter().collect::<String>()
         }
     }
@@ -118,10 +146,16 @@ fn apply(text: &str, m: &Mutation) -> String {
 fn exercise(path: &Path, text: &str, kinds: &[String]) {
     let mut mocks = Mocks::new();
     for k in kinds {
-        mocks.by_kind(k, MockSpec::new([Status::Running, Status::Success, Status::Failure]).halt_ticks(1));
+        mocks.by_kind(
+            k,
+            MockSpec::new([Status::Running, Status::Success, Status::Failure]).halt_ticks(1),
+        );
     }
     let reg = Registry::new();
-    let opts = LoadOptions { mocks, ..Default::default() };
+    let opts = LoadOptions {
+        mocks,
+        ..Default::default()
+    };
     match Mission::from_source(path, text, &reg, &opts) {
         Ok(m) => {
             if m.has_main() {
@@ -181,11 +215,22 @@ proptest! {
 fn pathological_inputs() {
     let p = Path::new("x.yaml");
     for text in [
-        "", "\0", "---\n---\n", "main: &a [*a]", "main: *nope", "[".repeat(10_000).as_str(),
-        "main:\n".repeat(3).as_str(), "main: { Sequence: [", "main: !!binary aGVsbG8=",
+        "",
+        "\0",
+        "---\n---\n",
+        "main: &a [*a]",
+        "main: *nope",
+        "[".repeat(10_000).as_str(),
+        "main:\n".repeat(3).as_str(),
+        "main: { Sequence: [",
+        "main: !!binary aGVsbG8=",
         "main: { Repeat: { num_cycles: 99999999999999999999999, child: A } }",
-        "main: { Timeout: { timeout_s: .nan, child: A } }", "main: { Timeout: { timeout_s: \"{t}\", child: A } }\nblackboard: { t: .inf }",
-        "include: [/]\nmain: A", "include: [.]\nmain: A", "include: [\"\"]", "include: [x.yaml]\nmain: A",
+        "main: { Timeout: { timeout_s: .nan, child: A } }",
+        "main: { Timeout: { timeout_s: \"{t}\", child: A } }\nblackboard: { t: .inf }",
+        "include: [/]\nmain: A",
+        "include: [.]\nmain: A",
+        "include: [\"\"]",
+        "include: [x.yaml]\nmain: A",
     ] {
         exercise(p, text, &["A".to_string()]);
     }

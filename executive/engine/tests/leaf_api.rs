@@ -35,9 +35,15 @@ impl Leaf for Drive {
         if speed <= 0.0 {
             return Err(ctx.failure("bad_speed", format!("speed {speed}")));
         }
-        let dist: f64 = path.windows(2).map(|w| ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2)).sqrt()).sum();
+        let dist: f64 = path
+            .windows(2)
+            .map(|w| ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2)).sqrt())
+            .sum();
         self.until_s = ctx.now_s() + dist / speed;
-        self.link.borrow_mut().commands.push(format!("go {dist} m at {speed} {}", label.unwrap_or_default()));
+        self.link.borrow_mut().commands.push(format!(
+            "go {dist} m at {speed} {}",
+            label.unwrap_or_default()
+        ));
         Ok(Status::Running)
     }
     fn running(&mut self, ctx: &mut LeafCtx<'_>) -> LeafResult {
@@ -69,16 +75,32 @@ fn registry(link: &Shared) -> Registry {
     r.register(
         LeafKind::action("Drive", "drives along a path", move |init| {
             let stop_ticks = match init.literal("stop_ticks") {
-                Some(v) => v.as_i64().filter(|n| *n >= 0).ok_or("stop_ticks must be >= 0")? as u32,
+                Some(v) => v
+                    .as_i64()
+                    .filter(|n| *n >= 0)
+                    .ok_or("stop_ticks must be >= 0")? as u32,
                 None => 0,
             };
-            Ok(Box::new(Drive { link: l.clone(), until_s: 0.0, stop_ticks, halting: 0 }))
+            Ok(Box::new(Drive {
+                link: l.clone(),
+                until_s: 0.0,
+                stop_ticks,
+                halting: 0,
+            }))
         })
         .port(PortSpec::input("speed_m_s", PortType::F64, "m/s").with_default(0.5))
-        .port(PortSpec::input("path", PortType::Points2, "NE waypoints, m"))
+        .port(PortSpec::input(
+            "path",
+            PortType::Points2,
+            "NE waypoints, m",
+        ))
         .port(PortSpec::input("label", PortType::Str, "").optional())
         .port(PortSpec::input("stop_ticks", PortType::I64, "ticks to stop").with_default(0))
-        .port(PortSpec::output("arrived_at_s", PortType::F64, "engine time of arrival"))
+        .port(PortSpec::output(
+            "arrived_at_s",
+            PortType::F64,
+            "engine time of arrival",
+        ))
         .port(PortSpec::output("legs", PortType::F64, "legs driven")),
     )
     .unwrap();
@@ -86,7 +108,10 @@ fn registry(link: &Shared) -> Registry {
 }
 
 fn build(yaml: &str, reg: &Registry, mocks: Mocks) -> Tree {
-    let opts = LoadOptions { mocks, ..Default::default() };
+    let opts = LoadOptions {
+        mocks,
+        ..Default::default()
+    };
     Mission::from_source(Path::new("t.yaml"), yaml, reg, &opts)
         .and_then(|m| m.build(reg, &opts))
         .unwrap_or_else(|e| panic!("{e}"))
@@ -106,7 +131,11 @@ fn typed_inputs_outputs_and_shared_state() {
     assert_eq!(t.tick(9.9).status, Status::Running);
     assert_eq!(t.tick(10.0).status, Status::Success);
     assert_eq!(t.blackboard().get("t_arrived"), Some(&Value::Float(10.0)));
-    assert_eq!(t.blackboard().get("legs"), Some(&Value::Float(1.0)), "ints written to f64 ports are floats");
+    assert_eq!(
+        t.blackboard().get("legs"),
+        Some(&Value::Float(1.0)),
+        "ints written to f64 ports are floats"
+    );
     assert_eq!(link.borrow().commands, ["go 5 m at 0.5 east"]);
 }
 
@@ -114,12 +143,23 @@ fn typed_inputs_outputs_and_shared_state() {
 fn a_leaf_failure_carries_its_reason_and_path() {
     let link: Shared = Rc::default();
     let reg = registry(&link);
-    let mut t = build("main: { Sequence: [ { Drive: { name: d, path: [[0, 0]], speed_m_s: -1 } } ] }", &reg, Mocks::new());
+    let mut t = build(
+        "main: { Sequence: [ { Drive: { name: d, path: [[0, 0]], speed_m_s: -1 } } ] }",
+        &reg,
+        Mocks::new(),
+    );
     let r = t.tick(0.0);
     let f = r.failure.unwrap();
-    assert_eq!((&*f.code, &*f.message, &*f.node_path), ("bad_speed", "speed -1", "Sequence/d"));
+    assert_eq!(
+        (&*f.code, &*f.message, &*f.node_path),
+        ("bad_speed", "speed -1", "Sequence/d")
+    );
     // A reference without a value is a `missing_input` failure, not a panic.
-    let mut u = build("main: { Drive: { path: \"{nowhere}\" } }", &reg, Mocks::new());
+    let mut u = build(
+        "main: { Drive: { path: \"{nowhere}\" } }",
+        &reg,
+        Mocks::new(),
+    );
     assert_eq!(u.tick(0.0).failure.unwrap().code, "missing_input");
     // A value of the wrong type at run time is `bad_input`.
     let mut v = build("main: { Drive: { path: \"{p}\" } }", &reg, Mocks::new());
@@ -138,7 +178,10 @@ fn halting_a_leaf_over_several_ticks() {
     let r = t.tick(1.2);
     assert_eq!(r.status, Status::Failure);
     assert_eq!(r.failure.unwrap().code, "timeout");
-    assert_eq!(link.borrow().commands.last().map(String::as_str), Some("stop"));
+    assert_eq!(
+        link.borrow().commands.last().map(String::as_str),
+        Some("stop")
+    );
     assert_eq!(link.borrow().stopped_after, 3);
 }
 
@@ -147,7 +190,13 @@ fn factory_errors_are_located() {
     let link: Shared = Rc::default();
     let reg = registry(&link);
     let opts = LoadOptions::default();
-    let m = Mission::from_source(Path::new("t.yaml"), "main:\n  Drive: { path: [[0, 0]], stop_ticks: -3 }\n", &reg, &opts).unwrap();
+    let m = Mission::from_source(
+        Path::new("t.yaml"),
+        "main:\n  Drive: { path: [[0, 0]], stop_ticks: -3 }\n",
+        &reg,
+        &opts,
+    )
+    .unwrap();
     let e = m.build(&reg, &opts).err().unwrap().to_string();
     assert_eq!(e, "t.yaml:2:3: error: Drive: stop_ticks must be >= 0");
 }
@@ -191,7 +240,10 @@ fn rust_mocks_record_ticks_inputs_and_halts_and_names_win_over_kinds() {
     let link: Shared = Rc::default();
     let reg = registry(&link);
     let mut mocks = Mocks::new();
-    let by_kind = mocks.by_kind("Drive", MockSpec::new([Status::Running, Status::Success]).output("arrived_at_s", 42.0));
+    let by_kind = mocks.by_kind(
+        "Drive",
+        MockSpec::new([Status::Running, Status::Success]).output("arrived_at_s", 42.0),
+    );
     let by_name = mocks.by_name("special", MockSpec::new([Status::Running]));
     let yaml = "blackboard: { v: 0.7 }
 main: { Parallel: { success_count: 1, children: [ { Drive: { path: [[0, 0], [1, 1]], speed_m_s: \"{v}\", arrived_at_s: \"{t}\" } }, { Drive: { name: special, path: [[0, 0]] } } ] } }";
@@ -199,7 +251,10 @@ main: { Parallel: { success_count: 1, children: [ { Drive: { path: [[0, 0], [1, 
     assert_eq!(t.tick(0.0).status, Status::Running);
     t.blackboard_mut().set("v", 0.9);
     assert_eq!(t.tick(0.1).status, Status::Success);
-    assert!(link.borrow().commands.is_empty(), "the real leaves never ran");
+    assert!(
+        link.borrow().commands.is_empty(),
+        "the real leaves never ran"
+    );
     let k = &by_kind.instances()[0];
     assert_eq!(k.path, "Parallel/Drive");
     assert_eq!(k.ticks.len(), 2);
@@ -207,9 +262,17 @@ main: { Parallel: { success_count: 1, children: [ { Drive: { path: [[0, 0], [1, 
     assert_eq!(k.ticks[0].inputs.get("speed_m_s"), Some(&Value::Float(0.7)));
     assert_eq!(k.ticks[1].inputs.get("speed_m_s"), Some(&Value::Float(0.9)));
     assert_eq!(k.ticks[1].now_s, 0.1);
-    assert_eq!(t.blackboard().get("t"), Some(&Value::Float(42.0)), "mock output through the port binding");
+    assert_eq!(
+        t.blackboard().get("t"),
+        Some(&Value::Float(42.0)),
+        "mock output through the port binding"
+    );
     assert_eq!(by_name.matched(), 1);
-    assert_eq!(by_name.halts(), 1, "the other branch was halted when Parallel succeeded");
+    assert_eq!(
+        by_name.halts(),
+        1,
+        "the other branch was halted when Parallel succeeded"
+    );
     assert_eq!(by_kind.matched(), 1, "the named node took the name rule");
 }
 

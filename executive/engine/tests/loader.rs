@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use catena_engine::{
-    LoadError, LoadOptions, Leaf, LeafCtx, LeafKind, LeafResult, Mission, PortSpec, PortType,
+    Leaf, LeafCtx, LeafKind, LeafResult, LoadError, LoadOptions, Mission, PortSpec, PortType,
     Registry, Severity, Status,
 };
 
@@ -18,12 +18,20 @@ impl Leaf for Ok1 {
 fn registry() -> Registry {
     let mut r = Registry::new();
     let k = |n: &str| LeafKind::action(n, "test leaf", |_| Ok(Box::new(Ok1)));
-    r.register(k("Wait").port(PortSpec::input("duration_s", PortType::F64, "s"))).unwrap();
+    r.register(k("Wait").port(PortSpec::input("duration_s", PortType::F64, "s")))
+        .unwrap();
     r.register(k("AlwaysSuccess")).unwrap();
     r.register(
         k("CheckBlackboard")
             .port(PortSpec::input_key("key", "key"))
-            .port(PortSpec::input("op", PortType::Enum(&["==", "!=", "<", "<=", ">", ">="]), "").with_default("=="))
+            .port(
+                PortSpec::input(
+                    "op",
+                    PortType::Enum(&["==", "!=", "<", "<=", ">", ">="]),
+                    "",
+                )
+                .with_default("=="),
+            )
             .port(PortSpec::input("value", PortType::Any, "")),
     )
     .unwrap();
@@ -33,12 +41,22 @@ fn registry() -> Registry {
             .port(PortSpec::input("value", PortType::Any, "")),
     )
     .unwrap();
-    r.register(k("Survey").port(PortSpec::input("area", PortType::Points2, "")).port(PortSpec::output("found", PortType::Bool, ""))).unwrap();
+    r.register(
+        k("Survey")
+            .port(PortSpec::input("area", PortType::Points2, ""))
+            .port(PortSpec::output("found", PortType::Bool, "")),
+    )
+    .unwrap();
     r
 }
 
 fn load(yaml: &str) -> Result<Mission, LoadError> {
-    Mission::from_source(Path::new("m.yaml"), yaml, &registry(), &LoadOptions::default())
+    Mission::from_source(
+        Path::new("m.yaml"),
+        yaml,
+        &registry(),
+        &LoadOptions::default(),
+    )
 }
 
 fn errors(yaml: &str) -> Vec<String> {
@@ -59,7 +77,10 @@ fn a_valid_mission_loads() {
     let m = load("mission: ok\nblackboard: { alt: 2 }\nmain: { Sequence: [ { Wait: { duration_s: \"{alt}\" } }, AlwaysSuccess ] }").unwrap();
     assert!(m.warnings().is_empty(), "{:?}", m.warnings());
     assert_eq!(m.name(), "ok");
-    assert_eq!(m.leaf_kinds().iter().collect::<Vec<_>>(), ["AlwaysSuccess", "Wait"]);
+    assert_eq!(
+        m.leaf_kinds().iter().collect::<Vec<_>>(),
+        ["AlwaysSuccess", "Wait"]
+    );
 }
 
 #[test]
@@ -71,7 +92,10 @@ fn yaml_syntax_error() {
 #[test]
 fn unknown_kind_with_did_you_mean() {
     let e = one_error("main:\n  Sequence:\n    - Wiat: { duration_s: 1 }\n");
-    assert_eq!(e, "m.yaml:3:7: error: unknown node kind 'Wiat' (did you mean 'Wait'?)");
+    assert_eq!(
+        e,
+        "m.yaml:3:7: error: unknown node kind 'Wiat' (did you mean 'Wait'?)"
+    );
     let e = one_error("main: { Sequnce: [AlwaysSuccess] }");
     assert!(e.contains("did you mean 'Sequence'"), "{e}");
 }
@@ -80,13 +104,21 @@ fn unknown_kind_with_did_you_mean() {
 fn unknown_port_with_did_you_mean() {
     let e = one_error("main: { Wait: { duraton_s: 1 } }\n");
     // One mistake, one error: the missing `duration_s` is not reported again.
-    assert!(e.starts_with("m.yaml:1:17: error: Wait has no port 'duraton_s' (did you mean 'duration_s'?)"), "{e}");
+    assert!(
+        e.starts_with(
+            "m.yaml:1:17: error: Wait has no port 'duraton_s' (did you mean 'duration_s'?)"
+        ),
+        "{e}"
+    );
 }
 
 #[test]
 fn missing_required_port() {
     let e = one_error("main:\n  Wait: {}\n");
-    assert!(e.starts_with("m.yaml:2:3: error: missing required port 'duration_s' of Wait"), "{e}");
+    assert!(
+        e.starts_with("m.yaml:2:3: error: missing required port 'duration_s' of Wait"),
+        "{e}"
+    );
     let e = one_error("main: { RetryUntilSuccessful: { child: AlwaysSuccess } }");
     assert!(e.contains("missing required port 'num_attempts'"), "{e}");
 }
@@ -94,10 +126,14 @@ fn missing_required_port() {
 #[test]
 fn literal_of_the_wrong_type() {
     let e = one_error("main:\n  Wait: { duration_s: fast }\n");
-    assert!(e.starts_with("m.yaml:2:23: error: port 'duration_s' of Wait: expected a number"), "{e}");
+    assert!(
+        e.starts_with("m.yaml:2:23: error: port 'duration_s' of Wait: expected a number"),
+        "{e}"
+    );
     let e = one_error("main: { Survey: { area: [[0, 0], [1]] } }");
     assert!(e.contains("port 'area' of Survey"), "{e}");
-    let e = one_error("main: { RetryUntilSuccessful: { num_attempts: 2.5, child: AlwaysSuccess } }");
+    let e =
+        one_error("main: { RetryUntilSuccessful: { num_attempts: 2.5, child: AlwaysSuccess } }");
     assert!(e.contains("expected an integer"), "{e}");
     let e = one_error("main: { CheckBlackboard: { key: a, op: \"=>\", value: 1 } }");
     assert!(e.contains("expected one of"), "{e}");
@@ -106,7 +142,10 @@ fn literal_of_the_wrong_type() {
 #[test]
 fn a_blackboard_value_of_the_wrong_type_for_a_port() {
     let e = one_error("blackboard: { d: slow }\nmain: { Wait: { duration_s: \"{d}\" } }");
-    assert!(e.contains("blackboard key 'd' starts as string slow, but port 'duration_s' expects f64"), "{e}");
+    assert!(
+        e.contains("blackboard key 'd' starts as string slow, but port 'duration_s' expects f64"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -126,14 +165,21 @@ fn output_ports_must_name_a_key() {
 #[test]
 fn unknown_subtree() {
     let e = one_error("main: { Sequence: [Aproach] }\nsubtrees:\n  Approach: AlwaysSuccess\n");
-    assert!(e.contains("unknown node kind 'Aproach' (did you mean 'Approach'?)"), "{e}");
+    assert!(
+        e.contains("unknown node kind 'Aproach' (did you mean 'Approach'?)"),
+        "{e}"
+    );
 }
 
 #[test]
 fn recursive_subtrees() {
     let e = errors("main: A\nsubtrees:\n  A: { Sequence: [B] }\n  B: { Sequence: [ C ] }\n  C: { Inverter: { child: A } }\n");
     assert_eq!(e.len(), 1, "{e:#?}");
-    assert!(e[0].contains("recursive subtree: A -> B -> C -> A"), "{}", e[0]);
+    assert!(
+        e[0].contains("recursive subtree: A -> B -> C -> A"),
+        "{}",
+        e[0]
+    );
     let e = one_error("main: S\nsubtrees:\n  S: { Sequence: [AlwaysSuccess, S] }\n");
     assert!(e.contains("recursive subtree: S -> S"), "{e}");
 }
@@ -141,7 +187,12 @@ fn recursive_subtrees() {
 #[test]
 fn duplicate_names() {
     let e = one_error("main:\n  Sequence:\n    - Wait: { name: w, duration_s: 1 }\n    - Wait: { name: w, duration_s: 2 }\n");
-    assert!(e.starts_with("m.yaml:4:21: error: duplicate node name 'w' in this tree (first at line 3, column 21)"), "{e}");
+    assert!(
+        e.starts_with(
+            "m.yaml:4:21: error: duplicate node name 'w' in this tree (first at line 3, column 21)"
+        ),
+        "{e}"
+    );
     // The same name in two different trees is fine.
     load("main: { Sequence: [ { AlwaysSuccess: { name: x } }, S ] }\nsubtrees:\n  S: { AlwaysSuccess: { name: x } }\n").unwrap();
     // Duplicate YAML keys too.
@@ -152,7 +203,10 @@ fn duplicate_names() {
 #[test]
 fn missing_include() {
     let e = one_error("main: AlwaysSuccess\ninclude: [nothere.yaml]\n");
-    assert!(e.starts_with("m.yaml:2:11: error: include 'nothere.yaml' does not exist"), "{e}");
+    assert!(
+        e.starts_with("m.yaml:2:11: error: include 'nothere.yaml' does not exist"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -170,16 +224,27 @@ fn includes_are_resolved_relative_to_the_including_file() {
 
 #[test]
 fn children_shape_errors() {
-    assert!(one_error("main: { Inverter: { children: [AlwaysSuccess] } }").contains("takes one `child:`"));
+    assert!(
+        one_error("main: { Inverter: { children: [AlwaysSuccess] } }")
+            .contains("takes one `child:`")
+    );
     assert!(one_error("main: { Sequence: { child: AlwaysSuccess } }").contains("takes `children:`"));
     assert!(one_error("main: { Sequence: [] }").contains("needs 1.. children, got 0"));
     assert!(one_error("main: { IfThenElse: [AlwaysSuccess] }").contains("needs 2..3 children"));
-    assert!(one_error("main: { Wait: { duration_s: 1, children: [AlwaysSuccess] } }").contains("takes no children"));
+    assert!(
+        one_error("main: { Wait: { duration_s: 1, children: [AlwaysSuccess] } }")
+            .contains("takes no children")
+    );
     assert!(one_error("main: Inverter").contains("needs a `child:`"));
     let e = one_error("main: { Switch: { variable: \"{m}\", cases: [a, b], children: [AlwaysSuccess, AlwaysSuccess] } }");
     assert!(e.contains("needs 3 children"), "{e}");
-    let e = one_error("main: { Parallel: { success_count: 3, children: [AlwaysSuccess, AlwaysSuccess] } }");
-    assert!(e.contains("success_count = 3 does not fit 2 children"), "{e}");
+    let e = one_error(
+        "main: { Parallel: { success_count: 3, children: [AlwaysSuccess, AlwaysSuccess] } }",
+    );
+    assert!(
+        e.contains("success_count = 3 does not fit 2 children"),
+        "{e}"
+    );
     let e = one_error("main: { Timeout: { timeout_s: 0, child: AlwaysSuccess } }");
     assert!(e.contains("must be > 0"), "{e}");
 }
@@ -191,14 +256,18 @@ fn node_syntax_errors() {
     assert!(e.contains("one-key map"), "{e}");
     assert!(one_error("main: { Wait: 2.0 }").contains("must be a map"));
     assert!(one_error("main: 3").contains("expected a node"));
-    assert!(one_error("mian: AlwaysSuccess").contains("unknown top-level key 'mian' (did you mean 'main'?)"));
+    assert!(one_error("mian: AlwaysSuccess")
+        .contains("unknown top-level key 'mian' (did you mean 'main'?)"));
 }
 
 #[test]
 fn every_error_is_reported_at_once_sorted_by_position() {
     let yaml = "main:\n  Sequence:\n    - Wiat: { duration_s: 1 }\n    - Wait: { duraton_s: 1 }\n    - Wait: { duration_s: x }\n    - Missing\ninclude: [gone.yaml]\nsubtrees:\n  S: { Sequence: [S] }\n";
     let e = errors(yaml);
-    let lines: Vec<u32> = e.iter().map(|l| l.split(':').nth(1).unwrap().parse().unwrap()).collect();
+    let lines: Vec<u32> = e
+        .iter()
+        .map(|l| l.split(':').nth(1).unwrap().parse().unwrap())
+        .collect();
     // unknown kind, unknown port, wrong type, unknown kind, missing include, recursion.
     assert_eq!(lines, [3, 4, 5, 6, 7, 9], "{e:#?}");
     let mut sorted = lines.clone();
@@ -208,8 +277,13 @@ fn every_error_is_reported_at_once_sorted_by_position() {
 
 #[test]
 fn three_mistakes_give_three_located_errors() {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/three_mistakes.yaml");
-    let e = Mission::load(Path::new(path), &registry(), &LoadOptions::default()).err().expect("must fail");
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/fixtures/three_mistakes.yaml"
+    );
+    let e = Mission::load(Path::new(path), &registry(), &LoadOptions::default())
+        .err()
+        .expect("must fail");
     let shown = e.to_string();
     let lines: Vec<&str> = shown.lines().collect();
     assert_eq!(lines.len(), 3, "{shown}");
@@ -218,7 +292,10 @@ fn three_mistakes_give_three_located_errors() {
         .map(|l| {
             let rest = l.strip_prefix(path).expect("starts with the file");
             let mut parts = rest.trim_start_matches(':').splitn(3, ':');
-            (parts.next().unwrap().parse().unwrap(), parts.next().unwrap().parse().unwrap())
+            (
+                parts.next().unwrap().parse().unwrap(),
+                parts.next().unwrap().parse().unwrap(),
+            )
         })
         .collect();
     assert_eq!(located, [(7, 9), (8, 9), (11, 22)], "{shown}");
@@ -232,11 +309,23 @@ fn unwritten_keys_are_warnings_not_errors() {
     let m = load("main: { Sequence: [ { Wait: { duration_s: \"{delay}\" } }, { CheckBlackboard: { key: found, value: true } }, { Survey: { area: [[0, 0]], found: \"{found}\" } } ] }").unwrap();
     let w: Vec<String> = m.warnings().iter().map(|d| d.to_string()).collect();
     assert_eq!(w.len(), 1, "{w:#?}");
-    assert!(w[0].starts_with("m.yaml:1:43: warning: blackboard key 'delay' is read here, but nothing writes it"), "{}", w[0]);
+    assert!(
+        w[0].starts_with(
+            "m.yaml:1:43: warning: blackboard key 'delay' is read here, but nothing writes it"
+        ),
+        "{}",
+        w[0]
+    );
     assert_eq!(m.warnings()[0].severity, Severity::Warning);
     // An override gives it an initial value.
     let opts = LoadOptions::with_overrides(vec![("delay".into(), 1.0.into())]);
-    let m = Mission::from_source(Path::new("m.yaml"), "main: { Wait: { duration_s: \"{delay}\" } }", &registry(), &opts).unwrap();
+    let m = Mission::from_source(
+        Path::new("m.yaml"),
+        "main: { Wait: { duration_s: \"{delay}\" } }",
+        &registry(),
+        &opts,
+    )
+    .unwrap();
     assert!(m.warnings().is_empty());
 }
 
@@ -261,13 +350,27 @@ subtrees:
     // The test leaf does not write; check the bindings through show().
     assert_eq!(t.tick(0.0).status, Status::Success);
     let e = one_error("main: { Leg: { length_m: far } }\nsubtrees:\n  Leg: { ports: { length_m: f64 }, main: { Wait: { duration_s: \"{length_m}\" } } }");
-    assert!(e.contains("port 'length_m' of subtree Leg: expected a number"), "{e}");
+    assert!(
+        e.contains("port 'length_m' of subtree Leg: expected a number"),
+        "{e}"
+    );
     let e = one_error("main: Leg\nsubtrees:\n  Leg: { ports: { length_m: f64 }, main: { Wait: { duration_s: \"{length_m}\" } } }");
-    assert!(e.contains("missing required port 'length_m' of subtree Leg"), "{e}");
+    assert!(
+        e.contains("missing required port 'length_m' of subtree Leg"),
+        "{e}"
+    );
     let e = one_error("main: { Leg: { m: x } }\nsubtrees:\n  Leg: { ports: { m: string }, main: { Wait: { duration_s: \"{m}\" } } }");
-    assert!(e.contains("subtree port 'm' is declared string, but port 'duration_s' expects f64"), "{e}");
-    let e = one_error("main: AlwaysSuccess\nsubtrees:\n  Leg: { ports: { m: flaot }, main: AlwaysSuccess }");
-    assert!(e.contains("unknown port type the string \"flaot\" (did you mean 'float'?)"), "{e}");
+    assert!(
+        e.contains("subtree port 'm' is declared string, but port 'duration_s' expects f64"),
+        "{e}"
+    );
+    let e = one_error(
+        "main: AlwaysSuccess\nsubtrees:\n  Leg: { ports: { m: flaot }, main: AlwaysSuccess }",
+    );
+    assert!(
+        e.contains("unknown port type the string \"flaot\" (did you mean 'float'?)"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -280,7 +383,10 @@ fn a_library_without_main_loads_but_does_not_build() {
 
 #[test]
 fn subtree_names_must_not_shadow_kinds_or_repeat() {
-    assert!(one_error("main: AlwaysSuccess\nsubtrees:\n  Wait: AlwaysSuccess\n").contains("name of a node kind"));
+    assert!(
+        one_error("main: AlwaysSuccess\nsubtrees:\n  Wait: AlwaysSuccess\n")
+            .contains("name of a node kind")
+    );
 }
 
 #[test]
@@ -288,7 +394,9 @@ fn huge_expansions_are_refused() {
     let mut y = String::from("main: S0\nsubtrees:\n");
     for i in 0..12 {
         let n = i + 1;
-        y.push_str(&format!("  S{i}: {{ Sequence: [S{n}, S{n}, S{n}, S{n}] }}\n"));
+        y.push_str(&format!(
+            "  S{i}: {{ Sequence: [S{n}, S{n}, S{n}, S{n}] }}\n"
+        ));
     }
     y.push_str("  S12: AlwaysSuccess\n");
     let e = errors(&y);

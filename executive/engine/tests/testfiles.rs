@@ -33,7 +33,12 @@ expect:
   blackboard: { found: true, altitude_m: 0.5 }
 "#);
     assert!(o.passed(), "{}", o.report());
-    assert!(o.report().starts_with("PASS t.test.yaml (success on tick 4)"), "{}", o.report());
+    assert!(
+        o.report()
+            .starts_with("PASS t.test.yaml (success on tick 4)"),
+        "{}",
+        o.report()
+    );
 }
 
 #[test]
@@ -105,7 +110,12 @@ fn reason_can_check_message_and_node() {
     let o = run("main: { Sequence: { name: m, children: [ { AlwaysNo: { name: no } } ] } }\nmocks: { no: { statuses: [failure], reason: { code: nope, message: \"it said no\" } } }\nexpect: { reason: { code: nope, message: \"said no\", node: m/no } }\n");
     assert!(o.passed(), "{}", o.report());
     let o = run("main: { Sequence: { name: m, children: [ { AlwaysNo: { name: no } } ] } }\nmocks: { no: { statuses: [failure], reason: nope } }\nexpect: { reason: { node: elsewhere } }\n");
-    assert!(o.report().contains("reason: expected node elsewhere, got m/no"), "{}", o.report());
+    assert!(
+        o.report()
+            .contains("reason: expected node elsewhere, got m/no"),
+        "{}",
+        o.report()
+    );
 }
 
 #[test]
@@ -135,21 +145,38 @@ expect:
 #[test]
 fn a_mock_that_matches_nothing_is_an_error() {
     let o = run("main: { Sequence: [A] }\nmocks: { A: [success], Ghost: [success] }\nexpect: { status: success }\n");
-    assert!(o.report().contains("t.test.yaml:2:24: error: mock 'Ghost' matches no leaf or subtree"), "{}", o.report());
+    assert!(
+        o.report()
+            .contains("t.test.yaml:2:24: error: mock 'Ghost' matches no leaf or subtree"),
+        "{}",
+        o.report()
+    );
 }
 
 #[test]
 fn tree_and_inline_main_are_exclusive_and_one_is_needed() {
     assert!(run("tree: x.yaml\nmain: A\n").report().contains("not both"));
-    assert!(run("expect: { status: success }\n").report().contains("no tree"));
+    assert!(run("expect: { status: success }\n")
+        .report()
+        .contains("no tree"));
     let o = run("tree: does_not_exist.yaml\nexpect: { status: success }\n");
-    assert!(o.report().contains("does_not_exist.yaml:1:1: error: cannot read"), "{}", o.report());
+    assert!(
+        o.report()
+            .contains("does_not_exist.yaml:1:1: error: cannot read"),
+        "{}",
+        o.report()
+    );
 }
 
 #[test]
 fn controls_cannot_be_mocked_and_tree_errors_are_reported() {
     let o = run("main: { Sequence: [ { Wiat: {} } ] }\nmocks: { Wait: [success] }\n");
-    assert!(o.report().contains("unknown node kind 'Wiat' (did you mean 'Wait'?)"), "{}", o.report());
+    assert!(
+        o.report()
+            .contains("unknown node kind 'Wiat' (did you mean 'Wait'?)"),
+        "{}",
+        o.report()
+    );
 }
 
 #[test]
@@ -157,7 +184,10 @@ fn shipped_test_files_pass_with_mocks_only_when_they_need_no_registry() {
     // The inline semantics tests under trees/tests/semantics use only mocks and builtins,
     // except AlwaysFailure/CheckBlackboard which come from the actions crate: run those
     // that need nothing else.
-    let dir = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../trees/tests/semantics"));
+    let dir = Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../trees/tests/semantics"
+    ));
     let mut ran = 0;
     for e in std::fs::read_dir(dir).unwrap() {
         let p = e.unwrap().path();

@@ -67,10 +67,14 @@ fn expand(files: &[PathBuf], tests: bool) -> anyhow::Result<Vec<PathBuf>> {
             let mut found = Vec::new();
             let mut dirs = vec![f.clone()];
             while let Some(d) = dirs.pop() {
-                let rd = std::fs::read_dir(&d).with_context(|| format!("reading {}", d.display()))?;
+                let rd =
+                    std::fs::read_dir(&d).with_context(|| format!("reading {}", d.display()))?;
                 for e in rd {
                     let p = e?.path();
-                    let name = p.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
+                    let name = p
+                        .file_name()
+                        .map(|n| n.to_string_lossy().to_string())
+                        .unwrap_or_default();
                     if p.is_dir() {
                         if tests {
                             dirs.push(p);
@@ -84,7 +88,11 @@ fn expand(files: &[PathBuf], tests: bool) -> anyhow::Result<Vec<PathBuf>> {
             }
             found.sort();
             if found.is_empty() {
-                anyhow::bail!("{}: no {} files", f.display(), if tests { "*.test.yaml" } else { "*.yaml" });
+                anyhow::bail!(
+                    "{}: no {} files",
+                    f.display(),
+                    if tests { "*.test.yaml" } else { "*.yaml" }
+                );
             }
             out.extend(found);
         } else {
@@ -106,7 +114,12 @@ pub fn validate(a: ValidateArgs) -> anyhow::Result<ExitCode> {
                     eprintln!("{w}");
                 }
                 if !m.has_main() {
-                    println!("ok {}: library of {} subtrees ({} warnings)", f.display(), m.subtree_names().len(), m.warnings().len());
+                    println!(
+                        "ok {}: library of {} subtrees ({} warnings)",
+                        f.display(),
+                        m.subtree_names().len(),
+                        m.warnings().len()
+                    );
                     continue;
                 }
                 match m.build(&reg, &opts) {
@@ -117,7 +130,11 @@ pub fn validate(a: ValidateArgs) -> anyhow::Result<ExitCode> {
                             f.display(),
                             m.name(),
                             tree.node_count(),
-                            if leaves.is_empty() { "none".to_string() } else { leaves.join(", ") },
+                            if leaves.is_empty() {
+                                "none".to_string()
+                            } else {
+                                leaves.join(", ")
+                            },
                             m.warnings().len()
                         );
                     }
@@ -135,10 +152,17 @@ pub fn validate(a: ValidateArgs) -> anyhow::Result<ExitCode> {
             }
         }
     }
-    Ok(if bad == 0 { ExitCode::SUCCESS } else { ExitCode::FAILURE })
+    Ok(if bad == 0 {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
 }
 
-fn load(file: &Path, set: &[String]) -> anyhow::Result<Result<(Mission, catena_engine::Tree), catena_engine::LoadError>> {
+fn load(
+    file: &Path,
+    set: &[String],
+) -> anyhow::Result<Result<(Mission, catena_engine::Tree), catena_engine::LoadError>> {
     let reg = registry();
     let opts = overrides(set)?;
     Ok(Mission::load(file, &reg, &opts).and_then(|m| {
@@ -156,8 +180,20 @@ pub fn show(a: ShowArgs) -> anyhow::Result<ExitCode> {
             if a.dot {
                 print!("{}", catena_engine::render::dot(&tree));
             } else {
-                let desc = m.description().split_whitespace().collect::<Vec<_>>().join(" ");
-                println!("mission {}{}", m.name(), if desc.is_empty() { String::new() } else { format!(": {desc}") });
+                let desc = m
+                    .description()
+                    .split_whitespace()
+                    .collect::<Vec<_>>()
+                    .join(" ");
+                println!(
+                    "mission {}{}",
+                    m.name(),
+                    if desc.is_empty() {
+                        String::new()
+                    } else {
+                        format!(": {desc}")
+                    }
+                );
                 let bb = m.initial_blackboard();
                 if !bb.is_empty() {
                     let kv: Vec<String> = bb.iter().map(|(k, v)| format!("{k}: {v}")).collect();
@@ -181,7 +217,10 @@ pub fn nodes(a: NodesArgs) -> anyhow::Result<ExitCode> {
         for k in &a.kinds {
             if !kinds.iter().any(|i| &i.name == k) {
                 let names: Vec<&str> = kinds.iter().map(|i| i.name.as_str()).collect();
-                anyhow::bail!("unknown node kind '{k}'{}", catena_engine::did_you_mean(k, names));
+                anyhow::bail!(
+                    "unknown node kind '{k}'{}",
+                    catena_engine::did_you_mean(k, names)
+                );
             }
         }
         kinds.retain(|i| a.kinds.contains(&i.name));
@@ -247,5 +286,9 @@ pub fn test(a: TestArgs) -> anyhow::Result<ExitCode> {
         }
     }
     println!("{passed} passed, {failed} failed");
-    Ok(if failed == 0 { ExitCode::SUCCESS } else { ExitCode::FAILURE })
+    Ok(if failed == 0 {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
 }

@@ -45,7 +45,9 @@ impl Behavior for Fallback {
                 Status::Success => {
                     self.idx = 0;
                     self.skipped = 0;
-                    return self.latch.conclude(&mut self.children, ctx, Status::Success);
+                    return self
+                        .latch
+                        .conclude(&mut self.children, ctx, Status::Success);
                 }
                 Status::Skipped => {
                     self.skipped += 1;
@@ -57,7 +59,11 @@ impl Behavior for Fallback {
         let all_skipped = self.skipped == n;
         self.idx = 0;
         self.skipped = 0;
-        let s = if all_skipped { Status::Skipped } else { Status::Failure };
+        let s = if all_skipped {
+            Status::Skipped
+        } else {
+            Status::Failure
+        };
         self.latch.conclude(&mut self.children, ctx, s)
     }
 

@@ -45,7 +45,9 @@ fn fold(a: Halt, b: Halt) -> Halt {
 
 /// Halts running children, resets finished ones.
 pub(crate) fn halt_all(children: &mut [Node], ctx: &mut Ctx<'_>) -> Halt {
-    children.iter_mut().fold(Halt::Done, |h, c| fold(h, c.halt(ctx)))
+    children
+        .iter_mut()
+        .fold(Halt::Done, |h, c| fold(h, c.halt(ctx)))
 }
 
 /// Halts/resets the children from index `from` on.
@@ -121,7 +123,11 @@ impl Latch {
 
     /// Children are still halting: return `Running` now and `s` once they are done.
     pub fn finish_later(&mut self, ctx: &mut Ctx<'_>, s: Status) -> Status {
-        let f = if s == Status::Failure { ctx.failure.take() } else { None };
+        let f = if s == Status::Failure {
+            ctx.failure.take()
+        } else {
+            None
+        };
         self.0 = Some(Pending::Finish(s, f));
         Status::Running
     }

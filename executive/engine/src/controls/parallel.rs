@@ -95,7 +95,9 @@ impl Behavior for Parallel {
                 let f = f.at(&self.path);
                 self.clear();
                 ctx.failure = Some(f);
-                return self.latch.conclude(&mut self.children, ctx, Status::Failure);
+                return self
+                    .latch
+                    .conclude(&mut self.children, ctx, Status::Failure);
             }
         };
         let n = self.children.len();
@@ -120,12 +122,16 @@ impl Behavior for Parallel {
                 || (success_all && self.succeeded > 0 && self.succeeded + skipped >= need_success)
             {
                 self.clear();
-                return self.latch.conclude(&mut self.children, ctx, Status::Success);
+                return self
+                    .latch
+                    .conclude(&mut self.children, ctx, Status::Success);
             }
             if n - self.failed < need_success || self.failed >= need_failure {
                 self.clear();
                 ctx.failure = self.last_failure.take();
-                return self.latch.conclude(&mut self.children, ctx, Status::Failure);
+                return self
+                    .latch
+                    .conclude(&mut self.children, ctx, Status::Failure);
             }
         }
         if skipped == n {

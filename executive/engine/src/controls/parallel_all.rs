@@ -33,8 +33,12 @@ pub(crate) fn spec() -> BuiltinSpec {
         },
     )
     .port(
-        PortSpec::input("max_failures", PortType::I64, "failed children that fail the node")
-            .with_default(1),
+        PortSpec::input(
+            "max_failures",
+            PortType::I64,
+            "failed children that fail the node",
+        )
+        .with_default(1),
     )
     .check(check)
 }
@@ -73,7 +77,9 @@ impl Behavior for ParallelAll {
             Err(f) => {
                 ctx.failure = Some(f.at(&self.path));
                 self.clear();
-                return self.latch.conclude(&mut self.children, ctx, Status::Failure);
+                return self
+                    .latch
+                    .conclude(&mut self.children, ctx, Status::Failure);
             }
         };
         let mut skipped = 0;
@@ -104,9 +110,13 @@ impl Behavior for ParallelAll {
             self.clear();
             if failed {
                 ctx.failure = reason;
-                return self.latch.conclude(&mut self.children, ctx, Status::Failure);
+                return self
+                    .latch
+                    .conclude(&mut self.children, ctx, Status::Failure);
             }
-            return self.latch.conclude(&mut self.children, ctx, Status::Success);
+            return self
+                .latch
+                .conclude(&mut self.children, ctx, Status::Success);
         }
         Status::Running
     }

@@ -43,12 +43,18 @@ impl Behavior for ReactiveFallback {
                     return Status::Running;
                 }
                 Status::Success => {
-                    return self.latch.conclude(&mut self.children, ctx, Status::Success)
+                    return self
+                        .latch
+                        .conclude(&mut self.children, ctx, Status::Success)
                 }
                 Status::Failure | Status::Skipped | Status::Idle => {}
             }
         }
-        let s = if all_skipped { Status::Skipped } else { Status::Failure };
+        let s = if all_skipped {
+            Status::Skipped
+        } else {
+            Status::Failure
+        };
         self.latch.conclude(&mut self.children, ctx, s)
     }
 

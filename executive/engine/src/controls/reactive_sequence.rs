@@ -45,12 +45,18 @@ impl Behavior for ReactiveSequence {
                     return Status::Running;
                 }
                 Status::Failure => {
-                    return self.latch.conclude(&mut self.children, ctx, Status::Failure)
+                    return self
+                        .latch
+                        .conclude(&mut self.children, ctx, Status::Failure)
                 }
                 Status::Success | Status::Skipped | Status::Idle => {}
             }
         }
-        let s = if all_skipped { Status::Skipped } else { Status::Success };
+        let s = if all_skipped {
+            Status::Skipped
+        } else {
+            Status::Success
+        };
         self.latch.conclude(&mut self.children, ctx, s)
     }
 

@@ -46,7 +46,9 @@ impl Behavior for Sequence {
                 Status::Failure => {
                     self.idx = 0;
                     self.skipped = 0;
-                    return self.latch.conclude(&mut self.children, ctx, Status::Failure);
+                    return self
+                        .latch
+                        .conclude(&mut self.children, ctx, Status::Failure);
                 }
                 Status::Skipped => {
                     self.skipped += 1;
@@ -58,7 +60,11 @@ impl Behavior for Sequence {
         let all_skipped = self.skipped == n;
         self.idx = 0;
         self.skipped = 0;
-        let s = if all_skipped { Status::Skipped } else { Status::Success };
+        let s = if all_skipped {
+            Status::Skipped
+        } else {
+            Status::Success
+        };
         self.latch.conclude(&mut self.children, ctx, s)
     }
 

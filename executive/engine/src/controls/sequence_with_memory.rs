@@ -60,7 +60,11 @@ impl Behavior for SequenceWithMemory {
         let all_skipped = self.skipped == n;
         self.idx = 0;
         self.skipped = 0;
-        let s = if all_skipped { Status::Skipped } else { Status::Success };
+        let s = if all_skipped {
+            Status::Skipped
+        } else {
+            Status::Success
+        };
         self.latch.conclude(&mut self.children, ctx, s)
     }
 

@@ -29,7 +29,10 @@ fn check(p: &StaticParams<'_>, n: usize) -> Result<(), String> {
             }
             Ok(())
         }
-        Some(other) => Err(format!("Switch cases must be a list, got {}", other.type_name())),
+        Some(other) => Err(format!(
+            "Switch cases must be a list, got {}",
+            other.type_name()
+        )),
         None => Err("Switch cases must be a literal list like [search, follow]".into()),
     }
 }

@@ -28,7 +28,11 @@ pub(crate) fn spec() -> BuiltinSpec {
             }))
         },
     )
-    .port(PortSpec::input("delay_s", PortType::F64, "seconds of engine time before the child starts"))
+    .port(PortSpec::input(
+        "delay_s",
+        PortType::F64,
+        "seconds of engine time before the child starts",
+    ))
     .check(check)
 }
 

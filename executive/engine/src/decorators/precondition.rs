@@ -30,8 +30,12 @@ pub(crate) fn spec() -> BuiltinSpec {
         "true, false, \"{key}\" or \"{key} OP value\" (OP: == != < <= > >=)",
     ))
     .port(
-        PortSpec::input("else", PortType::Enum(ELSE), "status when the condition is false")
-            .with_default("failure"),
+        PortSpec::input(
+            "else",
+            PortType::Enum(ELSE),
+            "status when the condition is false",
+        )
+        .with_default("failure"),
     )
 }
 

@@ -31,7 +31,11 @@ pub(crate) fn spec() -> BuiltinSpec {
             }))
         },
     )
-    .port(PortSpec::input("num_cycles", PortType::I64, "successful runs needed (-1 = forever)"))
+    .port(PortSpec::input(
+        "num_cycles",
+        PortType::I64,
+        "successful runs needed (-1 = forever)",
+    ))
     .check(check)
 }
 

@@ -14,7 +14,9 @@ use std::sync::Arc;
 
 fn check(p: &StaticParams<'_>, _n: usize) -> Result<(), String> {
     match p.literal("num_attempts").and_then(|v| v.as_i64()) {
-        Some(v) if v == 0 || v < -1 => Err(format!("num_attempts = {v}: use >= 1, or -1 for forever")),
+        Some(v) if v == 0 || v < -1 => {
+            Err(format!("num_attempts = {v}: use >= 1, or -1 for forever"))
+        }
         _ => Ok(()),
     }
 }
@@ -32,7 +34,11 @@ pub(crate) fn spec() -> BuiltinSpec {
             }))
         },
     )
-    .port(PortSpec::input("num_attempts", PortType::I64, "attempts before failing (-1 = forever)"))
+    .port(PortSpec::input(
+        "num_attempts",
+        PortType::I64,
+        "attempts before failing (-1 = forever)",
+    ))
     .check(check)
 }
 

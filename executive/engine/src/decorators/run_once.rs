@@ -19,8 +19,12 @@ pub(crate) fn spec() -> BuiltinSpec {
         },
     )
     .port(
-        PortSpec::input("then_skip", PortType::Bool, "after the first run: skipped (true) or replay the status (false)")
-            .with_default(true),
+        PortSpec::input(
+            "then_skip",
+            PortType::Bool,
+            "after the first run: skipped (true) or replay the status (false)",
+        )
+        .with_default(true),
     )
 }
 
@@ -47,7 +51,11 @@ impl Behavior for RunOnce {
         }
         let s = self.child.tick(ctx);
         if s.is_finished() {
-            let f = if s == Status::Failure { ctx.failure.clone() } else { None };
+            let f = if s == Status::Failure {
+                ctx.failure.clone()
+            } else {
+                None
+            };
             self.done = Some((s, f));
             self.child.reset(ctx);
         }

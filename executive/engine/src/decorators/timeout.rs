@@ -70,15 +70,13 @@ impl Behavior for Timeout {
         if ctx.now_s >= deadline - TIME_EPS_S {
             self.deadline_s = None;
             ctx.failure = Some(
-                Failure::new(
-                    "timeout",
-                    format!("not finished after {limit} s"),
-                )
-                .at(&self.path),
+                Failure::new("timeout", format!("not finished after {limit} s")).at(&self.path),
             );
-            return self
-                .latch
-                .conclude(std::slice::from_mut(&mut self.child), ctx, Status::Failure);
+            return self.latch.conclude(
+                std::slice::from_mut(&mut self.child),
+                ctx,
+                Status::Failure,
+            );
         }
         let s = self.child.tick(ctx);
         if s.is_finished() {

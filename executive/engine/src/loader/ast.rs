@@ -84,8 +84,14 @@ pub(crate) struct MissionDoc {
 }
 
 /// Top-level keys of a mission file.
-pub(crate) const MISSION_KEYS: &[&str] =
-    &["mission", "description", "blackboard", "main", "subtrees", "include"];
+pub(crate) const MISSION_KEYS: &[&str] = &[
+    "mission",
+    "description",
+    "blackboard",
+    "main",
+    "subtrees",
+    "include",
+];
 
 fn err(d: &mut Vec<Diagnostic>, span: &Span, msg: impl Into<String>) {
     d.push(Diagnostic::error(span, msg));
@@ -97,7 +103,11 @@ fn string_of(n: &YNode, what: &str, d: &mut Vec<Diagnostic>) -> Option<String> {
         YValue::Null => Some(String::new()),
         YValue::Int(_) | YValue::Float(_) | YValue::Bool(_) => Some(n.to_value().to_string()),
         _ => {
-            err(d, &n.span, format!("{what} must be text, got {}", n.describe()));
+            err(
+                d,
+                &n.span,
+                format!("{what} must be text, got {}", n.describe()),
+            );
             None
         }
     }
@@ -114,7 +124,10 @@ pub(crate) fn parse_node(y: &YNode, d: &mut Vec<Diagnostic>) -> Option<NodeAst> 
         }
         YValue::Map(m) => {
             let keys: Vec<&str> = m.iter().map(|(k, _)| k.name.as_str()).collect();
-            let hint = if keys.iter().any(|k| RESERVED_PORTS.contains(k) || k.starts_with(char::is_lowercase)) {
+            let hint = if keys
+                .iter()
+                .any(|k| RESERVED_PORTS.contains(k) || k.starts_with(char::is_lowercase))
+            {
                 " (are the params indented under the kind?)"
             } else {
                 ""
@@ -134,13 +147,20 @@ pub(crate) fn parse_node(y: &YNode, d: &mut Vec<Diagnostic>) -> Option<NodeAst> 
             err(
                 d,
                 &y.span,
-                format!("expected a node (`Kind: params` or `- Kind`), got {}", y.describe()),
+                format!(
+                    "expected a node (`Kind: params` or `- Kind`), got {}",
+                    y.describe()
+                ),
             );
             return None;
         }
     };
     if !is_kind_name(&kind) {
-        err(d, &kind_span, format!("'{kind}' is not a node kind name (letters, digits, _)"));
+        err(
+            d,
+            &kind_span,
+            format!("'{kind}' is not a node kind name (letters, digits, _)"),
+        );
         return None;
     }
     let mut node = NodeAst {
@@ -173,7 +193,10 @@ pub(crate) fn parse_node(y: &YNode, d: &mut Vec<Diagnostic>) -> Option<NodeAst> 
                         _ => err(
                             d,
                             &v.span,
-                            format!("name must be non-empty text without '/', got {}", v.describe()),
+                            format!(
+                                "name must be non-empty text without '/', got {}",
+                                v.describe()
+                            ),
                         ),
                     },
                     "children" => {
@@ -195,7 +218,11 @@ pub(crate) fn parse_node(y: &YNode, d: &mut Vec<Diagnostic>) -> Option<NodeAst> 
                     "child" => {
                         node.form = ChildForm::Child(k.span.clone());
                         if let YValue::Seq(_) = &v.value {
-                            err(d, &v.span, "child takes one node, not a list (use children:)");
+                            err(
+                                d,
+                                &v.span,
+                                "child takes one node, not a list (use children:)",
+                            );
                         } else if let Some(c) = parse_node(v, d) {
                             node.children.push(c);
                         } else {
@@ -213,34 +240,46 @@ pub(crate) fn parse_node(y: &YNode, d: &mut Vec<Diagnostic>) -> Option<NodeAst> 
         _ => {
             node.bad_params = true;
             err(
-            d,
-            &body.span,
-            format!(
-                "the params of {} must be a map like `{}: {{ port: value }}`, got {}",
-                node.kind,
-                node.kind,
-                body.describe()
-            ),
-        )
+                d,
+                &body.span,
+                format!(
+                    "the params of {} must be a map like `{}: {{ port: value }}`, got {}",
+                    node.kind,
+                    node.kind,
+                    body.describe()
+                ),
+            )
         }
     }
     Some(node)
 }
 
-fn parse_port_decl(k: &crate::yaml::YKey, v: &YNode, d: &mut Vec<Diagnostic>) -> Option<SubPortAst> {
+fn parse_port_decl(
+    k: &crate::yaml::YKey,
+    v: &YNode,
+    d: &mut Vec<Diagnostic>,
+) -> Option<SubPortAst> {
     if !is_key_name(&k.name) || k.name.starts_with('@') {
         err(d, &k.span, format!("'{}' is not a valid port name", k.name));
         return None;
     }
     if RESERVED_PORTS.contains(&k.name.as_str()) {
-        err(d, &k.span, format!("'{}' is reserved and cannot be a port name", k.name));
+        err(
+            d,
+            &k.span,
+            format!("'{}' is reserved and cannot be a port name", k.name),
+        );
         return None;
     }
     let parse_ty = |n: &YNode, d: &mut Vec<Diagnostic>| -> Option<PortType> {
         let s = n.as_str().unwrap_or_default();
         let t = PortType::parse(s).filter(|t| *t != PortType::Condition);
         if s == "condition" {
-            err(d, &n.span, "a subtree port cannot be a condition; pass a bool key instead (flag: \"{key}\")");
+            err(
+                d,
+                &n.span,
+                "a subtree port cannot be a condition; pass a bool key instead (flag: \"{key}\")",
+            );
             return None;
         }
         if t.is_none() {
@@ -276,7 +315,14 @@ fn parse_port_decl(k: &crate::yaml::YKey, v: &YNode, d: &mut Vec<Diagnostic>) ->
                         Some(dir) => spec.dir = dir,
                         None => {
                             ok = false;
-                            err(d, &pv.span, format!("direction must be in, out or inout, got {}", pv.describe()));
+                            err(
+                                d,
+                                &pv.span,
+                                format!(
+                                    "direction must be in, out or inout, got {}",
+                                    pv.describe()
+                                ),
+                            );
                         }
                     },
                     "required" => match pv.value {
@@ -298,7 +344,11 @@ fn parse_port_decl(k: &crate::yaml::YKey, v: &YNode, d: &mut Vec<Diagnostic>) ->
                 let is_ref = val.as_str().and_then(parse_key_ref).is_some();
                 if !is_ref {
                     if spec.dir.writes() {
-                        err(d, &dv.span, "the default of an output port must be a \"{key}\"");
+                        err(
+                            d,
+                            &dv.span,
+                            "the default of an output port must be a \"{key}\"",
+                        );
                         ok = false;
                     } else if let Err(e) = spec.ty.check(&val) {
                         err(d, &dv.span, format!("default of port '{}': {e}", k.name));
@@ -315,7 +365,15 @@ fn parse_port_decl(k: &crate::yaml::YKey, v: &YNode, d: &mut Vec<Diagnostic>) ->
             }
         }
         _ => {
-            err(d, &v.span, format!("port '{}': expected a type name or a map with type/default, got {}", k.name, v.describe()));
+            err(
+                d,
+                &v.span,
+                format!(
+                    "port '{}': expected a type name or a map with type/default, got {}",
+                    k.name,
+                    v.describe()
+                ),
+            );
             return None;
         }
     }
@@ -324,7 +382,14 @@ fn parse_port_decl(k: &crate::yaml::YKey, v: &YNode, d: &mut Vec<Diagnostic>) ->
 
 fn parse_subtree(k: &crate::yaml::YKey, v: &YNode, d: &mut Vec<Diagnostic>) -> Option<SubtreeAst> {
     if !is_kind_name(&k.name) {
-        err(d, &k.span, format!("'{}' is not a valid subtree name (letters, digits, _)", k.name));
+        err(
+            d,
+            &k.span,
+            format!(
+                "'{}' is not a valid subtree name (letters, digits, _)",
+                k.name
+            ),
+        );
         return None;
     }
     let mut st = SubtreeAst {
@@ -334,9 +399,10 @@ fn parse_subtree(k: &crate::yaml::YKey, v: &YNode, d: &mut Vec<Diagnostic>) -> O
         ports: Vec::new(),
         main: None,
     };
-    let full = v
-        .as_map()
-        .is_some_and(|m| m.iter().any(|(k, _)| matches!(k.name.as_str(), "main" | "ports" | "description")));
+    let full = v.as_map().is_some_and(|m| {
+        m.iter()
+            .any(|(k, _)| matches!(k.name.as_str(), "main" | "ports" | "description"))
+    });
     if !full {
         // Shorthand: the subtree is its root node.
         st.main = parse_node(v, d);
@@ -348,10 +414,20 @@ fn parse_subtree(k: &crate::yaml::YKey, v: &YNode, d: &mut Vec<Diagnostic>) -> O
             "description" => st.description = string_of(sv, "description", d),
             "ports" => match &sv.value {
                 YValue::Map(ports) => {
-                    st.ports = ports.iter().filter_map(|(pk, pv)| parse_port_decl(pk, pv, d)).collect()
+                    st.ports = ports
+                        .iter()
+                        .filter_map(|(pk, pv)| parse_port_decl(pk, pv, d))
+                        .collect()
                 }
                 YValue::Null => {}
-                _ => err(d, &sv.span, format!("ports must be a map of port declarations, got {}", sv.describe())),
+                _ => err(
+                    d,
+                    &sv.span,
+                    format!(
+                        "ports must be a map of port declarations, got {}",
+                        sv.describe()
+                    ),
+                ),
             },
             other => err(
                 d,
@@ -389,11 +465,22 @@ pub(crate) fn parse_mission(
         includes: Vec::new(),
     };
     let Some(root) = root else {
-        err(d, &Span::file_start(file), "empty file: expected a mission (main:, subtrees:, ...)");
+        err(
+            d,
+            &Span::file_start(file),
+            "empty file: expected a mission (main:, subtrees:, ...)",
+        );
         return doc;
     };
     let Some(entries) = root.as_map() else {
-        err(d, &root.span, format!("a mission file is a map (mission:, main:, ...), got {}", root.describe()));
+        err(
+            d,
+            &root.span,
+            format!(
+                "a mission file is a map (mission:, main:, ...), got {}",
+                root.describe()
+            ),
+        );
         return doc;
     };
     for (k, v) in entries {
@@ -404,20 +491,40 @@ pub(crate) fn parse_mission(
                 YValue::Map(m) => {
                     for (bk, bv) in m {
                         if is_key_name(&bk.name) && !bk.name.starts_with('@') {
-                            doc.blackboard.push((bk.name.clone(), bk.span.clone(), bv.to_value()));
+                            doc.blackboard
+                                .push((bk.name.clone(), bk.span.clone(), bv.to_value()));
                         } else {
                             err(d, &bk.span, format!("'{}' is not a valid blackboard key (letters, digits, _ . / : -)", bk.name));
                         }
                     }
                 }
                 YValue::Null => {}
-                _ => err(d, &v.span, format!("blackboard must be a map of initial values, got {}", v.describe())),
+                _ => err(
+                    d,
+                    &v.span,
+                    format!(
+                        "blackboard must be a map of initial values, got {}",
+                        v.describe()
+                    ),
+                ),
             },
             "main" => doc.main = parse_node(v, d),
             "subtrees" => match &v.value {
-                YValue::Map(m) => doc.subtrees = m.iter().filter_map(|(sk, sv)| parse_subtree(sk, sv, d)).collect(),
+                YValue::Map(m) => {
+                    doc.subtrees = m
+                        .iter()
+                        .filter_map(|(sk, sv)| parse_subtree(sk, sv, d))
+                        .collect()
+                }
                 YValue::Null => {}
-                _ => err(d, &v.span, format!("subtrees must be a map of named subtrees, got {}", v.describe())),
+                _ => err(
+                    d,
+                    &v.span,
+                    format!(
+                        "subtrees must be a map of named subtrees, got {}",
+                        v.describe()
+                    ),
+                ),
             },
             "include" => {
                 let items: Vec<&YNode> = match &v.value {
@@ -427,8 +534,17 @@ pub(crate) fn parse_mission(
                 };
                 for it in items {
                     match it.as_str() {
-                        Some(s) if !s.trim().is_empty() => doc.includes.push((s.to_string(), it.span.clone())),
-                        _ => err(d, &it.span, format!("include entries are relative file paths, got {}", it.describe())),
+                        Some(s) if !s.trim().is_empty() => {
+                            doc.includes.push((s.to_string(), it.span.clone()))
+                        }
+                        _ => err(
+                            d,
+                            &it.span,
+                            format!(
+                                "include entries are relative file paths, got {}",
+                                it.describe()
+                            ),
+                        ),
                     }
                 }
             }

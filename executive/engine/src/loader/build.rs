@@ -84,7 +84,13 @@ impl Builder<'_> {
     }
 
     /// Binding for a value written in the mission (or a default) in `scope`.
-    fn bind_value(&mut self, spec: &PortSpec, v: &Value, y: Option<&YNode>, scope: &Scope) -> Binding {
+    fn bind_value(
+        &mut self,
+        spec: &PortSpec,
+        v: &Value,
+        y: Option<&YNode>,
+        scope: &Scope,
+    ) -> Binding {
         if spec.ty == PortType::Condition {
             if let Value::String(text) = v {
                 return match CondExpr::parse_syntax(text) {
@@ -189,9 +195,16 @@ impl Builder<'_> {
     }
 
     /// Builds `node` at `path` in `scope`. `None` after recording an error.
-    pub fn build(&mut self, node: &NodeAst, path: Arc<str>, scope: &Scope, depth: usize) -> Option<Node> {
+    pub fn build(
+        &mut self,
+        node: &NodeAst,
+        path: Arc<str>,
+        scope: &Scope,
+        depth: usize,
+    ) -> Option<Node> {
         if depth > 512 {
-            self.errors.push(Diagnostic::error(&node.kind_span, "tree nested too deeply"));
+            self.errors
+                .push(Diagnostic::error(&node.kind_span, "tree nested too deeply"));
             return None;
         }
         let Some(kref) = lookup(self.registry, self.subtrees, self.mock_targets, node) else {
@@ -207,7 +220,12 @@ impl Builder<'_> {
                 let segs = segments(&node.children);
                 let mut children = Vec::with_capacity(node.children.len());
                 for (c, seg) in node.children.iter().zip(segs) {
-                    children.push(self.build(c, Arc::from(format!("{path}/{seg}")), scope, depth + 1)?);
+                    children.push(self.build(
+                        c,
+                        Arc::from(format!("{path}/{seg}")),
+                        scope,
+                        depth + 1,
+                    )?);
                 }
                 let input = BuildInput {
                     ports,
@@ -217,7 +235,10 @@ impl Builder<'_> {
                 match (spec.build)(input) {
                     Ok(body) => Some(Node::new(self.meta(node, &path, spec.category), body)),
                     Err(e) => {
-                        self.errors.push(Diagnostic::error(&node.kind_span, format!("{}: {e}", spec.name)));
+                        self.errors.push(Diagnostic::error(
+                            &node.kind_span,
+                            format!("{}: {e}", spec.name),
+                        ));
                         None
                     }
                 }
@@ -251,7 +272,10 @@ impl Builder<'_> {
                         ))
                     }
                     Err(e) => {
-                        self.errors.push(Diagnostic::error(&node.kind_span, format!("{}: {e}", kind.name)));
+                        self.errors.push(Diagnostic::error(
+                            &node.kind_span,
+                            format!("{}: {e}", kind.name),
+                        ));
                         None
                     }
                 }
@@ -273,7 +297,12 @@ impl Builder<'_> {
                     let given = node.param(&s.name);
                     let key = match given {
                         Some(p) => key_of(Some(s), &p.value).ok().flatten(),
-                        None => s.default.as_ref().and_then(|d| d.as_str()).and_then(parse_key_ref).map(str::to_string),
+                        None => s
+                            .default
+                            .as_ref()
+                            .and_then(|d| d.as_str())
+                            .and_then(parse_key_ref)
+                            .map(str::to_string),
                     };
                     let slot = match key {
                         Some(k) => match given {
@@ -295,12 +324,22 @@ impl Builder<'_> {
                     inner.ports.insert(s.name.clone(), slot);
                 }
                 let Some(main) = &st.main else {
-                    self.errors.push(Diagnostic::error(&st.span, format!("subtree '{}' has no main", st.name)));
+                    self.errors.push(Diagnostic::error(
+                        &st.span,
+                        format!("subtree '{}' has no main", st.name),
+                    ));
                     return None;
                 };
-                let seg = main.name().map(str::to_string).unwrap_or_else(|| main.kind.clone());
-                let root = self.build(main, Arc::from(format!("{path}/{seg}")), &inner, depth + 1)?;
-                Some(Node::new(self.meta(node, &path, Category::SubTree), Box::new(SubTree { root })))
+                let seg = main
+                    .name()
+                    .map(str::to_string)
+                    .unwrap_or_else(|| main.kind.clone());
+                let root =
+                    self.build(main, Arc::from(format!("{path}/{seg}")), &inner, depth + 1)?;
+                Some(Node::new(
+                    self.meta(node, &path, Category::SubTree),
+                    Box::new(SubTree { root }),
+                ))
             }
         }
     }
@@ -308,6 +347,7 @@ impl Builder<'_> {
 
 /// The mission's root path segment.
 pub(crate) fn root_segment(main: &NodeAst) -> String {
-    main.name().map(str::to_string).unwrap_or_else(|| main.kind.clone())
+    main.name()
+        .map(str::to_string)
+        .unwrap_or_else(|| main.kind.clone())
 }
-

@@ -6,13 +6,13 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use super::ast::{ChildForm, NodeAst, ParamAst, SubtreeAst};
 use crate::builtin::{self, BuiltinSpec, StaticParams};
+use crate::condition::CondExpr;
 use crate::diag::{did_you_mean, Diagnostic, Span};
 use crate::node::Category;
 use crate::ports::{is_key_name, parse_key_ref, PortSpec, PortType};
 use crate::registry::{LeafKind, Registry};
 use crate::value::Value;
 use crate::yaml::{YNode, YValue};
-use crate::condition::CondExpr;
 
 /// Most nodes a built tree may have (subtrees expanded).
 pub const MAX_TREE_NODES: u64 = 200_000;
@@ -54,13 +54,17 @@ pub(crate) fn key_of(spec: Option<&PortSpec>, v: &YNode) -> Result<Option<String
         return Ok(Some(k.to_string()));
     }
     if s.starts_with('{') && s.ends_with('}') {
-        return Err(format!("{s:?} is not a valid blackboard reference (key: letters, digits, _ . / : -)"));
+        return Err(format!(
+            "{s:?} is not a valid blackboard reference (key: letters, digits, _ . / : -)"
+        ));
     }
     if spec.is_some_and(PortSpec::takes_bare_key) {
         if is_key_name(s) && !s.starts_with('@') {
             return Ok(Some(s.to_string()));
         }
-        return Err(format!("expected a blackboard key (\"{{key}}\" or key), got {s:?}"));
+        return Err(format!(
+            "expected a blackboard key (\"{{key}}\" or key), got {s:?}"
+        ));
     }
     Ok(None)
 }
@@ -97,7 +101,10 @@ impl<'a> Checker<'a> {
     }
 
     fn all_kind_names(&self) -> Vec<String> {
-        let mut v: Vec<String> = builtin::builtins().iter().map(|b| b.name.to_string()).collect();
+        let mut v: Vec<String> = builtin::builtins()
+            .iter()
+            .map(|b| b.name.to_string())
+            .collect();
         v.extend(self.registry.leaves().map(|l| l.name().to_string()));
         v.extend(self.subtrees.keys().cloned());
         v.extend(self.mock_targets.iter().cloned());
@@ -105,7 +112,12 @@ impl<'a> Checker<'a> {
     }
 
     /// Checks one tree: `label` None for main, Some(subtree name) for a subtree.
-    pub fn check_tree(&mut self, root: &NodeAst, label: Option<String>, scope: Option<&SubtreeAst>) {
+    pub fn check_tree(
+        &mut self,
+        root: &NodeAst,
+        label: Option<String>,
+        scope: Option<&SubtreeAst>,
+    ) {
         let mut t = TreeCtx {
             label,
             scope,
@@ -149,7 +161,11 @@ impl<'a> Checker<'a> {
                 if let Some(set) = self.leaf_kinds.get_mut(&t.label) {
                     set.insert(l.name().to_string());
                 }
-                (Some(l.ports().to_vec()), Category::Action, l.name().to_string())
+                (
+                    Some(l.ports().to_vec()),
+                    Category::Action,
+                    l.name().to_string(),
+                )
             }
             Some(KindRef::Subtree(s)) => {
                 if let Some(u) = self.uses.get_mut(&t.label) {
@@ -173,7 +189,8 @@ impl<'a> Checker<'a> {
                         Some(s) => self.check_param(s, p, t, &label),
                         None => {
                             let names: Vec<&str> = specs.iter().map(|s| s.name.as_str()).collect();
-                            if let Some(sug) = crate::diag::suggest(&p.name, names.iter().copied()) {
+                            if let Some(sug) = crate::diag::suggest(&p.name, names.iter().copied())
+                            {
                                 suggested.push(sug.to_string());
                             }
                             let list = if names.is_empty() {
@@ -214,9 +231,10 @@ impl<'a> Checker<'a> {
                                         Ok(None) => Some(p.value.to_value()),
                                         _ => None,
                                     },
-                                    None => s.default.clone().filter(|d| {
-                                        d.as_str().and_then(parse_key_ref).is_none()
-                                    }),
+                                    None => s
+                                        .default
+                                        .clone()
+                                        .filter(|d| d.as_str().and_then(parse_key_ref).is_none()),
                                 };
                                 (s.name.as_str(), lit)
                             })
@@ -255,19 +273,29 @@ impl<'a> Checker<'a> {
         match (category, kref) {
             (Category::Control, Some(KindRef::Builtin(b))) => {
                 if let ChildForm::Child(span) = &node.form {
-                    self.err(span, format!("{} takes `children:` (a list), not `child:`", b.name));
+                    self.err(
+                        span,
+                        format!("{} takes `children:` (a list), not `child:`", b.name),
+                    );
                 } else if n < b.min_children || b.max_children.is_some_and(|m| n > m) {
                     let span = match &node.form {
                         ChildForm::Children(s) | ChildForm::Shorthand(s) => s.clone(),
                         _ => node.kind_span.clone(),
                     };
-                    self.err(&span, format!("{} needs {} children, got {n}", b.name, b.arity()));
+                    self.err(
+                        &span,
+                        format!("{} needs {} children, got {n}", b.name, b.arity()),
+                    );
                 }
             }
             (Category::Decorator, Some(KindRef::Builtin(b))) => match &node.form {
-                ChildForm::Children(span) => {
-                    self.err(span, format!("{} is a decorator: it takes one `child:`, not `children:`", b.name))
-                }
+                ChildForm::Children(span) => self.err(
+                    span,
+                    format!(
+                        "{} is a decorator: it takes one `child:`, not `children:`",
+                        b.name
+                    ),
+                ),
                 ChildForm::Shorthand(span) if n != 1 => {
                     self.err(span, format!("{} takes exactly one child, got {n}", b.name))
                 }
@@ -277,7 +305,9 @@ impl<'a> Checker<'a> {
                 _ => {}
             },
             _ => {
-                if let ChildForm::Children(s) | ChildForm::Child(s) | ChildForm::Shorthand(s) = &node.form {
+                if let ChildForm::Children(s) | ChildForm::Child(s) | ChildForm::Shorthand(s) =
+                    &node.form
+                {
                     let what = match kref {
                         Some(KindRef::Subtree(_)) => "a subtree",
                         _ => "a leaf",
@@ -292,7 +322,11 @@ impl<'a> Checker<'a> {
         let v = &p.value;
         // `port: {key}` without quotes is a YAML map.
         if let YValue::Map(m) = &v.value {
-            if m.len() == 1 && m[0].1.is_null() && is_key_name(&m[0].0.name) && spec.ty != PortType::Any {
+            if m.len() == 1
+                && m[0].1.is_null()
+                && is_key_name(&m[0].0.name)
+                && spec.ty != PortType::Any
+            {
                 let k = &m[0].0.name;
                 self.err(
                     &v.span,
@@ -316,7 +350,11 @@ impl<'a> Checker<'a> {
                 },
                 _ => self.err(
                     &v.span,
-                    format!("port '{}' of {label}: expected a condition, got {}", p.name, v.describe()),
+                    format!(
+                        "port '{}' of {label}: expected a condition, got {}",
+                        p.name,
+                        v.describe()
+                    ),
                 ),
             }
             return;
@@ -397,7 +435,11 @@ impl<'a> Checker<'a> {
             let mut stack: Vec<(String, usize)> = vec![(start.clone(), 0)];
             colour.insert(start.clone(), C::Grey);
             while let Some((cur, i)) = stack.last().cloned() {
-                let edges = self.uses.get(&Some(cur.clone())).cloned().unwrap_or_default();
+                let edges = self
+                    .uses
+                    .get(&Some(cur.clone()))
+                    .cloned()
+                    .unwrap_or_default();
                 if i >= edges.len() {
                     colour.insert(cur.clone(), C::Black);
                     stack.pop();
@@ -414,7 +456,8 @@ impl<'a> Checker<'a> {
                     }
                     Some(C::Grey) => {
                         let pos = stack.iter().position(|(n, _)| n == next).unwrap_or(0);
-                        let mut cycle: Vec<&str> = stack[pos..].iter().map(|(n, _)| n.as_str()).collect();
+                        let mut cycle: Vec<&str> =
+                            stack[pos..].iter().map(|(n, _)| n.as_str()).collect();
                         cycle.push(next);
                         for n in &cycle {
                             recursive.insert(n.to_string());
@@ -463,7 +506,10 @@ impl<'a> Checker<'a> {
                 };
                 if let Some(span) = span {
                     let what = label.as_deref().unwrap_or("main");
-                    self.err(&span, format!("tree '{what}' expands to {s} nodes (limit {MAX_TREE_NODES})"));
+                    self.err(
+                        &span,
+                        format!("tree '{what}' expands to {s} nodes (limit {MAX_TREE_NODES})"),
+                    );
                 }
             }
         }

@@ -10,7 +10,6 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use ast::{MissionDoc, SubtreeAst};
 use crate::builtin;
 use crate::diag::{did_you_mean, sort_diagnostics, Diagnostic, LoadError, Span};
 use crate::mock::Mocks;
@@ -18,6 +17,7 @@ use crate::registry::Registry;
 use crate::tree::Tree;
 use crate::value::Value;
 use crate::yaml::YNode;
+use ast::{MissionDoc, SubtreeAst};
 
 /// Most files one mission may include (transitively).
 const MAX_FILES: usize = 256;
@@ -71,7 +71,12 @@ fn yaml_files_near(dir: &Path) -> Vec<String> {
 }
 
 /// Reads and parses one file; a problem is recorded and gives `None`.
-fn read_doc(path: &Path, text: Option<&str>, extra_keys: &[&str], d: &mut Vec<Diagnostic>) -> Option<MissionDoc> {
+fn read_doc(
+    path: &Path,
+    text: Option<&str>,
+    extra_keys: &[&str],
+    d: &mut Vec<Diagnostic>,
+) -> Option<MissionDoc> {
     let file = display_path(path);
     let owned;
     let text = match text {
@@ -82,13 +87,22 @@ fn read_doc(path: &Path, text: Option<&str>, extra_keys: &[&str], d: &mut Vec<Di
                 &owned
             }
             Err(e) => {
-                d.push(Diagnostic::error(&Span::file_start(&file), format!("cannot read: {e}")));
+                d.push(Diagnostic::error(
+                    &Span::file_start(&file),
+                    format!("cannot read: {e}"),
+                ));
                 return None;
             }
         },
     };
     match crate::yaml::parse_with(text, &file) {
-        Ok(root) => Some(ast::parse_mission(root.as_ref(), &file, path.to_path_buf(), extra_keys, d)),
+        Ok(root) => Some(ast::parse_mission(
+            root.as_ref(),
+            &file,
+            path.to_path_buf(),
+            extra_keys,
+            d,
+        )),
         Err(e) => {
             d.push(e);
             None
@@ -98,13 +112,22 @@ fn read_doc(path: &Path, text: Option<&str>, extra_keys: &[&str], d: &mut Vec<Di
 
 impl Mission {
     /// Loads `path` and its includes and checks every tree.
-    pub fn load(path: &Path, registry: &Registry, opts: &LoadOptions) -> Result<Mission, LoadError> {
+    pub fn load(
+        path: &Path,
+        registry: &Registry,
+        opts: &LoadOptions,
+    ) -> Result<Mission, LoadError> {
         Self::load_inner(path, None, None, &[], registry, opts)
     }
 
     /// Like [`Mission::load`], with the main file's text given (includes are read from disk
     /// relative to `path`).
-    pub fn from_source(path: &Path, text: &str, registry: &Registry, opts: &LoadOptions) -> Result<Mission, LoadError> {
+    pub fn from_source(
+        path: &Path,
+        text: &str,
+        registry: &Registry,
+        opts: &LoadOptions,
+    ) -> Result<Mission, LoadError> {
         Self::load_inner(path, Some(text), None, &[], registry, opts)
     }
 
@@ -129,7 +152,13 @@ impl Mission {
     ) -> Result<Mission, LoadError> {
         let mut d: Vec<Diagnostic> = Vec::new();
         let first = match root {
-            Some(r) => Some(ast::parse_mission(Some(r), &display_path(path), path.to_path_buf(), extra_keys, &mut d)),
+            Some(r) => Some(ast::parse_mission(
+                Some(r),
+                &display_path(path),
+                path.to_path_buf(),
+                extra_keys,
+                &mut d,
+            )),
             None => read_doc(path, text, extra_keys, &mut d),
         };
         let Some(first) = first else {
@@ -142,7 +171,11 @@ impl Mission {
         let mut i = 0;
         while i < docs.len() {
             let includes = docs[i].includes.clone();
-            let dir = docs[i].path.parent().map(Path::to_path_buf).unwrap_or_default();
+            let dir = docs[i]
+                .path
+                .parent()
+                .map(Path::to_path_buf)
+                .unwrap_or_default();
             for (inc, span) in includes {
                 let p = dir.join(&inc);
                 let canon = match std::fs::canonicalize(&p) {
@@ -164,7 +197,10 @@ impl Mission {
                     continue;
                 }
                 if docs.len() >= MAX_FILES {
-                    d.push(Diagnostic::error(&span, format!("more than {MAX_FILES} included files")));
+                    d.push(Diagnostic::error(
+                        &span,
+                        format!("more than {MAX_FILES} included files"),
+                    ));
                     break;
                 }
                 if let Some(doc) = read_doc(&p, None, &[], &mut d) {
@@ -185,11 +221,17 @@ impl Mission {
         for doc in &docs {
             for st in &doc.subtrees {
                 if builtin::find(&st.name).is_some() || registry.get(&st.name).is_some() {
-                    d.push(Diagnostic::error(&st.span, format!("subtree '{}' has the name of a node kind", st.name)));
+                    d.push(Diagnostic::error(
+                        &st.span,
+                        format!("subtree '{}' has the name of a node kind", st.name),
+                    ));
                 } else if let Some(prev) = subtrees.get(&st.name) {
                     d.push(Diagnostic::error(
                         &st.span,
-                        format!("subtree '{}' is defined twice (first at {})", st.name, prev.span),
+                        format!(
+                            "subtree '{}' is defined twice (first at {})",
+                            st.name, prev.span
+                        ),
                     ));
                 } else {
                     subtrees.insert(st.name.clone(), st);
@@ -231,7 +273,9 @@ impl Mission {
             }
         }
         checker.check_structure();
-        checker.writes.extend(opts.mocks.output_keys().map(str::to_string));
+        checker
+            .writes
+            .extend(opts.mocks.output_keys().map(str::to_string));
         checker.writes.extend(opts.external_keys.iter().cloned());
         checker.key_warnings();
         let leaf_kinds = checker.reachable_leaf_kinds();
@@ -241,11 +285,15 @@ impl Mission {
             return Err(LoadError::new(d));
         }
         let first = &docs[0];
-        let name = first.mission.clone().filter(|m| !m.is_empty()).unwrap_or_else(|| {
-            path.file_stem()
-                .map(|s| s.to_string_lossy().trim_end_matches(".test").to_string())
-                .unwrap_or_else(|| "mission".to_string())
-        });
+        let name = first
+            .mission
+            .clone()
+            .filter(|m| !m.is_empty())
+            .unwrap_or_else(|| {
+                path.file_stem()
+                    .map(|s| s.to_string_lossy().trim_end_matches(".test").to_string())
+                    .unwrap_or_else(|| "mission".to_string())
+            });
         Ok(Mission {
             name,
             description: first.description.clone().unwrap_or_default(),
@@ -284,7 +332,11 @@ impl Mission {
     }
     /// Names of the subtrees defined in the file and its includes.
     pub fn subtree_names(&self) -> Vec<String> {
-        let mut v: Vec<String> = self.docs.iter().flat_map(|d| d.subtrees.iter().map(|s| s.name.clone())).collect();
+        let mut v: Vec<String> = self
+            .docs
+            .iter()
+            .flat_map(|d| d.subtrees.iter().map(|s| s.name.clone()))
+            .collect();
         v.sort();
         v
     }
@@ -336,7 +388,10 @@ impl Mission {
             _ => {
                 let mut e = b.errors;
                 if e.is_empty() {
-                    e.push(Diagnostic::error(&main.kind_span, "the tree could not be built"));
+                    e.push(Diagnostic::error(
+                        &main.kind_span,
+                        "the tree could not be built",
+                    ));
                 }
                 Err(LoadError::new(e))
             }

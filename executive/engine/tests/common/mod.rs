@@ -3,7 +3,9 @@
 
 use std::path::Path;
 
-use catena_engine::{LoadOptions, Mission, MockHandle, MockSpec, Mocks, NodeInfo, Registry, Status, Tree};
+use catena_engine::{
+    LoadOptions, Mission, MockHandle, MockSpec, Mocks, NodeInfo, Registry, Status, Tree,
+};
 
 #[allow(unused_imports)]
 pub use catena_engine::Status::{Failure as F, Running as R, Skipped as K, Success as S};
@@ -74,7 +76,12 @@ impl Fixture {
             .into_iter()
             .find(|n| &*n.path == path)
             .unwrap_or_else(|| {
-                let all: Vec<String> = self.tree.nodes().iter().map(|n| n.path.to_string()).collect();
+                let all: Vec<String> = self
+                    .tree
+                    .nodes()
+                    .iter()
+                    .map(|n| n.path.to_string())
+                    .collect();
                 panic!("no node {path}; nodes: {all:?}")
             })
     }
