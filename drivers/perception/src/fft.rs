@@ -47,20 +47,32 @@ pub enum FftError {
     },
 }
 
-/// Smallest `m >= n` whose only prime factors are 2, 3 and 5 (`fast_size(0) == 1`).
+/// A fast transform length `>= n` (`fast_size(0) == 1`): the smallest 3-smooth number
+/// (`2^a 3^b`) `>= n` unless the smallest 5-smooth one (`2^a 3^b 5^c`) is more than 12.5%
+/// shorter (rustfft's radix-2/3 kernels are markedly faster than radix-5: 288x384 takes about
+/// 65% of the time of 288x375).
 pub fn fast_size(n: usize) -> usize {
-    let mut m = n.max(1);
-    loop {
-        let mut k = m;
-        for p in [2, 3, 5] {
-            while k % p == 0 {
-                k /= p;
+    let smooth = |primes: &[usize]| {
+        let mut m = n.max(1);
+        loop {
+            let mut k = m;
+            for &p in primes {
+                while k % p == 0 {
+                    k /= p;
+                }
             }
+            if k == 1 {
+                return m;
+            }
+            m += 1;
         }
-        if k == 1 {
-            return m;
-        }
-        m += 1;
+    };
+    let m3 = smooth(&[2, 3]);
+    let m5 = smooth(&[2, 3, 5]);
+    if m3 as f64 <= 1.125 * m5 as f64 {
+        m3
+    } else {
+        m5
     }
 }
 
@@ -339,24 +351,30 @@ impl Fft2 {
         let used = npairs_img * cols;
         self.row_fwd
             .process_with_scratch(&mut self.pairs[..used], &mut self.scratch);
-        // 3. Unpack both rows' half spectra, then store transposed (column frequency major).
-        for v in &mut self.half {
+        // 3. Unpack both rows' half spectra, then store transposed (column frequency major),
+        //    a block of pairs at a time so the transposed writes are contiguous.
+        for v in &mut self.half[..] {
             *v = zero;
         }
-        for p in 0..npairs_img {
-            let z = &self.pairs[p * cols..(p + 1) * cols];
-            let ra = 2 * p;
-            let rb = 2 * p + 1;
+        const BLOCK: usize = 8;
+        for p0 in (0..npairs_img).step_by(BLOCK) {
+            let p1 = (p0 + BLOCK).min(npairs_img);
             for kc in 0..hc {
-                let zk = z[kc];
-                let zn = z[(cols - kc) % cols].conj();
-                // X_a = (Z[k] + conj Z[-k]) / 2 ; X_b = (Z[k] - conj Z[-k]) / (2i)
-                let xa = (zk + zn) * 0.5;
-                let d = zk - zn;
-                let xb = Complex32::new(d.im * 0.5, -d.re * 0.5);
-                self.half[kc * rows + ra] = xa;
-                if rb < rows {
-                    self.half[kc * rows + rb] = xb;
+                let kn = (cols - kc) % cols;
+                let base = kc * rows;
+                for p in p0..p1 {
+                    let z = &self.pairs[p * cols..(p + 1) * cols];
+                    let zk = z[kc];
+                    let zn = z[kn].conj();
+                    // X_a = (Z[k] + conj Z[-k]) / 2 ; X_b = (Z[k] - conj Z[-k]) / (2i)
+                    let xa = (zk + zn) * 0.5;
+                    let d = zk - zn;
+                    let xb = Complex32::new(d.im * 0.5, -d.re * 0.5);
+                    let ra = 2 * p;
+                    self.half[base + ra] = xa;
+                    if ra + 1 < rows {
+                        self.half[base + ra + 1] = xb;
+                    }
                 }
             }
         }
@@ -401,26 +419,32 @@ impl Fft2 {
         //    pack them as X_a + i X_b; one inverse row FFT gives row a (re) and row b (im).
         let npairs = rows.div_ceil(2);
         let nyq = if cols % 2 == 0 { Some(cols / 2) } else { None };
-        for p in 0..npairs {
-            let ra = 2 * p;
-            let rb = 2 * p + 1;
-            let dst = &mut self.pairs[p * cols..(p + 1) * cols];
+        const BLOCK: usize = 8;
+        for p0 in (0..npairs).step_by(BLOCK) {
+            let p1 = (p0 + BLOCK).min(npairs);
             for kc in 0..hc {
-                let mut xa = self.half[kc * rows + ra];
-                let mut xb = if rb < rows {
-                    self.half[kc * rows + rb]
-                } else {
-                    Complex32::new(0.0, 0.0)
-                };
-                if kc == 0 || Some(kc) == nyq {
-                    xa.im = 0.0;
-                    xb.im = 0.0;
-                }
-                // Z[k] = X_a[k] + i X_b[k]
-                dst[kc] = Complex32::new(xa.re - xb.im, xa.im + xb.re);
-                if kc != 0 && Some(kc) != nyq {
-                    // Z[-k] = conj(X_a[k]) + i conj(X_b[k])
-                    dst[cols - kc] = Complex32::new(xa.re + xb.im, -xa.im + xb.re);
+                let base = kc * rows;
+                let edge = kc == 0 || Some(kc) == nyq;
+                for p in p0..p1 {
+                    let ra = 2 * p;
+                    let rb = ra + 1;
+                    let mut xa = self.half[base + ra];
+                    let mut xb = if rb < rows {
+                        self.half[base + rb]
+                    } else {
+                        Complex32::new(0.0, 0.0)
+                    };
+                    let dst = &mut self.pairs[p * cols..(p + 1) * cols];
+                    if edge {
+                        xa.im = 0.0;
+                        xb.im = 0.0;
+                    }
+                    // Z[k] = X_a[k] + i X_b[k]
+                    dst[kc] = Complex32::new(xa.re - xb.im, xa.im + xb.re);
+                    if !edge {
+                        // Z[-k] = conj(X_a[k]) + i conj(X_b[k])
+                        dst[cols - kc] = Complex32::new(xa.re + xb.im, -xa.im + xb.re);
+                    }
                 }
             }
         }
@@ -479,9 +503,18 @@ mod tests {
     fn fast_sizes() {
         assert_eq!(fast_size(0), 1);
         assert_eq!(fast_size(507), 512);
-        assert_eq!(fast_size(366), 375);
+        assert_eq!(fast_size(366), 384);
         assert_eq!(fast_size(7), 8);
-        assert_eq!(fast_size(121), 125);
+        assert_eq!(fast_size(121), 128);
+        assert_eq!(fast_size(1000), 1024);
+        // 5-smooth wins when the 3-smooth candidate is much longer.
+        assert_eq!(fast_size(10), 10);
+        assert_eq!(fast_size(5), 5);
+        assert_eq!(fast_size(1537), 1728);
+        for n in 1..3000 {
+            let m = fast_size(n);
+            assert!(m >= n && m as f64 <= 1.2 * n as f64 + 2.0, "{n} -> {m}");
+        }
     }
 
     #[test]

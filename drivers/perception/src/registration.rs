@@ -182,8 +182,12 @@ pub struct RegistrationConfig {
     pub taper_m: f64,
     /// Half-width of the cross-fade between the far and the near band, m.
     pub split_taper_m: f64,
-    /// Extra rounds of the two-band refinement after the first (each: one warp, two band
-    /// FFTs and two inverse FFTs).
+    /// Run one two-band round at half resolution (2x2 reduced images) before the
+    /// full-resolution round: refines the spectral rotation cheaply so that the
+    /// full-resolution round is not smeared by the residual rotation.
+    pub coarse_round: bool,
+    /// Extra full-resolution two-band rounds after the first (each: one warp, two band FFTs
+    /// and two inverse FFTs).
     pub refine_iterations: usize,
     /// Estimate the rotation (false: translation only, rotation taken from the prediction or 0).
     pub estimate_rotation: bool,
@@ -222,7 +226,8 @@ impl Default for RegistrationConfig {
         RegistrationConfig {
             taper_m: 0.06,
             split_taper_m: 0.1,
-            refine_iterations: 1,
+            coarse_round: true,
+            refine_iterations: 0,
             estimate_rotation: true,
             max_rotation_rad: 8f64.to_radians(),
             max_shift_m: 0.3,
@@ -313,13 +318,20 @@ pub struct Registration {
     pub quality: RegistrationQuality,
 }
 
-/// A frame ready for registration (computed once per frame, reused for two pairs).
+/// One resolution level of a prepared frame.
 #[derive(Debug, Clone)]
-pub struct PreparedFrame {
-    /// Mean-removed, windowed image (grid size).
+struct LevelFrame {
+    /// Mean-removed, windowed image (level grid size).
     windowed: Vec<f32>,
     /// Spectra of the far and near bands of `windowed`.
     bands: [Spectrum; 2],
+}
+
+/// A frame ready for registration (computed once per frame, reused for two pairs).
+#[derive(Debug, Clone)]
+pub struct PreparedFrame {
+    /// Full resolution, then (if enabled) half resolution.
+    levels: Vec<LevelFrame>,
     signature: Vec<f32>,
 }
 
@@ -343,7 +355,7 @@ struct Band {
 }
 
 /// Per-band phase-correlation result.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default)]
 struct BandShift {
     /// Shift of the band's content in metres (model `cur(q) = K(q + u)`).
     u_m: (f64, f64),
@@ -351,17 +363,25 @@ struct BandShift {
     psr: f64,
 }
 
-/// Registers frames of one Cartesian grid. Holds FFT plans and scratch: one per thread.
+/// Result of one two-band round: translation `t'` in the rotated frame, residual rotation,
+/// bands used and the per-band figures.
+#[derive(Debug, Clone, Copy, Default)]
+struct Round {
+    t_m: (f64, f64),
+    d_rad: f64,
+    bands_used: u8,
+    shifts: [BandShift; 2],
+}
+
+/// Phase-correlation machinery at one resolution.
 #[derive(Debug)]
-pub struct Registrar {
-    cfg: RegistrationConfig,
+struct Level {
     grid: CartesianGrid,
     window: Image,
     window_sum: f64,
     bands: [Band; 2],
     fft: Fft2,
-    sig_taps: Vec<SigTap>,
-    /// Gaussian weight per stored spectrum bin.
+    /// Peak-shape (and low-cut) weight per stored spectrum bin.
     gauss: Vec<f32>,
     /// Correlation value of a perfect match (to normalise the peak to 1).
     gauss_norm: f32,
@@ -373,9 +393,310 @@ pub struct Registrar {
     corr: Vec<f32>,
 }
 
-/// Largest residual rotation the two-band refinement may apply on top of the spectral
-/// estimate, rad; beyond it the bands are deemed inconsistent.
+impl Level {
+    /// `base_res_m`: pixel size the config's frequencies refer to (the full-resolution grid).
+    fn new(
+        grid: &CartesianGrid,
+        window: Image,
+        cfg: &RegistrationConfig,
+        base_res_m: f64,
+    ) -> Result<Level, RegistrationError> {
+        let split_half_px = cfg.split_taper_m / grid.resolution_m;
+        let bands = make_bands(grid, &window, split_half_px);
+        let band_rows = bands[0].rows.max(bands[1].rows);
+        let fft = Fft2::for_image(band_rows, grid.cols)?;
+        let (fr, fc) = (fft.rows(), fft.cols());
+        let s2 = 2.0 * (std::f64::consts::PI * cfg.peak_sigma_px).powi(2);
+        // The low cut is a physical frequency: scale it to this level's pixels.
+        let lc = cfg.lowcut_cycles_px * grid.resolution_m / base_res_m;
+        let weight = |f2: f64| -> f64 {
+            let lp = (-(s2) * f2).exp();
+            if lc > 0.0 {
+                lp * (1.0 - (-f2 / (2.0 * lc * lc)).exp())
+            } else {
+                lp
+            }
+        };
+        let mut g = Spectrum::zeros(fr, fc);
+        g.for_each_freq_mut(|fy, fx, v| {
+            *v = Complex32::new(weight((fy * fy + fx * fx) as f64) as f32, 0.0);
+        });
+        let gauss: Vec<f32> = g.as_slice().iter().map(|v| v.re).collect();
+        // Perfect match value: mean of the weights over the full (Hermitian) spectrum.
+        let mut full = 0.0f64;
+        for kr in 0..fr {
+            for kc in 0..fc {
+                let fy = crate::fft::signed_freq(kr, fr) as f64 / fr as f64;
+                let fx = crate::fft::signed_freq(kc, fc) as f64 / fc as f64;
+                full += weight(fy * fy + fx * fx);
+            }
+        }
+        let window_sum: f64 = window.data.iter().map(|&w| w as f64).sum();
+        Ok(Level {
+            band_img: vec![0.0; band_rows * grid.cols],
+            warped: vec![0.0; grid.rows * grid.cols],
+            warped_bands: [Spectrum::zeros(fr, fc), Spectrum::zeros(fr, fc)],
+            cross: Spectrum::zeros(fr, fc),
+            corr: vec![0.0; fr * fc],
+            gauss_norm: (full / (fr * fc) as f64) as f32,
+            grid: *grid,
+            window,
+            window_sum,
+            bands,
+            fft,
+            gauss,
+        })
+    }
+
+    /// FFT of band `b` of a windowed level-size image into `out`.
+    fn band_fft(&mut self, src: &[f32], b: usize, out: &mut Spectrum) -> Result<(), RegistrationError> {
+        let cols = self.grid.cols;
+        let band = &self.bands[b];
+        let n = band.rows * cols;
+        for (k, &s) in band.split.iter().enumerate() {
+            let r = band.row0 + k;
+            let dst = &mut self.band_img[k * cols..(k + 1) * cols];
+            for (d, &v) in dst.iter_mut().zip(&src[r * cols..(r + 1) * cols]) {
+                *d = v * s;
+            }
+        }
+        let rows = band.rows;
+        self.fft
+            .forward_padded_into(&self.band_img[..n], rows, cols, out)?;
+        Ok(())
+    }
+
+    /// Mean removal, windowing and band FFTs of one level image.
+    fn prepare(&mut self, data: &[f32]) -> Result<LevelFrame, RegistrationError> {
+        let mut acc = 0.0f64;
+        for (&v, &w) in data.iter().zip(&self.window.data) {
+            if v.is_finite() {
+                acc += (v * w) as f64;
+            }
+        }
+        let mean = if self.window_sum > 0.0 {
+            (acc / self.window_sum) as f32
+        } else {
+            0.0
+        };
+        let windowed: Vec<f32> = data
+            .iter()
+            .zip(&self.window.data)
+            .map(|(&v, &w)| if v.is_finite() { (v - mean) * w } else { 0.0 })
+            .collect();
+        let (fr, fc) = (self.fft.rows(), self.fft.cols());
+        let mut bands = [Spectrum::zeros(fr, fc), Spectrum::zeros(fr, fc)];
+        for (b, spec) in bands.iter_mut().enumerate() {
+            self.band_fft(&windowed, b, spec)?;
+        }
+        Ok(LevelFrame { windowed, bands })
+    }
+
+    /// Phase correlation of one band against the (rotated) reference; the peak is searched
+    /// within `half_m` of `center_m` (a band shift, metres).
+    fn band_shift(
+        &mut self,
+        cur: &Spectrum,
+        reference: &Spectrum,
+        center_m: (f64, f64),
+        half_m: f64,
+    ) -> Result<BandShift, RegistrationError> {
+        cur.multiply_conj_into(reference, &mut self.cross)?;
+        // Normalised cross-power spectrum times the peak-shape weights (bins with no energy,
+        // e.g. blank frames, stay 0).
+        for (v, &g) in self.cross.as_mut_slice().iter_mut().zip(&self.gauss) {
+            let n2 = v.norm_sqr();
+            *v = if n2 > 1e-30 { *v * (g / n2.sqrt()) } else { Complex32::new(0.0, 0.0) };
+        }
+        self.fft.inverse_into(&self.cross, &mut self.corr)?;
+        // cur(p) = ref(p - s) in pixels; a band shift u (m, model cur(q) = K(q + u)) is the
+        // pixel shift s = (u_x / res, -u_y / res).
+        let res = self.grid.resolution_m;
+        let (fr, fc) = (self.fft.rows() as isize, self.fft.cols() as isize);
+        let half_px = (half_m / res).ceil() as isize;
+        let hr = half_px.min(fr / 2 - 2).max(1);
+        let hcl = half_px.min(fc / 2 - 2).max(1);
+        let (cr, cc) = ((center_m.0 / res).round() as isize, (-center_m.1 / res).round() as isize);
+        let corr = &self.corr;
+        let at = |r: isize, c: isize| -> f32 { corr[(r.rem_euclid(fr) * fc + c.rem_euclid(fc)) as usize] };
+        let mut best = (cr, cc, f32::MIN);
+        for r in cr - hr..=cr + hr {
+            for c in cc - hcl..=cc + hcl {
+                let v = at(r, c);
+                if v > best.2 {
+                    best = (r, c, v);
+                }
+            }
+        }
+        let (pr, pc, pv) = best;
+        let dr = gauss_fit(at(pr - 1, pc), pv, at(pr + 1, pc));
+        let dc = gauss_fit(at(pr, pc - 1), pv, at(pr, pc + 1));
+        let (sr, sc) = (pr as f64 + dr, pc as f64 + dc);
+        // PSR: statistics outside a (2*5+1)^2 zone around the peak.
+        let (mut s1, mut s2) = sums(corr);
+        let excl = 5isize;
+        let mut n = corr.len() as f64;
+        for r in pr - excl..=pr + excl {
+            for c in pc - excl..=pc + excl {
+                let v = at(r, c) as f64;
+                s1 -= v;
+                s2 -= v * v;
+                n -= 1.0;
+            }
+        }
+        let mean = s1 / n.max(1.0);
+        let var = (s2 / n.max(1.0) - mean * mean).max(0.0);
+        let psr = if var > 0.0 { (pv as f64 - mean) / var.sqrt() } else { 0.0 };
+        let peak = if self.gauss_norm > 0.0 { (pv / self.gauss_norm) as f64 } else { 0.0 };
+        Ok(BandShift {
+            u_m: (sr * res, -sc * res),
+            peak,
+            psr,
+        })
+    }
+
+    /// One two-band round: rotate `prev` by `theta0`, phase-correlate both bands with `cur`,
+    /// and combine. Model: cur(q) = K(R(d) q + t'), K = prev rotated by theta0,
+    /// t' = R(theta0)^T t; band b sees u_b = t' + d (-c_y, c_x) at its centroid c.
+    fn round(
+        &mut self,
+        prev: &LevelFrame,
+        cur: &LevelFrame,
+        theta0: f64,
+        predicted: Option<Motion2>,
+        cfg: &RegistrationConfig,
+    ) -> Result<Round, RegistrationError> {
+        let use_warp = theta0.abs() > 1e-6;
+        let mut wb = std::mem::replace(
+            &mut self.warped_bands,
+            [Spectrum::zeros(0, 0), Spectrum::zeros(0, 0)],
+        );
+        let result = self.round_with(prev, cur, theta0, predicted, cfg, use_warp, &mut wb);
+        self.warped_bands = wb;
+        result
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn round_with(
+        &mut self,
+        prev: &LevelFrame,
+        cur: &LevelFrame,
+        theta0: f64,
+        predicted: Option<Motion2>,
+        cfg: &RegistrationConfig,
+        use_warp: bool,
+        wb: &mut [Spectrum; 2],
+    ) -> Result<Round, RegistrationError> {
+        if use_warp {
+            let rot = Motion2::new(0.0, 0.0, theta0);
+            let mut warped = std::mem::take(&mut self.warped);
+            warp_slice(&prev.windowed, &self.grid, &rot, &mut warped);
+            let r0 = self.band_fft(&warped, 0, &mut wb[0]);
+            let r1 = r0.and_then(|_| self.band_fft(&warped, 1, &mut wb[1]));
+            self.warped = warped;
+            r1?;
+        }
+        let (center_t, half_m) = match predicted {
+            Some(p) => {
+                let (s, c) = (-theta0).sin_cos();
+                ((c * p.dx_m - s * p.dy_m, s * p.dx_m + c * p.dy_m), cfg.max_deviation_m)
+            }
+            None => ((0.0, 0.0), cfg.max_shift_m),
+        };
+        let mut shifts = [BandShift::default(); 2];
+        for (b, shift) in shifts.iter_mut().enumerate() {
+            let reference = if use_warp { &wb[b] } else { &prev.bands[b] };
+            *shift = self.band_shift(&cur.bands[b], reference, center_t, half_m)?;
+        }
+        let c = [self.bands[0].centroid_m, self.bands[1].centroid_m];
+        let (tx, ty, d, bands_used) = combine_bands(&shifts, &c, cfg);
+        Ok(Round {
+            t_m: (tx, ty),
+            d_rad: d,
+            bands_used,
+            shifts,
+        })
+    }
+}
+
+/// Largest residual rotation one two-band round may apply on top of the estimate it starts
+/// from, rad; beyond it the bands are deemed inconsistent.
 const MAX_REFINEMENT_RAD: f64 = 0.02;
+
+/// Splits the image rows into a far and a near half with a raised-cosine cross-fade of
+/// `half_px` rows half-width between them.
+fn make_bands(grid: &CartesianGrid, window: &Image, half_px: f64) -> [Band; 2] {
+    let (rows, cols) = (grid.rows, grid.cols);
+    let half = (half_px.round() as usize).clamp(1, rows / 4);
+    // Split at the middle row: both bands (and their FFTs) are half the image high.
+    let split = (rows / 2).clamp(half + 1, rows - half - 1);
+    // Far-band weight of image row r: 1 above split-half, 0 below split+half.
+    let far_w = |r: usize| -> f32 {
+        let t = (r as f64 - (split - half) as f64) / (2 * half) as f64;
+        let t = t.clamp(0.0, 1.0);
+        (0.5 + 0.5 * (std::f64::consts::PI * t).cos()) as f32
+    };
+    let far_end = split + half + 1;
+    let near_start = split - half;
+    let make = |row0: usize, nrows: usize, far: bool| -> Band {
+        let split: Vec<f32> = (row0..row0 + nrows)
+            .map(|r| if far { far_w(r) } else { 1.0 - far_w(r) })
+            .collect();
+        let (mut sw, mut sx, mut sy) = (0.0f64, 0.0f64, 0.0f64);
+        for (k, &s) in split.iter().enumerate() {
+            let r = row0 + k;
+            for c in 0..cols {
+                let w = (window.data[r * cols + c] * s) as f64;
+                let w2 = w * w;
+                let (x, y) = grid.pixel_to_sonar(r as f64, c as f64);
+                sw += w2;
+                sx += w2 * x;
+                sy += w2 * y;
+            }
+        }
+        let centroid_m = if sw > 0.0 { (sx / sw, sy / sw) } else { (0.0, 0.0) };
+        Band {
+            row0,
+            rows: nrows,
+            split,
+            centroid_m,
+        }
+    };
+    [make(0, far_end, true), make(near_start, rows - near_start, false)]
+}
+
+/// 2x2 box reduction of a `grid`-sized image and the grid of the result (pixel centres at the
+/// block centres).
+fn reduce2(data: &[f32], grid: &CartesianGrid, out: &mut Vec<f32>) -> CartesianGrid {
+    let (rows, cols) = (grid.rows / 2, grid.cols / 2);
+    out.clear();
+    out.resize(rows * cols, 0.0);
+    let w = grid.cols;
+    for r in 0..rows {
+        let (a, b) = (&data[2 * r * w..(2 * r + 1) * w], &data[(2 * r + 1) * w..(2 * r + 2) * w]);
+        for (c, o) in out[r * cols..(r + 1) * cols].iter_mut().enumerate() {
+            *o = 0.25 * (a[2 * c] + a[2 * c + 1] + b[2 * c] + b[2 * c + 1]);
+        }
+    }
+    CartesianGrid {
+        rows,
+        cols,
+        resolution_m: 2.0 * grid.resolution_m,
+        x_top_m: grid.x_top_m - 0.5 * grid.resolution_m,
+        y_left_m: grid.y_left_m + 0.5 * grid.resolution_m,
+    }
+}
+
+/// Registers frames of one Cartesian grid. Holds FFT plans and scratch: one per thread.
+#[derive(Debug)]
+pub struct Registrar {
+    cfg: RegistrationConfig,
+    grid: CartesianGrid,
+    /// Full resolution, then (with `coarse_round`) half resolution.
+    levels: Vec<Level>,
+    sig_taps: Vec<SigTap>,
+    reduced: Vec<f32>,
+}
 
 impl Registrar {
     /// A registrar for the images of `p2c`, windowed with its apodised fan mask.
@@ -400,19 +721,34 @@ impl Registrar {
                 grid_cols: grid.cols,
             });
         }
-        if grid.rows < 16 || grid.cols < 16 {
+        if grid.rows < 32 || grid.cols < 32 {
             return Err(RegistrationError::BadConfig(format!(
-                "image of {}x{} pixels is too small to register (16x16 at least)",
+                "image of {}x{} pixels is too small to register (32x32 at least)",
                 grid.rows, grid.cols
             )));
         }
-        let bands = Registrar::make_bands(grid, &window, cfg.split_taper_m);
-        let band_rows = bands[0].rows.max(bands[1].rows);
-        let fft = Fft2::for_image(band_rows, grid.cols)?;
-        let (fr, fc) = (fft.rows(), fft.cols());
+        let mut reduced = Vec::new();
+        let full = Level::new(grid, window.clone(), &cfg, grid.resolution_m);
+        let half = if cfg.coarse_round {
+            let hgrid = reduce2(&window.data, grid, &mut reduced);
+            let hwin = Image {
+                rows: hgrid.rows,
+                cols: hgrid.cols,
+                data: reduced.clone(),
+            };
+            Some(Level::new(&hgrid, hwin, &cfg, grid.resolution_m))
+        } else {
+            None
+        };
+        let mut levels = vec![full?];
+        if let Some(h) = half {
+            levels.push(h?);
+        }
+        // Rotation signature taps on the full-resolution band spectra: ring i, angle j ->
+        // frequency rho (sin phi, cos phi) in (row, col) cycles/pixel, folded into the stored
+        // half plane (col freq >= 0).
+        let (fr, fc) = (levels[0].fft.rows(), levels[0].fft.cols());
         let hc = fc / 2 + 1;
-        // Rotation signature taps: ring i, angle j -> frequency rho (sin phi, cos phi) in
-        // (row, col) cycles/pixel, folded into the stored half plane (col freq >= 0).
         let mut sig_taps = Vec::with_capacity(cfg.rings * cfg.angle_bins);
         for i in 0..cfg.rings {
             let rho = cfg.ring_min + (cfg.ring_max - cfg.ring_min) * i as f64 / (cfg.rings - 1) as f64;
@@ -441,103 +777,13 @@ impl Registrar {
                 });
             }
         }
-        // Gaussian peak shape: spectrum of a spatial Gaussian of std sigma px.
-        let s2 = 2.0 * (std::f64::consts::PI * cfg.peak_sigma_px).powi(2);
-        let lc = cfg.lowcut_cycles_px;
-        let weight = |f2: f64| -> f64 {
-            let lp = (-(s2) * f2).exp();
-            if lc > 0.0 {
-                lp * (1.0 - (-f2 / (2.0 * lc * lc)).exp())
-            } else {
-                lp
-            }
-        };
-        let mut g = Spectrum::zeros(fr, fc);
-        g.for_each_freq_mut(|fy, fx, v| {
-            *v = Complex32::new(weight((fy * fy + fx * fx) as f64) as f32, 0.0);
-        });
-        let gauss: Vec<f32> = g.as_slice().iter().map(|v| v.re).collect();
-        // Perfect match value: mean of the weights over the full (Hermitian) spectrum.
-        let mut full = 0.0f64;
-        for kr in 0..fr {
-            for kc in 0..fc {
-                let fy = crate::fft::signed_freq(kr, fr) as f64 / fr as f64;
-                let fx = crate::fft::signed_freq(kc, fc) as f64 / fc as f64;
-                full += weight(fy * fy + fx * fx);
-            }
-        }
-        let gauss_norm = (full / (fr * fc) as f64) as f32;
-        let window_sum: f64 = window.data.iter().map(|&w| w as f64).sum();
         Ok(Registrar {
-            band_img: vec![0.0; band_rows * grid.cols],
-            warped: vec![0.0; grid.rows * grid.cols],
-            warped_bands: [Spectrum::zeros(fr, fc), Spectrum::zeros(fr, fc)],
-            cross: Spectrum::zeros(fr, fc),
-            corr: vec![0.0; fr * fc],
             cfg,
             grid: *grid,
-            window,
-            window_sum,
-            bands,
-            fft,
+            levels,
             sig_taps,
-            gauss,
-            gauss_norm,
+            reduced,
         })
-    }
-
-    /// Splits the image rows into a far and a near band holding equal window energy, with a
-    /// raised-cosine cross-fade of `taper_m` half-width between them.
-    fn make_bands(grid: &CartesianGrid, window: &Image, taper_m: f64) -> [Band; 2] {
-        let (rows, cols) = (grid.rows, grid.cols);
-        let energy: Vec<f64> = (0..rows)
-            .map(|r| window.data[r * cols..(r + 1) * cols].iter().map(|&w| (w * w) as f64).sum())
-            .collect();
-        let total: f64 = energy.iter().sum();
-        let mut acc = 0.0;
-        let mut split = rows / 2;
-        for (r, e) in energy.iter().enumerate() {
-            acc += e;
-            if acc >= 0.5 * total {
-                split = r;
-                break;
-            }
-        }
-        let half = ((taper_m / grid.resolution_m).round() as usize).clamp(1, rows / 4);
-        let split = split.clamp(half + 1, rows - half - 1);
-        // Far-band weight of image row r: 1 above split-half, 0 below split+half.
-        let far_w = |r: usize| -> f32 {
-            let t = (r as f64 - (split - half) as f64) / (2 * half) as f64;
-            let t = t.clamp(0.0, 1.0);
-            (0.5 + 0.5 * (std::f64::consts::PI * t).cos()) as f32
-        };
-        let far_end = split + half + 1;
-        let near_start = split - half;
-        let make = |row0: usize, nrows: usize, far: bool| -> Band {
-            let split: Vec<f32> = (row0..row0 + nrows)
-                .map(|r| if far { far_w(r) } else { 1.0 - far_w(r) })
-                .collect();
-            let (mut sw, mut sx, mut sy) = (0.0f64, 0.0f64, 0.0f64);
-            for (k, &s) in split.iter().enumerate() {
-                let r = row0 + k;
-                for c in 0..cols {
-                    let w = (window.data[r * cols + c] * s) as f64;
-                    let w2 = w * w;
-                    let (x, y) = grid.pixel_to_sonar(r as f64, c as f64);
-                    sw += w2;
-                    sx += w2 * x;
-                    sy += w2 * y;
-                }
-            }
-            let centroid_m = if sw > 0.0 { (sx / sw, sy / sw) } else { (0.0, 0.0) };
-            Band {
-                row0,
-                rows: nrows,
-                split,
-                centroid_m,
-            }
-        };
-        [make(0, far_end, true), make(near_start, rows - near_start, false)]
     }
 
     /// The configuration in use.
@@ -545,14 +791,14 @@ impl Registrar {
         &self.cfg
     }
 
-    /// The apodised window in use.
+    /// The apodised window in use (full resolution).
     pub fn window(&self) -> &Image {
-        &self.window
+        &self.levels[0].window
     }
 
-    /// Size of the (band) FFTs, (rows, cols).
+    /// Size of the full-resolution band FFTs, (rows, cols).
     pub fn fft_size(&self) -> (usize, usize) {
-        (self.fft.rows(), self.fft.cols())
+        (self.levels[0].fft.rows(), self.levels[0].fft.cols())
     }
 
     fn check_image(&self, img: &Image) -> Result<(), RegistrationError> {
@@ -567,60 +813,25 @@ impl Registrar {
         Ok(())
     }
 
-    /// FFT of band `b` of a windowed full-size image into `out`.
-    fn band_fft(&mut self, src: &[f32], b: usize, out: &mut Spectrum) -> Result<(), RegistrationError> {
-        let cols = self.grid.cols;
-        let band = &self.bands[b];
-        let n = band.rows * cols;
-        for (k, &s) in band.split.iter().enumerate() {
-            let r = band.row0 + k;
-            let dst = &mut self.band_img[k * cols..(k + 1) * cols];
-            for (d, &v) in dst.iter_mut().zip(&src[r * cols..(r + 1) * cols]) {
-                *d = v * s;
-            }
-        }
-        let rows = band.rows;
-        self.fft
-            .forward_padded_into(&self.band_img[..n], rows, cols, out)?;
-        Ok(())
-    }
-
-    /// Windowing, band FFTs and rotation signature of one frame.
+    /// Windowing, band FFTs (per level) and rotation signature of one frame.
     pub fn prepare(&mut self, img: &Image) -> Result<PreparedFrame, RegistrationError> {
         self.check_image(img)?;
-        let mut acc = 0.0f64;
-        for (&v, &w) in img.data.iter().zip(&self.window.data) {
-            if v.is_finite() {
-                acc += (v * w) as f64;
-            }
+        let mut levels = Vec::with_capacity(self.levels.len());
+        levels.push(self.levels[0].prepare(&img.data)?);
+        if self.levels.len() > 1 {
+            let mut reduced = std::mem::take(&mut self.reduced);
+            reduce2(&img.data, &self.grid, &mut reduced);
+            let r = self.levels[1].prepare(&reduced);
+            self.reduced = reduced;
+            levels.push(r?);
         }
-        let mean = if self.window_sum > 0.0 {
-            (acc / self.window_sum) as f32
-        } else {
-            0.0
-        };
-        let windowed: Vec<f32> = img
-            .data
-            .iter()
-            .zip(&self.window.data)
-            .map(|(&v, &w)| if v.is_finite() { (v - mean) * w } else { 0.0 })
-            .collect();
-        let (fr, fc) = (self.fft.rows(), self.fft.cols());
-        let mut bands = [Spectrum::zeros(fr, fc), Spectrum::zeros(fr, fc)];
-        for (b, spec) in bands.iter_mut().enumerate() {
-            self.band_fft(&windowed, b, spec)?;
-        }
-        let signature = self.signature(&bands);
-        Ok(PreparedFrame {
-            windowed,
-            bands,
-            signature,
-        })
+        let signature = self.signature(&levels[0].bands);
+        Ok(PreparedFrame { levels, signature })
     }
 
-    /// Rotation signature from the summed power spectra of the bands.
+    /// Rotation signature from the summed power spectra of the full-resolution bands.
     fn signature(&self, bands: &[Spectrum; 2]) -> Vec<f32> {
-        let (na, _) = (self.cfg.angle_bins, self.cfg.rings);
+        let na = self.cfg.angle_bins;
         let (d0, d1) = (bands[0].as_slice(), bands[1].as_slice());
         let mut sig = vec![0.0f32; self.sig_taps.len()];
         for (s, t) in sig.iter_mut().zip(&self.sig_taps) {
@@ -663,12 +874,8 @@ impl Registrar {
             let sh = s.rem_euclid(na as isize) as usize;
             let mut acc = 0.0f32;
             for (rb, ra) in b.signature.chunks_exact(na).zip(a.signature.chunks_exact(na)) {
-                let (ra1, ra0) = ra.split_at(sh);
-                let mut part = 0.0f32;
-                for (x, y) in rb.iter().zip(ra0.iter().chain(ra1)) {
-                    part += x * y;
-                }
-                acc += part;
+                // prev(j + s) for j in 0..na is ra[sh..] followed by ra[..sh].
+                acc += dot(&rb[..na - sh], &ra[sh..]) + dot(&rb[na - sh..], &ra[..sh]);
             }
             acc as f64 / nr
         };
@@ -690,127 +897,6 @@ impl Registrar {
         ((vals[best].0 as f64 + delta) * bin, c0)
     }
 
-    /// Phase correlation of band `b` of the current frame against the (rotated) reference;
-    /// the peak is searched within `half_m` of `center_m` (a band shift, metres).
-    fn band_shift(
-        &mut self,
-        cur: &Spectrum,
-        reference: &Spectrum,
-        center_m: (f64, f64),
-        half_m: f64,
-    ) -> Result<BandShift, RegistrationError> {
-        cur.multiply_conj_into(reference, &mut self.cross)?;
-        let mean_mag = self.cross.as_slice().iter().map(|v| v.norm()).sum::<f32>()
-            / self.cross.as_slice().len() as f32;
-        let tiny = 1e-9 * mean_mag + 1e-30;
-        for (v, &g) in self.cross.as_mut_slice().iter_mut().zip(&self.gauss) {
-            let n = v.norm();
-            *v = if n > tiny { *v * (g / n) } else { Complex32::new(0.0, 0.0) };
-        }
-        self.fft.inverse_into(&self.cross, &mut self.corr)?;
-        // cur(p) = ref(p - s) in pixels; a band shift u (m, model cur(q) = K(q + u)) is the
-        // pixel shift s = (u_x / res, -u_y / res).
-        let res = self.grid.resolution_m;
-        let (fr, fc) = (self.fft.rows() as isize, self.fft.cols() as isize);
-        let half_px = (half_m / res).ceil() as isize;
-        let hr = half_px.min(fr / 2 - 2).max(1);
-        let hcl = half_px.min(fc / 2 - 2).max(1);
-        let (cr, cc) = ((center_m.0 / res).round() as isize, (-center_m.1 / res).round() as isize);
-        let corr = &self.corr;
-        let at = |r: isize, c: isize| -> f32 { corr[(r.rem_euclid(fr) * fc + c.rem_euclid(fc)) as usize] };
-        let mut best = (cr, cc, f32::MIN);
-        for r in cr - hr..=cr + hr {
-            for c in cc - hcl..=cc + hcl {
-                let v = at(r, c);
-                if v > best.2 {
-                    best = (r, c, v);
-                }
-            }
-        }
-        let (pr, pc, pv) = best;
-        let dr = gauss_fit(at(pr - 1, pc), pv, at(pr + 1, pc));
-        let dc = gauss_fit(at(pr, pc - 1), pv, at(pr, pc + 1));
-        let (sr, sc) = (pr as f64 + dr, pc as f64 + dc);
-        // PSR: statistics outside a (2*5+1)^2 zone around the peak.
-        let excl = 5isize;
-        let (mut s1, mut s2, mut n) = (0.0f64, 0.0f64, corr.len() as f64);
-        for &v in corr.iter() {
-            s1 += v as f64;
-            s2 += (v as f64) * (v as f64);
-        }
-        for r in pr - excl..=pr + excl {
-            for c in pc - excl..=pc + excl {
-                let v = at(r, c) as f64;
-                s1 -= v;
-                s2 -= v * v;
-                n -= 1.0;
-            }
-        }
-        let mean = s1 / n.max(1.0);
-        let var = (s2 / n.max(1.0) - mean * mean).max(0.0);
-        let psr = if var > 0.0 { (pv as f64 - mean) / var.sqrt() } else { 0.0 };
-        let peak = if self.gauss_norm > 0.0 { (pv / self.gauss_norm) as f64 } else { 0.0 };
-        Ok(BandShift {
-            u_m: (sr * res, -sc * res),
-            peak,
-            psr,
-        })
-    }
-
-    /// Phase correlation of both bands of `cur` against `prev` rotated by `theta0`.
-    fn band_shifts(
-        &mut self,
-        prev: &PreparedFrame,
-        cur: &PreparedFrame,
-        theta0: f64,
-        predicted: Option<Motion2>,
-    ) -> Result<[BandShift; 2], RegistrationError> {
-        let use_warp = theta0.abs() > 1e-6;
-        let mut wb = std::mem::replace(
-            &mut self.warped_bands,
-            [Spectrum::zeros(0, 0), Spectrum::zeros(0, 0)],
-        );
-        let result = self.band_shifts_with(prev, cur, theta0, predicted, use_warp, &mut wb);
-        self.warped_bands = wb;
-        result
-    }
-
-    fn band_shifts_with(
-        &mut self,
-        prev: &PreparedFrame,
-        cur: &PreparedFrame,
-        theta0: f64,
-        predicted: Option<Motion2>,
-        use_warp: bool,
-        wb: &mut [Spectrum; 2],
-    ) -> Result<[BandShift; 2], RegistrationError> {
-        if use_warp {
-            let rot = Motion2::new(0.0, 0.0, theta0);
-            let mut warped = std::mem::take(&mut self.warped);
-            warp_slice(&prev.windowed, &self.grid, &rot, &mut warped);
-            let r0 = self.band_fft(&warped, 0, &mut wb[0]);
-            let r1 = r0.and_then(|_| self.band_fft(&warped, 1, &mut wb[1]));
-            self.warped = warped;
-            r1?;
-        }
-        // Model: cur(q) = K(R(d) q + t'), K = prev rotated by theta0, t' = R(theta0)^T t;
-        // band b sees u_b = t' + d (-c_y, c_x) at its centroid c.
-        let cfg = &self.cfg;
-        let (center_t, half_m) = match predicted {
-            Some(p) => {
-                let (s, c) = (-theta0).sin_cos();
-                ((c * p.dx_m - s * p.dy_m, s * p.dx_m + c * p.dy_m), cfg.max_deviation_m)
-            }
-            None => ((0.0, 0.0), cfg.max_shift_m),
-        };
-        let mut shifts = [BandShift { u_m: (0.0, 0.0), peak: 0.0, psr: 0.0 }; 2];
-        for (b, shift) in shifts.iter_mut().enumerate() {
-            let reference = if use_warp { &wb[b] } else { &prev.bands[b] };
-            *shift = self.band_shift(&cur.bands[b], reference, center_t, half_m)?;
-        }
-        Ok(shifts)
-    }
-
     /// Registers two prepared frames; `predicted` (pose of `cur` in `prev`, from navigation)
     /// centres the searches and is the fallback.
     pub fn register_prepared(
@@ -819,10 +905,15 @@ impl Registrar {
         cur: &PreparedFrame,
         predicted: Option<Motion2>,
     ) -> Result<Registration, RegistrationError> {
+        if prev.levels.len() != self.levels.len() || cur.levels.len() != self.levels.len() {
+            return Err(RegistrationError::BadConfig(
+                "prepared frames come from a registrar with another configuration".to_string(),
+            ));
+        }
         let predicted = predicted.filter(|p| p.is_finite());
         let cfg = self.cfg.clone();
         // 1. Coarse rotation from the spectra.
-        let (theta0, rot_peak) = if cfg.estimate_rotation {
+        let (mut theta0, rot_peak) = if cfg.estimate_rotation {
             let (lo, hi) = match predicted {
                 Some(p) => (
                     p.dtheta_rad - cfg.max_deviation_rad,
@@ -834,22 +925,30 @@ impl Registrar {
         } else {
             (predicted.map_or(0.0, |p| p.dtheta_rad), 0.0)
         };
-        // 2.-4., iterated: rotate the previous frame by the current rotation estimate, phase
-        //    correlation per band, and from the band shifts the translation and the residual
-        //    rotation (each iteration removes the peak smear the residual rotation caused).
-        let mut theta0 = theta0;
-        let mut last = (0.0, 0.0, 0.0, 0u8, [BandShift { u_m: (0.0, 0.0), peak: 0.0, psr: 0.0 }; 2]);
+        // 2. Two-band rounds: the rotation residual measured from how the far band moved
+        //    sideways relative to the near band is added to the rotation; the last round gives
+        //    the translation. First (optionally) at half resolution, then at full resolution.
+        if self.levels.len() > 1 {
+            let r = self.levels[1].round(&prev.levels[1], &cur.levels[1], theta0, predicted, &cfg)?;
+            if r.bands_used == 2 {
+                theta0 += r.d_rad;
+            }
+        }
+        let mut last = Round::default();
         for iter in 0..=cfg.refine_iterations {
-            let shifts = self.band_shifts(prev, cur, theta0, predicted)?;
-            let (tpx, tpy, d, bands_used) = combine_bands(&shifts, &[self.bands[0].centroid_m, self.bands[1].centroid_m], &cfg);
-            last = (tpx, tpy, d, bands_used, shifts);
-            if iter < cfg.refine_iterations && bands_used == 2 && d.abs() > 1e-5 {
-                theta0 += d;
+            last = self.levels[0].round(&prev.levels[0], &cur.levels[0], theta0, predicted, &cfg)?;
+            if iter < cfg.refine_iterations && last.bands_used == 2 && last.d_rad.abs() > 1e-5 {
+                theta0 += last.d_rad;
             } else {
                 break;
             }
         }
-        let (tpx, tpy, d, bands_used, shifts) = last;
+        let Round {
+            t_m: (tpx, tpy),
+            d_rad: d,
+            bands_used,
+            shifts,
+        } = last;
         let theta = theta0 + d;
         let (s, co) = theta0.sin_cos();
         let image_motion = Motion2::new(co * tpx - s * tpy, s * tpx + co * tpy, theta);
@@ -901,29 +1000,60 @@ impl Registrar {
 /// `src` and `out` are `grid.rows x grid.cols`.
 pub fn warp_slice(src: &[f32], grid: &CartesianGrid, m: &Motion2, out: &mut [f32]) {
     let (rows, cols) = (grid.rows, grid.cols);
+    if rows < 2 || cols < 2 || src.len() < rows * cols || out.len() < rows * cols {
+        for v in out.iter_mut() {
+            *v = 0.0;
+        }
+        return;
+    }
     let (s, c) = m.dtheta_rad.sin_cos();
     // Source pixel of output pixel (row, col) is affine: r' = r00 + c*row + s*col,
     // c' = c00 - s*row + c*col (derived from pixel_to_sonar / sonar_to_pixel).
     let (x0, y0) = grid.pixel_to_sonar(0.0, 0.0);
     let (xs, ys) = m.new_to_old(x0, y0);
     let (r00, c00) = grid.sonar_to_pixel(xs, ys);
-    let rmax = rows as f64 - 1.0;
-    let cmax = cols as f64 - 1.0;
+    // Keep the source strictly inside [0, n-1) so the 2x2 neighbourhood exists.
+    let rmax = rows as f64 - 1.0 - 1e-6;
+    let cmax = cols as f64 - 1.0 - 1e-6;
     for row in 0..rows {
         let rb = r00 + c * row as f64;
         let cb = c00 - s * row as f64;
         let dst = &mut out[row * cols..(row + 1) * cols];
-        for (col, d) in dst.iter_mut().enumerate() {
-            let r = rb + s * col as f64;
-            let cc = cb + c * col as f64;
-            if !(r >= 0.0 && cc >= 0.0 && r <= rmax && cc <= cmax) {
-                *d = 0.0;
-                continue;
+        // Columns whose source lies inside: intersect {0 <= rb + s k <= rmax} and
+        // {0 <= cb + c k <= cmax} over k.
+        let (mut lo, mut hi) = (0.0f64, (cols - 1) as f64);
+        for (base, slope, max) in [(rb, s, rmax), (cb, c, cmax)] {
+            if slope.abs() < 1e-12 {
+                if !(0.0..=max).contains(&base) {
+                    lo = 1.0;
+                    hi = 0.0;
+                }
+            } else {
+                let (a, b) = ((0.0 - base) / slope, (max - base) / slope);
+                lo = lo.max(a.min(b));
+                hi = hi.min(a.max(b));
             }
-            let r0 = (r as usize).min(rows.saturating_sub(2));
-            let c0 = (cc as usize).min(cols.saturating_sub(2));
-            let fr = (r - r0 as f64) as f32;
-            let fc = (cc - c0 as f64) as f32;
+        }
+        let k0 = lo.max(0.0).ceil() as usize;
+        let k1 = if hi < 0.0 { 0 } else { (hi.floor() as usize + 1).min(cols) };
+        if k0 >= k1 {
+            dst.fill(0.0);
+            continue;
+        }
+        dst[..k0].fill(0.0);
+        dst[k1..].fill(0.0);
+        let (rb32, cb32, s32, c32) = (rb as f32, cb as f32, s as f32, c as f32);
+        let (rlim, clim) = (rows - 2, cols - 2);
+        for (k, d) in dst[k0..k1].iter_mut().enumerate() {
+            let kk = (k0 + k) as f32;
+            let r = rb32 + s32 * kk;
+            let cc = cb32 + c32 * kk;
+            // In range by construction up to f32 rounding; `as usize` saturates at 0 and the
+            // `min` keeps the 2x2 neighbourhood inside (a rounding excess only extrapolates by
+            // a few 1e-5 px).
+            let r0 = (r as usize).min(rlim);
+            let c0 = (cc as usize).min(clim);
+            let (fr, fc) = (r - r0 as f32, cc - c0 as f32);
             let i = r0 * cols + c0;
             let (a, b) = (src[i], src[i + 1]);
             let (e, f) = (src[i + cols], src[i + cols + 1]);
@@ -932,6 +1062,49 @@ pub fn warp_slice(src: &[f32], grid: &CartesianGrid, m: &Motion2, out: &mut [f32
             *d = top + fr * (bot - top);
         }
     }
+}
+
+/// Sum and sum of squares (f64 per chunk of f32 accumulators: vectorises, stays accurate).
+fn sums(v: &[f32]) -> (f64, f64) {
+    let (mut s1, mut s2) = (0.0f64, 0.0f64);
+    for chunk in v.chunks(1024) {
+        let mut a = [0.0f32; 8];
+        let mut b = [0.0f32; 8];
+        let mut it = chunk.chunks_exact(8);
+        for x in &mut it {
+            for k in 0..8 {
+                a[k] += x[k];
+                b[k] += x[k] * x[k];
+            }
+        }
+        for &x in it.remainder() {
+            a[0] += x;
+            b[0] += x * x;
+        }
+        s1 += a.iter().map(|&x| x as f64).sum::<f64>();
+        s2 += b.iter().map(|&x| x as f64).sum::<f64>();
+    }
+    (s1, s2)
+}
+
+/// Dot product with several accumulators (vectorises).
+#[inline]
+fn dot(a: &[f32], b: &[f32]) -> f32 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0f32; 8];
+    let mut ca = a.chunks_exact(8);
+    let mut cb = b.chunks_exact(8);
+    for (x, y) in (&mut ca).zip(&mut cb) {
+        for k in 0..8 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    let mut tail = 0.0;
+    for (x, y) in ca.remainder().iter().zip(cb.remainder()) {
+        tail += x * y;
+    }
+    acc.iter().sum::<f32>() + tail
 }
 
 /// [`warp_slice`] for images.
@@ -1173,10 +1346,10 @@ mod debug_probe {
         let sonar = SyntheticSonar::aris_like(128, 500);
         let tex = SeabedTexture::new(11, (-0.5, 4.5), (-2.0, 2.0), 0.005);
         let p2c = PolarToCartesian::new(&sonar.bearings_rad, 500, 1.0, 3.5, None).unwrap();
-        for &(sigma, lowcut, speckle) in &[(1.0, 0.0, 0.3), (1.0, 0.02, 0.3), (1.5, 0.0, 0.3), (1.5, 0.02, 0.3), (1.5, 0.04, 0.3), (2.0, 0.0, 0.3), (2.0, 0.02, 0.3), (1.5, 0.02, 0.6), (2.0, 0.02, 0.6)] {
+        for &(sigma, lowcut, speckle, iters, coarse) in &[(1.5, 0.02, 0.3, 0usize, true), (1.5, 0.02, 0.3, 1, false), (1.5, 0.02, 0.6, 0, true), (1.5, 0.02, 0.6, 1, false), (1.5, 0.02, 0.0, 0, true), (1.5, 0.02, 0.0, 1, false)] {
             let mut sonar = sonar.clone();
             sonar.speckle = speckle;
-            let mut reg = Registrar::new(&p2c, RegistrationConfig { peak_sigma_px: sigma, lowcut_cycles_px: lowcut, ..Default::default() }).unwrap();
+            let mut reg = Registrar::new(&p2c, RegistrationConfig { peak_sigma_px: sigma, lowcut_cycles_px: lowcut, refine_iterations: iters, coarse_round: coarse, ..Default::default() }).unwrap();
             let (mut wt, mut wr, mut st, mut sr, mut minpsr) = (0.0f64, 0.0f64, 0.0, 0.0, f64::MAX);
             for (k, m) in cases.iter().enumerate() {
                 let pose0: (f64, f64, f64) = (1.0, 0.5, 0.3);
@@ -1193,7 +1366,50 @@ mod debug_probe {
                 wt = wt.max(et); wr = wr.max(er); st += et * et; sr += er * er; minpsr = minpsr.min(out.quality.psr);
             }
             let n = cases.len() as f64;
-            eprintln!("sigma {sigma} lowcut {lowcut} speckle {speckle}: worst {wt:.3} px {wr:.3} deg, rms {:.3} px {:.3} deg, min psr {minpsr:.1}", (st / n).sqrt(), (sr / n).sqrt());
+            eprintln!("sigma {sigma} lowcut {lowcut} speckle {speckle} iters {iters} coarse {coarse}: worst {wt:.3} px {wr:.3} deg, rms {:.3} px {:.3} deg, min psr {minpsr:.1}", (st / n).sqrt(), (sr / n).sqrt());
         }
+    }
+}
+#[cfg(test)]
+mod timing_probe {
+    use super::*;
+    use crate::polar::synthetic::{SeabedTexture, SyntheticSonar};
+    struct Instant(u64);
+    impl Instant {
+        fn now() -> Instant { Instant(std::fs::read_to_string("/proc/thread-self/schedstat").unwrap().split_whitespace().next().unwrap().parse().unwrap()) }
+        fn elapsed(&self) -> std::time::Duration { std::time::Duration::from_nanos(Instant::now().0 - self.0) }
+    }
+    #[test]
+    #[ignore]
+    fn timing() {
+        let sonar = SyntheticSonar::aris_like(128, 500);
+        let tex = SeabedTexture::new(11, (-0.5, 4.5), (-2.0, 2.0), 0.005);
+        let p2c = PolarToCartesian::new(&sonar.bearings_rad, 500, 1.0, 3.5, None).unwrap();
+        let mut reg = Registrar::new(&p2c, RegistrationConfig::default()).unwrap();
+        let a = p2c.to_image(&sonar.render(&tex, (1.0, 0.5, 0.3), 1)).unwrap();
+        let b = p2c.to_image(&sonar.render(&tex, (1.01, 0.505, 0.31), 2)).unwrap();
+        let pa = reg.prepare(&a).unwrap();
+        let pb = reg.prepare(&b).unwrap();
+        let n = 50;
+        let t = Instant::now();
+        for _ in 0..n { std::hint::black_box(reg.prepare(&b).unwrap()); }
+        eprintln!("prepare {:.3} ms", t.elapsed().as_secs_f64() * 1e3 / n as f64);
+        let t = Instant::now();
+        for _ in 0..n { std::hint::black_box(reg.rotation(&pa, &pb, -0.14, 0.14)); }
+        eprintln!("rotation {:.3} ms", t.elapsed().as_secs_f64() * 1e3 / n as f64);
+        let g = *p2c.grid();
+        let mut out = vec![0.0; g.rows * g.cols];
+        let t = Instant::now();
+        for _ in 0..n { warp_slice(&pa.levels[0].windowed, &g, &Motion2::new(0.0, 0.0, 0.01), &mut out); }
+        eprintln!("warp {:.3} ms", t.elapsed().as_secs_f64() * 1e3 / n as f64);
+        let cfg = reg.cfg.clone();
+        for l in 0..reg.levels.len() {
+            let t = Instant::now();
+            for _ in 0..n { std::hint::black_box(reg.levels[l].round(&pa.levels[l], &pb.levels[l], 0.01, None, &cfg).unwrap()); }
+            eprintln!("level {l} round {:.3} ms ({:?})", t.elapsed().as_secs_f64() * 1e3 / n as f64, (reg.levels[l].fft.rows(), reg.levels[l].fft.cols()));
+        }
+        let t = Instant::now();
+        for _ in 0..n { std::hint::black_box(reg.register_prepared(&pa, &pb, None).unwrap()); }
+        eprintln!("register_prepared {:.3} ms", t.elapsed().as_secs_f64() * 1e3 / n as f64);
     }
 }
