@@ -4,7 +4,8 @@
 //! ```text
 //! catena node NAME [--namespace NS] [--clock lockstep|wall] [--period-s X] [--param key=value ...]
 //! ```
-//! Vehicle processes: `sim`, `navigator`, `perception`, `planner`, `controller`.
+//! Vehicle processes: `sim`, `navigator`, `perception`, `planner`, `controller`; recorded
+//! sensor data: `aris-replay` (an `.aris` file on the FLS service, see `catena_aris::node`).
 //! Diagnostic processes (no vehicle logic; for tests, benchmarks and checking a bus by hand):
 //! `clock` (lockstep clock owner standing in for the simulator), `talker`, `listener`,
 //! `fls-echo` (see `catena_bus::diag`).
@@ -55,6 +56,7 @@ pub const NODE_KINDS: &[&str] = &[
     "perception",
     "planner",
     "controller",
+    "aris-replay",
     "clock",
     "talker",
     "listener",
@@ -104,6 +106,7 @@ fn dispatch(name: &str, cfg: &NodeConfig, params: &Params) -> anyhow::Result<()>
         "controller" => catena_controller::node::run_node(cfg, params).context("controller")?,
         "sim" => catena_sim::node::run_node(cfg, params).context("sim")?,
         "perception" => catena_perception::node::run_node(cfg, params).context("perception")?,
+        "aris-replay" => catena_aris::node::run_node(cfg, params).context("aris-replay")?,
         // Diagnostic nodes.
         "clock" => diag::run_clock(cfg, params)?,
         "talker" => diag::run_talker(cfg, params)?,
