@@ -381,8 +381,32 @@ fn lockstep(participants: usize, spin_us: u64) {
     );
 }
 
+/// With `--rt` (or env `CATENA_BENCH_RT=1`, inherited by the children) every bench process
+/// runs SCHED_FIFO: on a loaded machine this measures the bus, not the time slices of other
+/// work (as a vehicle would run its time-critical processes). Needs the privilege to do so.
+fn maybe_realtime() -> bool {
+    if std::env::var("CATENA_BENCH_RT").ok().as_deref() != Some("1") {
+        return false;
+    }
+    let param = libc::sched_param { sched_priority: 20 };
+    // SAFETY: plain syscall on this process.
+    let r = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
+    if r != 0 {
+        eprintln!(
+            "SCHED_FIFO not available: {}",
+            std::io::Error::last_os_error()
+        );
+        return false;
+    }
+    true
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
+    if args.iter().any(|a| a == "--rt") {
+        std::env::set_var("CATENA_BENCH_RT", "1");
+    }
+    let rt = maybe_realtime();
     if args.first().map(String::as_str) == Some("--child") {
         let a = |i: usize| args.get(i).map(String::as_str).unwrap_or("");
         let num = |i: usize| a(i).parse::<u64>().unwrap_or(0);
@@ -396,7 +420,11 @@ fn main() {
     }
     let filter: Vec<&String> = args.iter().filter(|a| !a.starts_with("--")).collect();
     let want = |name: &str| filter.is_empty() || filter.iter().any(|f| name.contains(f.as_str()));
-    println!("catena-bus cross-process benchmark ({} CPUs)", num_cpus());
+    println!(
+        "catena-bus cross-process benchmark ({} CPUs, {})",
+        num_cpus(),
+        if rt { "SCHED_FIFO" } else { "normal priority" }
+    );
     for (copy, wake, name) in [
         (false, Wake::Spin, "fls_latency"),
         (true, Wake::Spin, "fls_latency_copy"),
