@@ -213,7 +213,7 @@ impl GroundTruth {
             path: path.display().to_string(),
             source: e,
         };
-        let json = serde_json::to_vec_pretty(self).map_err(|e| TruthError::Json {
+        let json = serde_json::to_vec(self).map_err(|e| TruthError::Json {
             path: path.display().to_string(),
             source: e,
         })?;
