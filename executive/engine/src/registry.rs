@@ -24,6 +24,14 @@ impl LeafInit<'_> {
             _ => None,
         }
     }
+
+    /// Whether the mission set the port (or it has a default).
+    pub fn is_set(&self, port: &str) -> bool {
+        !matches!(
+            self.ports.find(port).map(|p| &p.binding),
+            None | Some(crate::ports::Binding::Unset)
+        )
+    }
 }
 
 /// Builds one leaf instance per node. May capture shared, non-`Send` state

@@ -201,3 +201,30 @@ fn shipped_test_files_pass_with_mocks_only_when_they_need_no_registry() {
     }
     assert!(ran >= 4);
 }
+
+#[test]
+fn a_mocked_leaf_needs_no_inputs() {
+    let mut reg = Registry::new();
+    reg.register(
+        catena_engine::LeafKind::action("Wait", "", |_| Err("not in tests".into())).port(
+            catena_engine::PortSpec::input("duration_s", catena_engine::PortType::F64, ""),
+        ),
+    )
+    .unwrap();
+    let o = run_test_source(
+        Path::new("t.test.yaml"),
+        "main: { Sequence: [Wait, { Wait: { duration_s: 1 } }] }\nmocks: { Wait: [running, success] }\nexpect: { status: success, ticks: 3, ticked: { Wait: 4 } }\n",
+        &reg,
+    );
+    assert!(o.passed(), "{}", o.report());
+    let o = run_test_source(
+        Path::new("t.test.yaml"),
+        "main: { Wait: { duration_s: soon } }\nmocks: { Wait: [success] }\n",
+        &reg,
+    );
+    assert!(
+        o.report().contains("expected a number"),
+        "given ports are still checked: {}",
+        o.report()
+    );
+}

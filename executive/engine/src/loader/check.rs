@@ -180,6 +180,10 @@ impl<'a> Checker<'a> {
             Some(KindRef::Mocked) => (None, Category::Mock, format!("mocked {}", node.kind)),
         };
         self.check_children(node, category, &kref);
+        // A node a mock replaces needs no inputs (given ones are still checked).
+        let mocked = matches!(kref, Some(KindRef::Leaf(_)) | Some(KindRef::Subtree(_)))
+            && (self.mock_targets.contains(&node.kind)
+                || node.name().is_some_and(|n| self.mock_targets.contains(n)));
         match &specs {
             Some(specs) => {
                 // Ports suggested for misspelt ones: their "missing" error would repeat it.
@@ -213,6 +217,7 @@ impl<'a> Checker<'a> {
                         && node.param(&s.name).is_none()
                         && !suggested.contains(&s.name)
                         && !node.bad_params
+                        && !mocked
                     {
                         let msg = format!(
                             "missing required port '{}' of {label} ({}: {})",
