@@ -384,7 +384,7 @@ pub fn poisson<R: RngCore + ?Sized>(rng: &mut R, lambda: f64) -> usize {
 /// same in every run): a hashed standard normal times `std_db`.
 pub fn beam_ripple_db(i: usize, std_db: f64) -> f64 {
     let mut z = (i as u64)
-        .wrapping_add(0x5eed_0f_1e75)
+        .wrapping_add(0x5e_ed0f_1e75)
         .wrapping_mul(0x9e37_79b9_7f4a_7c15);
     let mut next = || {
         z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);

@@ -1026,7 +1026,11 @@ mod tests {
         let links: Vec<Link> = (0..12)
             .map(|i| {
                 let rot = Rotation3::from_euler_angles(
-                    if i % 2 == 0 { 0.0 } else { 1.5708 },
+                    if i % 2 == 0 {
+                        0.0
+                    } else {
+                        std::f64::consts::FRAC_PI_2
+                    },
                     rng.gen_range(-0.2..0.2),
                     rng.gen_range(-0.3..0.3),
                 );

@@ -576,8 +576,9 @@ impl FlsRenderer {
                     }
                     let lo = s.saturating_sub(half);
                     let hi = (s + half).min(n - 1);
-                    for t in lo..=hi {
-                        dst[t] += v * self.psf[t + half - s];
+                    let taps = &self.psf[lo + half - s..=hi + half - s];
+                    for (d, &w) in dst[lo..=hi].iter_mut().zip(taps) {
+                        *d += v * w;
                     }
                 }
             }
