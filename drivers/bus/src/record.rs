@@ -448,7 +448,7 @@ impl Recorder {
             vec![],
         )?);
 
-        let (tx, rx) = std::sync::mpsc::sync_channel::<Cmd>(1024);
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Cmd>(256);
         let wpath = path.to_path_buf();
         let handle = std::thread::Builder::new()
             .name("mcap-writer".into())
@@ -481,8 +481,8 @@ impl Recorder {
         }
         self.messages += batch.len() as u64;
         self.steps += 1;
-        let flush =
-            self.options.flush_every_steps > 0 && self.steps.is_multiple_of(self.options.flush_every_steps);
+        let flush = self.options.flush_every_steps > 0
+            && self.steps.is_multiple_of(self.options.flush_every_steps);
         for cmd in batch.drain(..) {
             self.send(cmd)?;
         }

@@ -18,6 +18,15 @@ fn ns(tag: &str) -> String {
     format!("t{}-{tag}", std::process::id())
 }
 
+/// Removes the namespace's files when the test ends (declare it before the nodes).
+struct NsGuard(String);
+
+impl Drop for NsGuard {
+    fn drop(&mut self) {
+        let _ = clean_namespace(&self.0);
+    }
+}
+
 fn temp_dir(tag: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("catena-bus-test-{}-{tag}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
@@ -30,6 +39,7 @@ fn temp_dir(tag: &str) -> PathBuf {
 #[test]
 fn lockstep_messages_are_consumed_in_the_documented_step() {
     let ns = ns("lock");
+    let _guard = NsGuard(ns.clone());
     let steps = 30u64;
     let ns2 = ns.clone();
     let participant = thread::spawn(move || {
@@ -105,6 +115,7 @@ fn lockstep_messages_are_consumed_in_the_documented_step() {
 #[test]
 fn invalid_messages_are_dropped_and_counted() {
     let ns = ns("invalid");
+    let _guard = NsGuard(ns.clone());
     let mut pubnode = BusNode::open(&NodeConfig::new(
         "talker",
         &ns,
@@ -146,6 +157,7 @@ fn invalid_messages_are_dropped_and_counted() {
 #[test]
 fn fls_frames_arrive_intact_including_larger_than_the_initial_segment() {
     let ns = ns("fls");
+    let _guard = NsGuard(ns.clone());
     let wall = ClockSource::Wall {
         period: Duration::from_millis(1),
     };
@@ -180,6 +192,7 @@ fn fls_frames_arrive_intact_including_larger_than_the_initial_segment() {
 /// Records a lockstep run of an owner that publishes depth, nav and FLS frames.
 fn record_run(tag: &str, seed: u64, steps: u64) -> (PathBuf, String) {
     let ns = ns(tag);
+    let _guard = NsGuard(ns.clone());
     let dir = temp_dir(tag);
     let path = dir.join("log.mcap");
     let ns2 = ns.clone();
@@ -309,6 +322,7 @@ fn recorded_logs_are_deterministic_and_readable_when_cut() {
 #[test]
 fn wall_clock_steps_follow_the_period() {
     let ns = ns("wall");
+    let _guard = NsGuard(ns.clone());
     let mut node = BusNode::open(&NodeConfig::new(
         "w",
         &ns,
@@ -333,6 +347,7 @@ fn wall_clock_steps_follow_the_period() {
 #[test]
 fn a_clock_owner_must_be_lockstep_and_steps_must_match() {
     let ns = ns("usage");
+    let _guard = NsGuard(ns.clone());
     let mut wall = BusNode::open(&NodeConfig::new(
         "w",
         &ns,

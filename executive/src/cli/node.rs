@@ -84,6 +84,11 @@ pub fn run(a: NodeArgs) -> anyhow::Result<ExitCode> {
     let span = tracing::info_span!("node", name = %cfg.name);
     let _enter = span.enter();
     let result = dispatch(&a.name, &cfg, &params);
+    // The node's own files went with it; if it was the last process of the namespace, remove
+    // what iceoryx2 leaves behind (the global management file, stale files of dead peers).
+    if let Err(e) = catena_bus::cleanup::clean_namespace(&cfg.namespace) {
+        tracing::debug!("cleaning namespace '{}': {e}", cfg.namespace);
+    }
     match result {
         Ok(()) => Ok(ExitCode::SUCCESS),
         Err(e) if os::shutdown_requested() => {

@@ -401,7 +401,9 @@ impl Session {
                 self.interrupted = true;
                 return Err(LaunchError::Interrupted);
             }
-            self.check_children(true)?;
+            if self.last_check.elapsed() >= Duration::from_millis(5) {
+                self.check_children(true)?;
+            }
             let waited = self.node().wait_step(Duration::from_millis(10))?;
             match waited {
                 StepWait::Step(step) => {
