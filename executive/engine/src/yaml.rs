@@ -15,7 +15,7 @@ use crate::diag::{Diagnostic, Span};
 use crate::value::Value;
 
 /// Deepest nesting of sequences and maps accepted.
-pub const MAX_DEPTH: usize = 64;
+pub const MAX_DEPTH: usize = 128;
 /// Most nodes a document may expand to (after aliases).
 pub const MAX_NODES: usize = 1_000_000;
 

@@ -402,3 +402,22 @@ fn huge_expansions_are_refused() {
     let e = errors(&y);
     assert!(e.iter().any(|l| l.contains("expands to")), "{e:#?}");
 }
+
+#[test]
+fn very_deep_trees_are_errors_not_stack_overflows() {
+    // 300 subtrees, each three levels deep, used in a chain: 900 levels.
+    let mut y = String::from("main: S0\nsubtrees:\n");
+    for i in 0..300 {
+        y.push_str(&format!(
+            "  S{i}: {{ Inverter: {{ child: {{ Inverter: {{ child: S{} }} }} }} }}\n",
+            i + 1
+        ));
+    }
+    y.push_str("  S300: AlwaysSuccess\n");
+    let m = load(&y).unwrap_or_else(|e| panic!("{e}"));
+    let e = m
+        .build(&registry(), &LoadOptions::default())
+        .err()
+        .expect("too deep");
+    assert!(e.to_string().contains("nested too deeply"), "{e}");
+}
