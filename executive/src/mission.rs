@@ -22,7 +22,7 @@ use catena_bus::msg::{
 use catena_bus::{services, BusNode, Publisher, Step, Subscriber};
 use catena_engine::{LoadOptions, Mission, Status, Tree, Value};
 
-use crate::cli::run::{MissionHook, Outcome};
+use crate::cli::run::{MissionContext, MissionHook, Outcome};
 use crate::report::Collector;
 
 /// Blackboard keys the launcher writes (so a mission may read them without a warning).
@@ -44,13 +44,26 @@ pub fn load_mission(
         ..Default::default()
     };
     let mission = Mission::load(path, &registry, &opts).map_err(|e| anyhow::anyhow!("{e}"))?;
-    for w in mission.warnings() {
-        tracing::warn!("{w}");
-    }
     mission
         .build(&registry, &opts)
         .map_err(|e| anyhow::anyhow!("{e}"))
         .with_context(|| format!("building {}", path.display()))
+}
+
+/// Loads and checks a mission file (with `--set` overrides) without building it, printing
+/// its warnings; every load error comes back located.
+pub fn check_mission(path: &Path, overrides: Vec<(String, Value)>) -> anyhow::Result<Mission> {
+    let registry = catena_actions::standard_registry();
+    let opts = LoadOptions {
+        overrides,
+        external_keys: EXTERNAL_KEYS.iter().map(|s| s.to_string()).collect(),
+        ..Default::default()
+    };
+    let mission = Mission::load(path, &registry, &opts).map_err(|e| anyhow::anyhow!("{e}"))?;
+    for w in mission.warnings() {
+        tracing::warn!("{w}");
+    }
+    Ok(mission)
 }
 
 /// The tree hook of `catena run`.
@@ -68,6 +81,7 @@ pub struct TreeHook {
     status: Publisher<MissionStatus>,
     pub collector: Collector,
     progress: Progress,
+    last_time_s: f64,
 }
 
 impl TreeHook {
@@ -94,6 +108,7 @@ impl TreeHook {
             status: node.publisher(services::MISSION_STATUS)?,
             collector,
             progress: Progress::new(),
+            last_time_s: 0.0,
         })
     }
 
@@ -107,8 +122,38 @@ impl TreeHook {
 }
 
 impl MissionHook for TreeHook {
-    fn on_step(&mut self, step: &Step, _node: &mut BusNode) -> anyhow::Result<ControlFlow<Outcome>> {
+    fn finish(&mut self, outcome: &Outcome, ctx: &MissionContext) -> anyhow::Result<()> {
+        let wall_s = ctx.started.elapsed().as_secs_f64();
+        let report = self.collector.write(
+            &ctx.out_dir,
+            &ctx.mission,
+            outcome,
+            self.last_time_s,
+            wall_s,
+        )?;
+        eprintln!(
+            "report:   links {}/{} detected, {} visited, {} waypoints ({} false), mean waypoint error {}, cross-track rms {}, {:.0} s simulated in {:.0} s ({:.1}x)",
+            report.figures.links_detected,
+            report.figures.links_total,
+            report.figures.links_visited,
+            report.figures.waypoints.len(),
+            report.figures.false_waypoints,
+            fmt_m(report.figures.mean_waypoint_error_m),
+            fmt_m(report.figures.cross_track_rms_m),
+            report.sim_time_s,
+            report.wall_time_s,
+            report.speedup
+        );
+        Ok(())
+    }
+
+    fn on_step(
+        &mut self,
+        step: &Step,
+        _node: &mut BusNode,
+    ) -> anyhow::Result<ControlFlow<Outcome>> {
         let now_s = step.time_s();
+        self.last_time_s = now_s;
         let phase = self.phase();
         {
             let mut link = self.link.borrow_mut();
@@ -225,4 +270,9 @@ impl Progress {
             n
         );
     }
+}
+
+fn fmt_m(v: Option<f64>) -> String {
+    v.map(|m| format!("{:.3} m", m))
+        .unwrap_or_else(|| "-".into())
 }

@@ -8,14 +8,12 @@ use anyhow::Context;
 
 pub type Rgb = [u8; 3];
 
-pub const WHITE: Rgb = [255, 255, 255];
 pub const BLACK: Rgb = [0, 0, 0];
 pub const GREY: Rgb = [170, 170, 170];
 pub const LIGHT_GREY: Rgb = [225, 225, 225];
 pub const BLUE: Rgb = [30, 90, 220];
 pub const GREEN: Rgb = [20, 170, 60];
 pub const RED: Rgb = [220, 30, 30];
-pub const ORANGE: Rgb = [240, 140, 0];
 pub const DARK: Rgb = [70, 70, 70];
 
 /// An RGB image with a world-to-pixel mapping for a top-down NED view: east to the right,
@@ -59,7 +57,10 @@ impl Canvas {
     /// Pixel coordinates (column, row) of a world point (north, east).
     pub fn to_px(&self, north_m: f64, east_m: f64) -> (f64, f64) {
         let col = self.margin_px + (east_m - self.y_min) * self.scale_px_per_m;
-        let row = self.height as f64 - 30.0 - self.margin_px - (north_m - self.x_min) * self.scale_px_per_m;
+        let row = self.height as f64
+            - 30.0
+            - self.margin_px
+            - (north_m - self.x_min) * self.scale_px_per_m;
         (col, row)
     }
 

@@ -192,7 +192,12 @@ impl Collector {
         let (x0, x1, y0, y1) = if xs.is_empty() {
             (-1.0, 1.0, -1.0, 1.0)
         } else {
-            (min(&xs) - 1.0, max(&xs) + 1.0, min(&ys) - 1.0, max(&ys) + 1.0)
+            (
+                min(&xs) - 1.0,
+                max(&xs) + 1.0,
+                min(&ys) - 1.0,
+                max(&ys) + 1.0,
+            )
         };
         let mut c = Canvas::for_world(x0, x1, y0, y1, 1200);
 
@@ -210,7 +215,13 @@ impl Collector {
         if let Some(a) = &self.truth.survey_area {
             let (p, q) = (a.min_ned_m, a.max_ned_m);
             c.polyline(
-                &[(p[0], p[1]), (q[0], p[1]), (q[0], q[1]), (p[0], q[1]), (p[0], p[1])],
+                &[
+                    (p[0], p[1]),
+                    (q[0], p[1]),
+                    (q[0], q[1]),
+                    (p[0], q[1]),
+                    (p[0], p[1]),
+                ],
                 canvas::DARK,
                 1.0,
             );
@@ -254,7 +265,13 @@ impl Collector {
         );
         let h = c.height as i64;
         c.text(8, h - 24, &legend, canvas::BLACK, 1);
-        c.text(8, h - 12, "grey links  blue track  green detections  red waypoints  1 m grid", canvas::DARK, 1);
+        c.text(
+            8,
+            h - 12,
+            "grey links  blue track  green detections  red waypoints  1 m grid",
+            canvas::DARK,
+            1,
+        );
         c
     }
 }
