@@ -59,7 +59,9 @@ pub fn text(tree: &Tree) -> String {
 }
 
 fn dot_escape(s: &str) -> String {
-    s.replace('\\', "\\\\").replace('"', "\\\"")
+    s.replace('\\', "\\\\")
+        .replace('"', "\\\"")
+        .replace('\n', "\\n")
 }
 
 /// Graphviz `digraph`: controls as boxes, decorators as rounded boxes, actions as ellipses,
@@ -79,17 +81,18 @@ pub fn dot(tree: &Tree) -> String {
             Category::SubTree => ("box3d", "solid"),
             Category::Mock => ("ellipse", "dotted"),
         };
-        let mut text = n.kind.to_string();
+        // Lines of the label, joined with Graphviz's `\n` escape.
+        let mut lines = vec![dot_escape(&n.kind)];
         if let Some(name) = &n.name {
-            let _ = write!(text, "\n{name}");
+            lines.push(dot_escape(name));
         }
         for (k, v) in &n.params {
-            let _ = write!(text, "\n{k}: {v}");
+            lines.push(dot_escape(&format!("{k}: {v}")));
         }
         let _ = writeln!(
             out,
             "  n{i} [label=\"{}\", shape={shape}, style={style}];",
-            dot_escape(&text)
+            lines.join("\\n")
         );
         parents.truncate(n.depth);
         if let Some(p) = parents.last() {
@@ -99,4 +102,55 @@ pub fn dot(tree: &Tree) -> String {
     }
     out.push_str("}\n");
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::{LoadOptions, Mission, MockSpec, Mocks, Registry, Status};
+    use std::path::Path;
+
+    fn tree() -> crate::Tree {
+        let mut m = Mocks::new();
+        m.by_kind("Leaf", MockSpec::new([Status::Success]));
+        let opts = LoadOptions {
+            mocks: m,
+            ..Default::default()
+        };
+        let reg = Registry::new();
+        Mission::from_source(
+            Path::new("r.yaml"),
+            "main: { Sequence: { name: root, children: [ { Leaf: { say: \"a \\\"b\\\"\" } }, { Inverter: { child: Leaf } } ] } }",
+            &reg,
+            &opts,
+        )
+        .and_then(|mi| mi.build(&reg, &opts))
+        .unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    #[test]
+    fn text_is_an_indented_tree() {
+        assert_eq!(
+            super::text(&tree()),
+            "Sequence \"root\"\n├── Leaf (mock)  { say: \"a \\\"b\\\"\" }\n└── Inverter\n    └── Leaf (mock)\n"
+        );
+    }
+
+    #[test]
+    fn dot_is_one_line_per_node_and_edge() {
+        let d = super::dot(&tree());
+        assert!(d.starts_with("digraph \"r\" {"), "{d}");
+        assert!(
+            d.contains("n0 [label=\"Sequence\\nroot\", shape=box, style=solid];"),
+            "{d}"
+        );
+        assert!(
+            d.contains("n0 -> n1;") && d.contains("n0 -> n2;") && d.contains("n2 -> n3;"),
+            "{d}"
+        );
+        assert!(
+            d.contains("label=\"Leaf\\nsay: \\\"a \\\\\\\"b\\\\\\\"\\\"\""),
+            "{d}"
+        );
+        assert_eq!(d.lines().count(), 3 + 4 + 3 + 1, "{d}");
+    }
 }

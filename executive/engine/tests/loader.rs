@@ -421,3 +421,17 @@ fn very_deep_trees_are_errors_not_stack_overflows() {
         .expect("too deep");
     assert!(e.to_string().contains("nested too deeply"), "{e}");
 }
+
+#[test]
+fn an_override_of_an_unused_key_is_a_warning() {
+    let opts = LoadOptions::with_overrides(vec![("altitud_m".into(), 2.0.into())]);
+    let m = Mission::from_source(
+        Path::new("m.yaml"),
+        "blackboard: { altitude_m: 1 }\nmain: { Wait: { duration_s: \"{altitude_m}\" } }",
+        &registry(),
+        &opts,
+    )
+    .unwrap();
+    let w: Vec<String> = m.warnings().iter().map(|d| d.to_string()).collect();
+    assert_eq!(w, ["m.yaml:1:1: warning: initial value for 'altitud_m' given, but the mission does not use this key (did you mean 'altitude_m'?)"]);
+}

@@ -278,6 +278,27 @@ impl Mission {
             .extend(opts.mocks.output_keys().map(str::to_string));
         checker.writes.extend(opts.external_keys.iter().cloned());
         checker.key_warnings();
+        // An override of a key the mission never mentions is most likely a typo.
+        let mut used: BTreeSet<&str> = checker.reads.iter().map(|(k, _)| k.as_str()).collect();
+        used.extend(checker.writes.iter().map(String::as_str));
+        let declared: BTreeSet<&str> = docs
+            .iter()
+            .flat_map(|doc| doc.blackboard.iter().map(|(k, _, _)| k.as_str()))
+            .collect();
+        used.extend(declared.iter().copied());
+        let mut unused_overrides = Vec::new();
+        for (k, _) in &opts.overrides {
+            if !used.contains(k.as_str()) {
+                unused_overrides.push(Diagnostic::warning(
+                    &Span::file_start(&docs[0].file),
+                    format!(
+                        "initial value for '{k}' given, but the mission does not use this key{}",
+                        did_you_mean(k, used.iter().copied())
+                    ),
+                ));
+            }
+        }
+        checker.diags.extend(unused_overrides);
         let leaf_kinds = checker.reachable_leaf_kinds();
         d.append(&mut checker.diags);
         sort_diagnostics(&mut d);
