@@ -116,32 +116,38 @@ pub struct FlsRenderer {
 
 /// A link or object that may be seen in a frame, with its bounding cone in the sonar frame.
 struct Candidate {
-    /// Bearing interval the bounding sphere can cover, rad.
+    /// Bearing and elevation intervals the bounding sphere can cover, rad.
     brg_lo: f64,
     brg_hi: f64,
+    el_lo: f64,
+    el_hi: f64,
 }
+
+const EVERYWHERE: Candidate = Candidate {
+    brg_lo: f64::NEG_INFINITY,
+    brg_hi: f64::INFINITY,
+    el_lo: f64::NEG_INFINITY,
+    el_hi: f64::INFINITY,
+};
 
 fn bounding_cone(c_s: &Vector3<f64>, radius: f64) -> Candidate {
     let dist = c_s.norm();
     if dist <= radius * 1.0001 {
-        return Candidate {
-            brg_lo: f64::NEG_INFINITY,
-            brg_hi: f64::INFINITY,
-        };
+        return EVERYWHERE;
     }
     let alpha = (radius / dist).asin();
     let el = (c_s.z / dist).clamp(-1.0, 1.0).asin();
     let brg = c_s.y.atan2(c_s.x);
     if el.abs() + alpha >= std::f64::consts::FRAC_PI_2 {
-        return Candidate {
-            brg_lo: f64::NEG_INFINITY,
-            brg_hi: f64::INFINITY,
-        };
+        return EVERYWHERE;
     }
+    // Longitude half-width of a spherical cap of radius alpha centred at latitude el.
     let beta = (alpha.sin() / el.cos()).min(1.0).asin();
     Candidate {
         brg_lo: brg - beta,
         brg_hi: brg + beta,
+        el_lo: el - alpha,
+        el_hi: el + alpha,
     }
 }
 
@@ -437,6 +443,9 @@ impl FlsRenderer {
         let mut beam_links: Vec<usize> = Vec::new();
         let mut beam_objs: Vec<usize> = Vec::new();
         let mut hits: Vec<(f64, u32, f64, f64)> = Vec::with_capacity(nel);
+        let mut first_hits: Vec<(f64, u32, f64, f64)> = Vec::with_capacity(nel);
+        let mut need: Vec<bool> = Vec::with_capacity(nel);
+        let del = (self.el_max - self.el_min) / nel as f64;
         for beam in 0..nb {
             let (lo, hi) = self.beam_span[beam];
             beam_links.clear();
@@ -454,14 +463,41 @@ impl FlsRenderer {
             } else {
                 naz
             };
+            // Elevation rays that may meet a link or an object of this beam: only those are
+            // cast for every sub-ray; elsewhere (open seabed, water) the sub-rays reuse the
+            // first sub-ray's hit, which differs by a fraction of a beam width.
+            if nsub > 1 {
+                need.clear();
+                need.resize(nel, false);
+                let cands = beam_links
+                    .iter()
+                    .map(|&k| &links[k].1)
+                    .chain(beam_objs.iter().map(|&k| &objects[k].2));
+                for c in cands {
+                    let j0 = ((c.el_lo - self.el_min) / del).floor() - 1.0;
+                    let j1 = ((c.el_hi - self.el_min) / del).ceil() + 1.0;
+                    let j0 = j0.clamp(0.0, nel as f64) as usize;
+                    let j1 = j1.clamp(0.0, nel as f64) as usize;
+                    for flag in &mut need[j0..j1] {
+                        *flag = true;
+                    }
+                }
+            }
             for k in 0..nsub {
+                if k == 1 {
+                    std::mem::swap(&mut hits, &mut first_hits);
+                }
                 hits.clear();
                 let fan = if nsub == 1 {
                     &self.centre_rays[beam * nel..(beam + 1) * nel]
                 } else {
                     &self.rays[(beam * naz + k) * nel..(beam * naz + k + 1) * nel]
                 };
-                for ray in fan {
+                for (j, ray) in fan.iter().enumerate() {
+                    if k > 0 && !need[j] {
+                        hits.push(first_hits[j]);
+                        continue;
+                    }
                     let d = rot * ray.dir;
                     let mut best: Option<Hit> = None;
                     let mut glint = 1.0;
@@ -471,7 +507,13 @@ impl FlsRenderer {
                     let t_seabed = if den.abs() > 1e-12 { num / den } else { -1.0 };
                     let seabed_hit = t_seabed > 1e-6 && t_seabed <= max_t;
                     let mut limit = if seabed_hit { t_seabed } else { max_t };
+                    // Elevation of this ray (all rays of index j share it).
+                    let el = self.el_min + (j as f64 + 0.5) * del;
                     for &li in &beam_links {
+                        let c = &links[li].1;
+                        if el < c.el_lo || el > c.el_hi {
+                            continue;
+                        }
                         if let Some(h) = links[li].0.intersect(&origin, &d, limit) {
                             limit = h.t;
                             glint = links[li].2;
@@ -657,7 +699,7 @@ impl FlsRenderer {
                     None => y + self.noise_level[s],
                 };
                 let v = if intensity > 0.0 {
-                    intensity.ln() * to_count + 0.5
+                    fast_ln(intensity) * to_count + 0.5
                 } else {
                     0.0
                 };
@@ -667,6 +709,18 @@ impl FlsRenderer {
         }
         out
     }
+}
+
+/// Natural logarithm of a positive, finite `x`, to about 2e-4 (0.001 dB, far below the
+/// 0.31 dB quantum of the u8 image): the exponent from the bits, log2 of the mantissa in
+/// [1, 2) from a least-squares quartic.
+#[inline]
+fn fast_ln(x: f32) -> f32 {
+    let bits = x.to_bits();
+    let e = ((bits >> 23) & 0xff) as i32 - 127;
+    let m = f32::from_bits((bits & 0x007f_ffff) | 0x3f80_0000) - 1.0;
+    let p = m * (1.438_545_4 + m * (-0.678_071_5 + m * (0.323_610_5 + m * -0.084_273_16)));
+    (e as f32 + p) * std::f32::consts::LN_2
 }
 
 /// `sigma(beta) / cos(beta)` of the surface hit (see [`BackscatterConfig`]); `glint` scales
@@ -745,4 +799,37 @@ pub fn links_in_footprint(
         .collect();
     out.sort_unstable();
     out
+}
+
+#[cfg(test)]
+mod unit_tests {
+    use super::*;
+
+    #[test]
+    fn fast_ln_is_accurate() {
+        let mut worst = 0.0f32;
+        let mut x = 1e-6f32;
+        while x < 1e9 {
+            worst = worst.max((fast_ln(x) - x.ln()).abs());
+            x *= 1.0137;
+        }
+        assert!(worst < 2e-4, "worst error {worst}");
+    }
+
+    #[test]
+    fn deposit_conserves_energy_and_clips_to_the_window() {
+        let mut out = vec![0.0f32; 10];
+        deposit(&mut out, 2.2, 5.7, 3.5);
+        assert!((out.iter().sum::<f32>() - 3.5).abs() < 1e-5);
+        assert!(out[0] == 0.0 && out[1] == 0.0 && out[6] == 0.0);
+        assert!((out[3] - 1.0).abs() < 1e-5);
+        // A point deposit splits between the two nearest bins.
+        let mut out = vec![0.0f32; 10];
+        deposit(&mut out, 4.25, 4.25, 1.0);
+        assert!((out[3] - 0.25).abs() < 1e-6 && (out[4] - 0.75).abs() < 1e-6);
+        // Half outside the window: only the inside part lands.
+        let mut out = vec![0.0f32; 10];
+        deposit(&mut out, 8.0, 12.0, 4.0);
+        assert!((out.iter().sum::<f32>() - 2.0).abs() < 1e-5);
+    }
 }
