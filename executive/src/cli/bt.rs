@@ -79,10 +79,16 @@ fn expand(files: &[PathBuf], tests: bool) -> anyhow::Result<Vec<PathBuf>> {
                         if tests {
                             dirs.push(p);
                         }
-                    } else if tests && name.ends_with(".test.yaml") {
-                        found.push(p);
-                    } else if !tests && name.ends_with(".yaml") && !name.ends_with(".test.yaml") {
-                        found.push(p);
+                    } else {
+                        let is_test = name.ends_with(".test.yaml");
+                        let wanted = if tests {
+                            is_test
+                        } else {
+                            name.ends_with(".yaml") && !is_test
+                        };
+                        if wanted {
+                            found.push(p);
+                        }
                     }
                 }
             }
