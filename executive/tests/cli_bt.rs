@@ -1,0 +1,123 @@
+//! `catena validate | show | nodes | test` as a user runs them.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn catena(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_catena"))
+        .args(args)
+        .current_dir(root())
+        .env("RUST_LOG", "warn")
+        .output()
+        .expect("run catena")
+}
+
+fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+#[test]
+fn validate_reports_three_located_errors_and_fails() {
+    let o = catena(&[
+        "validate",
+        "executive/engine/tests/fixtures/three_mistakes.yaml",
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = text(&o.stderr);
+    let lines: Vec<&str> = err.lines().filter(|l| l.contains(": error: ")).collect();
+    assert_eq!(lines.len(), 3, "{err}");
+    for (l, at) in lines.iter().zip([
+        "three_mistakes.yaml:7:9:",
+        "three_mistakes.yaml:8:9:",
+        "three_mistakes.yaml:11:22:",
+    ]) {
+        assert!(
+            l.starts_with("executive/engine/tests/fixtures/") && l.contains(at),
+            "{l}"
+        );
+    }
+    assert!(text(&o.stdout).contains("3 errors"));
+}
+
+#[test]
+fn validate_passes_on_the_shipped_trees() {
+    let o = catena(&["validate", "trees"]);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}{}",
+        text(&o.stdout),
+        text(&o.stderr)
+    );
+    assert!(text(&o.stdout).contains("ok trees/demo.yaml"));
+}
+
+#[test]
+fn test_passes_on_the_shipped_tests_and_fails_on_a_wrong_expectation() {
+    let o = catena(&["test", "trees/tests"]);
+    let out = text(&o.stdout);
+    assert_eq!(o.status.code(), Some(0), "{out}");
+    assert!(
+        out.lines()
+            .last()
+            .is_some_and(|l| l.ends_with("passed, 0 failed")),
+        "{out}"
+    );
+
+    let dir = std::env::temp_dir().join(format!("catena-cli-bt-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let f = dir.join("wrong.test.yaml");
+    std::fs::write(&f, "main: { Sequence: [A, B] }\nmocks: { A: [success], B: [running, success] }\nexpect: { status: success, ticks: 1 }\n").expect("write");
+    let o = catena(&["test", f.to_str().expect("utf-8 path")]);
+    let out = text(&o.stdout);
+    assert_eq!(o.status.code(), Some(1), "{out}");
+    assert!(
+        out.contains("ticks: expected 1, finished on tick 2"),
+        "{out}"
+    );
+    assert!(out.contains("0 passed, 1 failed"), "{out}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn nodes_json_lists_every_kind_with_typed_ports() {
+    let o = catena(&["nodes", "--json"]);
+    assert_eq!(o.status.code(), Some(0));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    let kinds = v.as_array().expect("array");
+    let wait = kinds.iter().find(|k| k["name"] == "Wait").expect("Wait");
+    assert_eq!(wait["ports"][0]["name"], "duration_s");
+    assert_eq!(wait["ports"][0]["type"], "f64");
+    for k in [
+        "Sequence",
+        "ReactiveFallback",
+        "Timeout",
+        "Precondition",
+        "CheckBlackboard",
+        "AlwaysFailure",
+    ] {
+        assert!(kinds.iter().any(|x| x["name"] == k), "{k}");
+    }
+}
+
+#[test]
+fn show_prints_the_tree_and_graphviz() {
+    let o = catena(&["show", "trees/demo.yaml"]);
+    let out = text(&o.stdout);
+    assert_eq!(o.status.code(), Some(0));
+    assert!(
+        out.contains("Sequence \"search-then-wait\"")
+            && out.contains("└── Wait  { duration_s: \"{standoff_m}\" }"),
+        "{out}"
+    );
+    let o = catena(&["show", "--dot", "trees/demo.yaml"]);
+    let out = text(&o.stdout);
+    assert!(
+        out.starts_with("digraph \"demo\" {") && out.trim_end().ends_with('}'),
+        "{out}"
+    );
+}
