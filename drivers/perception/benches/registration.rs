@@ -109,6 +109,16 @@ fn benches(c: &mut Criterion) {
             })
         })
     });
+    let mut fast = Registrar::new(&s.p2c, RegistrationConfig::fast()).expect("registrar");
+    let fa = fast.prepare(&s.cart[0]).expect("prepare");
+    group.bench_function("registration_per_frame_streaming_fast", |b| {
+        b.iter_custom(|n| {
+            cpu_timed(n, || {
+                let p = fast.prepare(black_box(&s.cart[1])).expect("prepare");
+                fast.register_prepared(&fa, &p, None).expect("register")
+            })
+        })
+    });
     group.bench_function("registration_pair_from_scratch", |b| {
         b.iter_custom(|n| cpu_timed(n, || reg.register(&s.cart[0], black_box(&s.cart[1]), None).expect("register")))
     });

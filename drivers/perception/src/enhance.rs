@@ -12,7 +12,7 @@
 use std::collections::VecDeque;
 
 use crate::polar::{CartesianGrid, Image};
-use crate::registration::{warp_slice, Motion2};
+use crate::registration::{warp_slice_pair, Motion2};
 
 /// Errors of the enhancement (sizes and parameters; never data-dependent).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -84,16 +84,16 @@ pub fn average_registered(
     let mut sum = frames[n - 1].data.clone();
     let mut weight = mask.data.clone();
     let mut tmp = vec![0.0f32; npx];
+    let mut tmp_w = vec![0.0f32; npx];
     // Pose of the newest frame in frame i, built from the newest backwards.
     let mut pose = Motion2::IDENTITY;
     for i in (0..n - 1).rev() {
         pose = motions[i + 1].then(&pose);
-        warp_slice(&frames[i].data, grid, &pose, &mut tmp);
+        warp_slice_pair([&frames[i].data, &mask.data], grid, &pose, [&mut tmp, &mut tmp_w]);
         for (s, t) in sum.iter_mut().zip(&tmp) {
             *s += t;
         }
-        warp_slice(&mask.data, grid, &pose, &mut tmp);
-        for (w, t) in weight.iter_mut().zip(&tmp) {
+        for (w, t) in weight.iter_mut().zip(&tmp_w) {
             *w += t;
         }
     }

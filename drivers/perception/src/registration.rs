@@ -182,12 +182,16 @@ pub struct RegistrationConfig {
     pub taper_m: f64,
     /// Half-width of the cross-fade between the far and the near band, m.
     pub split_taper_m: f64,
-    /// Run one two-band round at half resolution (2x2 reduced images) before the
-    /// full-resolution round: refines the spectral rotation cheaply so that the
-    /// full-resolution round is not smeared by the residual rotation.
+    /// Run one two-band round at half resolution (2x2 reduced images) before the final
+    /// round: refines the spectral rotation cheaply so that the final round is not smeared by
+    /// the residual rotation.
     pub coarse_round: bool,
-    /// Extra full-resolution two-band rounds after the first (each: one warp, two band FFTs
-    /// and two inverse FFTs).
+    /// Final round at full resolution (true, the default: best accuracy) or at half
+    /// resolution (false: about 3x cheaper, about twice the error in pixels — still a
+    /// fraction of a millimetre at 5 mm pixels, ample for enhancement and grouping).
+    pub full_resolution: bool,
+    /// Extra final-level two-band rounds after the first (each: one warp, two band FFTs and
+    /// two inverse FFTs).
     pub refine_iterations: usize,
     /// Estimate the rotation (false: translation only, rotation taken from the prediction or 0).
     pub estimate_rotation: bool,
@@ -227,6 +231,7 @@ impl Default for RegistrationConfig {
             taper_m: 0.06,
             split_taper_m: 0.1,
             coarse_round: true,
+            full_resolution: true,
             refine_iterations: 0,
             estimate_rotation: true,
             max_rotation_rad: 8f64.to_radians(),
@@ -247,6 +252,16 @@ impl Default for RegistrationConfig {
 }
 
 impl RegistrationConfig {
+    /// The cheaper preset: both two-band rounds at half resolution (about 3x cheaper per
+    /// frame; on the synthetic tests about 0.08 px / 0.03 deg worst instead of 0.06 px /
+    /// 0.03 deg).
+    pub fn fast() -> RegistrationConfig {
+        RegistrationConfig {
+            full_resolution: false,
+            ..RegistrationConfig::default()
+        }
+    }
+
     fn check(&self) -> Result<(), RegistrationError> {
         let bad = |s: &str| Err(RegistrationError::BadConfig(s.to_string()));
         let pos = |v: f64| v.is_finite() && v > 0.0;
@@ -406,7 +421,11 @@ impl Level {
         let band_rows = bands[0].rows.max(bands[1].rows);
         let fft = Fft2::for_image(band_rows, grid.cols)?;
         let (fr, fc) = (fft.rows(), fft.cols());
-        let s2 = 2.0 * (std::f64::consts::PI * cfg.peak_sigma_px).powi(2);
+        // The peak shape is set in full-resolution pixels; a reduced level keeps at least one of
+        // its own pixels (a narrower peak is poorly sampled by the 3-point fit).
+        let ratio = grid.resolution_m / base_res_m;
+        let sigma = (cfg.peak_sigma_px / ratio).max(1.0_f64.min(cfg.peak_sigma_px));
+        let s2 = 2.0 * (std::f64::consts::PI * sigma).powi(2);
         // The low cut is a physical frequency: scale it to this level's pixels.
         let lc = cfg.lowcut_cycles_px * grid.resolution_m / base_res_m;
         let weight = |f2: f64| -> f64 {
@@ -692,8 +711,14 @@ fn reduce2(data: &[f32], grid: &CartesianGrid, out: &mut Vec<f32>) -> CartesianG
 pub struct Registrar {
     cfg: RegistrationConfig,
     grid: CartesianGrid,
-    /// Full resolution, then (with `coarse_round`) half resolution.
+    /// The resolution levels in use (full and/or half), see `full` and `half`.
     levels: Vec<Level>,
+    /// Index in `levels` of the full-resolution level, if used.
+    full: Option<usize>,
+    /// Index in `levels` of the half-resolution level, if used.
+    half: Option<usize>,
+    /// Index of the level of the final rounds (and of the rotation signature).
+    fine: usize,
     sig_taps: Vec<SigTap>,
     reduced: Vec<f32>,
 }
@@ -728,26 +753,28 @@ impl Registrar {
             )));
         }
         let mut reduced = Vec::new();
-        let full = Level::new(grid, window.clone(), &cfg, grid.resolution_m);
-        let half = if cfg.coarse_round {
+        let mut levels = Vec::new();
+        let mut full = None;
+        let mut half = None;
+        if cfg.full_resolution {
+            full = Some(levels.len());
+            levels.push(Level::new(grid, window.clone(), &cfg, grid.resolution_m)?);
+        }
+        if cfg.coarse_round || !cfg.full_resolution {
             let hgrid = reduce2(&window.data, grid, &mut reduced);
             let hwin = Image {
                 rows: hgrid.rows,
                 cols: hgrid.cols,
                 data: reduced.clone(),
             };
-            Some(Level::new(&hgrid, hwin, &cfg, grid.resolution_m))
-        } else {
-            None
-        };
-        let mut levels = vec![full?];
-        if let Some(h) = half {
-            levels.push(h?);
+            half = Some(levels.len());
+            levels.push(Level::new(&hgrid, hwin, &cfg, grid.resolution_m)?);
         }
-        // Rotation signature taps on the full-resolution band spectra: ring i, angle j ->
+        let fine = full.or(half).unwrap_or(0);
+        // Rotation signature taps on the final level's band spectra: ring i, angle j ->
         // frequency rho (sin phi, cos phi) in (row, col) cycles/pixel, folded into the stored
         // half plane (col freq >= 0).
-        let (fr, fc) = (levels[0].fft.rows(), levels[0].fft.cols());
+        let (fr, fc) = (levels[fine].fft.rows(), levels[fine].fft.cols());
         let hc = fc / 2 + 1;
         let mut sig_taps = Vec::with_capacity(cfg.rings * cfg.angle_bins);
         for i in 0..cfg.rings {
@@ -781,6 +808,9 @@ impl Registrar {
             cfg,
             grid: *grid,
             levels,
+            full,
+            half,
+            fine,
             sig_taps,
             reduced,
         })
@@ -791,14 +821,14 @@ impl Registrar {
         &self.cfg
     }
 
-    /// The apodised window in use (full resolution).
+    /// The apodised window of the final level (full resolution by default).
     pub fn window(&self) -> &Image {
-        &self.levels[0].window
+        &self.levels[self.fine].window
     }
 
-    /// Size of the full-resolution band FFTs, (rows, cols).
+    /// Size of the final level's band FFTs, (rows, cols).
     pub fn fft_size(&self) -> (usize, usize) {
-        (self.levels[0].fft.rows(), self.levels[0].fft.cols())
+        (self.levels[self.fine].fft.rows(), self.levels[self.fine].fft.cols())
     }
 
     fn check_image(&self, img: &Image) -> Result<(), RegistrationError> {
@@ -816,16 +846,20 @@ impl Registrar {
     /// Windowing, band FFTs (per level) and rotation signature of one frame.
     pub fn prepare(&mut self, img: &Image) -> Result<PreparedFrame, RegistrationError> {
         self.check_image(img)?;
-        let mut levels = Vec::with_capacity(self.levels.len());
-        levels.push(self.levels[0].prepare(&img.data)?);
-        if self.levels.len() > 1 {
+        let mut levels: Vec<Option<LevelFrame>> = vec![None; self.levels.len()];
+        if let Some(f) = self.full {
+            levels[f] = Some(self.levels[f].prepare(&img.data)?);
+        }
+        if let Some(h) = self.half {
             let mut reduced = std::mem::take(&mut self.reduced);
             reduce2(&img.data, &self.grid, &mut reduced);
-            let r = self.levels[1].prepare(&reduced);
+            let r = self.levels[h].prepare(&reduced);
             self.reduced = reduced;
-            levels.push(r?);
+            levels[h] = Some(r?);
         }
-        let signature = self.signature(&levels[0].bands);
+        // Every level was prepared just above.
+        let levels: Vec<LevelFrame> = levels.into_iter().flatten().collect();
+        let signature = self.signature(&levels[self.fine].bands);
         Ok(PreparedFrame { levels, signature })
     }
 
@@ -927,16 +961,17 @@ impl Registrar {
         };
         // 2. Two-band rounds: the rotation residual measured from how the far band moved
         //    sideways relative to the near band is added to the rotation; the last round gives
-        //    the translation. First (optionally) at half resolution, then at full resolution.
-        if self.levels.len() > 1 {
-            let r = self.levels[1].round(&prev.levels[1], &cur.levels[1], theta0, predicted, &cfg)?;
+        //    the translation. First (optionally) at half resolution, then at the final level.
+        if let (true, Some(h)) = (self.cfg.coarse_round, self.half) {
+            let r = self.levels[h].round(&prev.levels[h], &cur.levels[h], theta0, predicted, &cfg)?;
             if r.bands_used == 2 {
                 theta0 += r.d_rad;
             }
         }
+        let f = self.fine;
         let mut last = Round::default();
         for iter in 0..=cfg.refine_iterations {
-            last = self.levels[0].round(&prev.levels[0], &cur.levels[0], theta0, predicted, &cfg)?;
+            last = self.levels[f].round(&prev.levels[f], &cur.levels[f], theta0, predicted, &cfg)?;
             if iter < cfg.refine_iterations && last.bands_used == 2 && last.d_rad.abs() > 1e-5 {
                 theta0 += last.d_rad;
             } else {
@@ -999,10 +1034,31 @@ impl Registrar {
 /// (bilinear, 0 where the source falls outside), `m` = pose of the newer frame in the older.
 /// `src` and `out` are `grid.rows x grid.cols`.
 pub fn warp_slice(src: &[f32], grid: &CartesianGrid, m: &Motion2, out: &mut [f32]) {
+    warp_n([src], grid, m, [out]);
+}
+
+/// [`warp_slice`] of two images with the same motion in one pass (e.g. a frame and its
+/// mask): the source coordinates are computed once.
+pub fn warp_slice_pair(
+    src: [&[f32]; 2],
+    grid: &CartesianGrid,
+    m: &Motion2,
+    out: [&mut [f32]; 2],
+) {
+    warp_n(src, grid, m, out);
+}
+
+fn warp_n<const N: usize>(
+    src: [&[f32]; N],
+    grid: &CartesianGrid,
+    m: &Motion2,
+    mut out: [&mut [f32]; N],
+) {
     let (rows, cols) = (grid.rows, grid.cols);
-    if rows < 2 || cols < 2 || src.len() < rows * cols || out.len() < rows * cols {
-        for v in out.iter_mut() {
-            *v = 0.0;
+    let n = rows * cols;
+    if rows < 2 || cols < 2 || src.iter().any(|s| s.len() < n) || out.iter().any(|o| o.len() < n) {
+        for o in out.iter_mut() {
+            o.fill(0.0);
         }
         return;
     }
@@ -1015,10 +1071,11 @@ pub fn warp_slice(src: &[f32], grid: &CartesianGrid, m: &Motion2, out: &mut [f32
     // Keep the source strictly inside [0, n-1) so the 2x2 neighbourhood exists.
     let rmax = rows as f64 - 1.0 - 1e-6;
     let cmax = cols as f64 - 1.0 - 1e-6;
+    let (rlim, clim) = (rows - 2, cols - 2);
     for row in 0..rows {
         let rb = r00 + c * row as f64;
         let cb = c00 - s * row as f64;
-        let dst = &mut out[row * cols..(row + 1) * cols];
+        let span = row * cols..(row + 1) * cols;
         // Columns whose source lies inside: intersect {0 <= rb + s k <= rmax} and
         // {0 <= cb + c k <= cmax} over k.
         let (mut lo, mut hi) = (0.0f64, (cols - 1) as f64);
@@ -1036,16 +1093,21 @@ pub fn warp_slice(src: &[f32], grid: &CartesianGrid, m: &Motion2, out: &mut [f32
         }
         let k0 = lo.max(0.0).ceil() as usize;
         let k1 = if hi < 0.0 { 0 } else { (hi.floor() as usize + 1).min(cols) };
+        for o in out.iter_mut() {
+            let dst = &mut o[span.clone()];
+            if k0 >= k1 {
+                dst.fill(0.0);
+            } else {
+                dst[..k0].fill(0.0);
+                dst[k1..].fill(0.0);
+            }
+        }
         if k0 >= k1 {
-            dst.fill(0.0);
             continue;
         }
-        dst[..k0].fill(0.0);
-        dst[k1..].fill(0.0);
         let (rb32, cb32, s32, c32) = (rb as f32, cb as f32, s as f32, c as f32);
-        let (rlim, clim) = (rows - 2, cols - 2);
-        for (k, d) in dst[k0..k1].iter_mut().enumerate() {
-            let kk = (k0 + k) as f32;
+        for k in k0..k1 {
+            let kk = k as f32;
             let r = rb32 + s32 * kk;
             let cc = cb32 + c32 * kk;
             // In range by construction up to f32 rounding; `as usize` saturates at 0 and the
@@ -1055,11 +1117,13 @@ pub fn warp_slice(src: &[f32], grid: &CartesianGrid, m: &Motion2, out: &mut [f32
             let c0 = (cc as usize).min(clim);
             let (fr, fc) = (r - r0 as f32, cc - c0 as f32);
             let i = r0 * cols + c0;
-            let (a, b) = (src[i], src[i + 1]);
-            let (e, f) = (src[i + cols], src[i + cols + 1]);
-            let top = a + fc * (b - a);
-            let bot = e + fc * (f - e);
-            *d = top + fr * (bot - top);
+            for (sv, o) in src.iter().zip(out.iter_mut()) {
+                let (a, b) = (sv[i], sv[i + 1]);
+                let (e, f) = (sv[i + cols], sv[i + cols + 1]);
+                let top = a + fc * (b - a);
+                let bot = e + fc * (f - e);
+                o[row * cols + k] = top + fr * (bot - top);
+            }
         }
     }
 }
@@ -1299,10 +1363,131 @@ mod tests {
         (et, er, out)
     }
 
+    /// Real data: every consecutive pair of the ARIS 1200 recording (48 beams x 2000 samples,
+    /// 3.3-23.4 m) registers without error and gives a sane motion.
+    #[test]
+    fn real_aris_recording_registers_every_pair() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data/aris/sample.aris");
+        let mut file = catena_aris::ArisFile::open(path)
+            .unwrap_or_else(|e| panic!("real-data fixture {path} is required: {e}"));
+        let frames: Vec<catena_aris::ArisFrame> = file
+            .frames()
+            .map(|f| f.expect("fixture frames are valid"))
+            .collect();
+        assert!(frames.len() >= 2, "{} frames", frames.len());
+        let f0 = &frames[0];
+        let bearings: Vec<f32> = f0.beam_bearing_rad.iter().map(|&b| b as f32).collect();
+        let p2c = PolarToCartesian::new(&bearings, f0.num_samples, f0.range_start_m, f0.range_end_m, None).unwrap();
+        let g = *p2c.grid();
+        let cfg = RegistrationConfig::default();
+        let mut reg = Registrar::new(&p2c, cfg.clone()).unwrap();
+        let mut prev: Option<PreparedFrame> = None;
+        let mut pairs = 0;
+        for f in &frames {
+            assert_eq!(f.num_beams, f0.num_beams);
+            let img = p2c.to_image(&f.samples).unwrap();
+            let prep = reg.prepare(&img).unwrap();
+            if let Some(p) = &prev {
+                let out = reg.register_prepared(p, &prep, None).unwrap();
+                let m = out.image_motion;
+                eprintln!(
+                    "ARIS frames {} -> {}: dx {:+.4} m dy {:+.4} m dtheta {:+.3} deg | psr {:.1} peak {:.3} rot {:.3} bands {} -> {:?}",
+                    f.index - 1, f.index, m.dx_m, m.dy_m, m.dtheta_rad.to_degrees(),
+                    out.quality.psr, out.quality.peak, out.quality.rotation_peak, out.quality.bands, out.source
+                );
+                assert!(m.is_finite() && out.motion.is_finite());
+                // Sane: inside the search ranges (a hand-held/ROV sonar between two pings).
+                assert!(m.dx_m.hypot(m.dy_m) <= cfg.max_shift_m * 1.5 + 2.0 * g.resolution_m, "{m:?}");
+                assert!(m.dtheta_rad.abs() <= cfg.max_rotation_rad + 0.02, "{m:?}");
+                assert!(out.quality.psr.is_finite() && out.quality.peak.is_finite());
+                pairs += 1;
+            }
+            prev = Some(prep);
+        }
+        assert_eq!(pairs, frames.len() - 1);
+    }
+
+    /// Real texture with a known motion: a real ARIS frame and a copy of it moved by a known
+    /// motion (resampled, then cut to the fan as the sonar would see it).
+    #[test]
+    fn real_aris_texture_with_known_motion_is_recovered() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data/aris/sample.aris");
+        let mut file = catena_aris::ArisFile::open(path)
+            .unwrap_or_else(|e| panic!("real-data fixture {path} is required: {e}"));
+        let f = file.read_frame(2).expect("fixture frame");
+        let bearings: Vec<f32> = f.beam_bearing_rad.iter().map(|&b| b as f32).collect();
+        let p2c = PolarToCartesian::new(&bearings, f.num_samples, f.range_start_m, f.range_end_m, None).unwrap();
+        let g = *p2c.grid();
+        let a = p2c.to_image(&f.samples).unwrap();
+        let mut reg = Registrar::new(&p2c, RegistrationConfig::default()).unwrap();
+        for m in [Motion2::new(0.043, -0.021, 0.0), Motion2::new(-0.02, 0.035, 0.6f64.to_radians()), Motion2::new(0.05, 0.0, -1.1f64.to_radians())] {
+            let mut b = warp_image(&a, &g, &m);
+            for (v, w) in b.data.iter_mut().zip(&p2c.mask().data) {
+                *v *= w;
+            }
+            let out = reg.register(&a, &b, None).unwrap();
+            let e = out.image_motion;
+            let xc = 0.5 * (f.range_start_m + f.range_end_m);
+            let (ex, ey) = e.new_to_old(xc, 0.0);
+            let (tx, ty) = m.new_to_old(xc, 0.0);
+            let et = (ex - tx).hypot(ey - ty) / g.resolution_m;
+            let er = (e.dtheta_rad - m.dtheta_rad).to_degrees().abs();
+            eprintln!("real texture, truth {m:?}: est {e:?}, error {et:.3} px {er:.4} deg, psr {:.1}", out.quality.psr);
+            assert_eq!(out.source, MotionSource::Image);
+            // 1 cm pixels and a fan centre 13 m out: 0.005 deg of rotation error is already
+            // 0.1 px there, hence the looser translation bound than on the 5 mm synthetic fan.
+            assert!(et < 0.25 && er < 0.05, "error {et:.3} px {er:.4} deg");
+        }
+    }
+
+    #[test]
+    fn unrelated_or_blank_frames_fall_back() {
+        let r = rig(64, 250, 21);
+        let other = SeabedTexture::new(999, (-0.5, 4.5), (-2.0, 2.0), 0.01);
+        let mut reg = Registrar::new(&r.p2c, RegistrationConfig::default()).unwrap();
+        let a = frame(&r, (0.0, 0.0, 0.0), 1);
+        let b = r.p2c.to_image(&r.sonar.render(&other, (0.0, 0.0, 0.0), 2)).unwrap();
+        let pred = Motion2::new(0.02, 0.0, 0.0);
+        // Unrelated scenes: weak, so the prediction (or nothing) is used.
+        let out = reg.register(&a, &b, Some(pred)).unwrap();
+        eprintln!("unrelated: psr {:.1} peak {:.3}", out.quality.psr, out.quality.peak);
+        assert_eq!(out.source, MotionSource::Predicted);
+        assert_eq!(out.motion, pred);
+        let out = reg.register(&a, &b, None).unwrap();
+        assert_eq!(out.source, MotionSource::Unavailable);
+        assert_eq!(out.motion, Motion2::IDENTITY);
+        // Blank and saturated frames: no panic, no image estimate.
+        let g = r.p2c.grid();
+        let zero = Image::new(g.rows, g.cols);
+        let mut sat = Image::new(g.rows, g.cols);
+        for (v, w) in sat.data.iter_mut().zip(&r.p2c.mask().data) {
+            *v = 255.0 * w;
+        }
+        for (x, y) in [(&zero, &zero), (&a, &zero), (&sat, &sat), (&sat, &a)] {
+            let out = reg.register(x, y, Some(pred)).unwrap();
+            assert_eq!(out.source, MotionSource::Predicted, "{:?}", out.quality);
+            assert!(out.image_motion.is_finite());
+        }
+        // A NaN prediction is ignored, not propagated.
+        let out = reg.register(&a, &a, Some(Motion2::new(f64::NAN, 0.0, 0.0))).unwrap();
+        assert_eq!(out.source, MotionSource::Image);
+        assert!(out.motion.is_finite());
+        // A strong estimate far from the prediction is rejected in favour of the prediction.
+        let m = Motion2::new(0.03, 0.0, 0.0);
+        let c = frame(&r, apply((0.0, 0.0, 0.0), &m), 3);
+        let far_pred = Motion2::new(0.03 + 0.2, 0.0, 0.0);
+        let out = reg.register(&a, &c, Some(far_pred)).unwrap();
+        assert_eq!(out.source, MotionSource::Predicted);
+        let out = reg.register(&a, &c, Some(Motion2::new(0.04, 0.01, 0.0))).unwrap();
+        assert_eq!(out.source, MotionSource::Image);
+        assert!((out.motion.dx_m - 0.03).abs() < 0.002, "{:?}", out.motion);
+        // Wrong sizes are errors.
+        assert!(matches!(reg.register(&a, &Image::new(3, 3), None), Err(RegistrationError::SizeMismatch { .. })));
+    }
+
     #[test]
     fn known_shifts_and_rotations_are_recovered_to_a_tenth() {
         let r = rig(128, 500, 11);
-        let mut reg = Registrar::new(&r.p2c, RegistrationConfig::default()).unwrap();
         let cases = [
             Motion2::new(0.0, 0.0, 0.0),
             Motion2::new(0.0123, 0.0, 0.0),
@@ -1314,22 +1499,27 @@ mod tests {
             Motion2::new(0.04, -0.02, -0.45f64.to_radians()),
             Motion2::new(0.0137, 0.0061, 3.1f64.to_radians()),
         ];
-        let mut worst = (0.0f64, 0.0f64);
-        for (k, m) in cases.iter().enumerate() {
-            let (et, er, out) = check_pair(&r, &mut reg, *m, 100 + k as u64, None);
-            eprintln!(
-                "case {k}: truth ({:.4}, {:.4}, {:.3} deg) est ({:.4}, {:.4}, {:.3} deg) err {et:.3} px {er:.3} deg psr {:.1} peak {:.3} rot {:.3}",
-                m.dx_m, m.dy_m, m.dtheta_rad.to_degrees(), out.image_motion.dx_m, out.image_motion.dy_m,
-                out.image_motion.dtheta_rad.to_degrees(), out.quality.psr, out.quality.peak, out.quality.rotation_peak
-            );
-            assert_eq!(out.source, MotionSource::Image);
-            worst = (worst.0.max(et), worst.1.max(er));
+        for (name, cfg) in [("default", RegistrationConfig::default()), ("fast", RegistrationConfig::fast())] {
+            let mut reg = Registrar::new(&r.p2c, cfg).unwrap();
+            let mut worst = (0.0f64, 0.0f64);
+            for (k, m) in cases.iter().enumerate() {
+                let (et, er, out) = check_pair(&r, &mut reg, *m, 100 + k as u64, None);
+                eprintln!(
+                    "{name} case {k}: truth ({:.4}, {:.4}, {:.3} deg) est ({:.4}, {:.4}, {:.3} deg) err {et:.3} px {er:.3} deg psr {:.1} peak {:.3} rot {:.3}",
+                    m.dx_m, m.dy_m, m.dtheta_rad.to_degrees(), out.image_motion.dx_m, out.image_motion.dy_m,
+                    out.image_motion.dtheta_rad.to_degrees(), out.quality.psr, out.quality.peak, out.quality.rotation_peak
+                );
+                assert_eq!(out.source, MotionSource::Image);
+                assert_eq!(out.quality.bands, 2);
+                worst = (worst.0.max(et), worst.1.max(er));
+            }
+            eprintln!("{name} worst: {:.3} px, {:.3} deg", worst.0, worst.1);
+            assert!(worst.0 < 0.1, "{name}: translation error {:.3} px", worst.0);
+            assert!(worst.1 < 0.1, "{name}: rotation error {:.3} deg", worst.1);
         }
-        eprintln!("worst: {:.3} px, {:.3} deg", worst.0, worst.1);
-        assert!(worst.0 < 0.1, "translation error {:.3} px", worst.0);
-        assert!(worst.1 < 0.1, "rotation error {:.3} deg", worst.1);
     }
 }
+
 #[cfg(test)]
 mod debug_probe {
     use super::*;
@@ -1346,10 +1536,10 @@ mod debug_probe {
         let sonar = SyntheticSonar::aris_like(128, 500);
         let tex = SeabedTexture::new(11, (-0.5, 4.5), (-2.0, 2.0), 0.005);
         let p2c = PolarToCartesian::new(&sonar.bearings_rad, 500, 1.0, 3.5, None).unwrap();
-        for &(sigma, lowcut, speckle, iters, coarse) in &[(1.5, 0.02, 0.3, 0usize, true), (1.5, 0.02, 0.3, 1, false), (1.5, 0.02, 0.6, 0, true), (1.5, 0.02, 0.6, 1, false), (1.5, 0.02, 0.0, 0, true), (1.5, 0.02, 0.0, 1, false)] {
+        for &(sigma, lowcut, speckle, iters, coarse, fullres) in &[(1.5, 0.02, 0.3, 0usize, true, true), (1.5, 0.02, 0.3, 0, true, false), (2.0, 0.02, 0.3, 0, true, false), (1.5, 0.02, 0.6, 0, true, true), (1.5, 0.02, 0.6, 0, true, false), (2.0, 0.02, 0.6, 0, true, false), (1.5, 0.02, 0.0, 0, true, true), (1.5, 0.02, 0.0, 0, true, false)] {
             let mut sonar = sonar.clone();
             sonar.speckle = speckle;
-            let mut reg = Registrar::new(&p2c, RegistrationConfig { peak_sigma_px: sigma, lowcut_cycles_px: lowcut, refine_iterations: iters, coarse_round: coarse, ..Default::default() }).unwrap();
+            let mut reg = Registrar::new(&p2c, RegistrationConfig { peak_sigma_px: sigma, lowcut_cycles_px: lowcut, refine_iterations: iters, coarse_round: coarse, full_resolution: fullres, ..Default::default() }).unwrap();
             let (mut wt, mut wr, mut st, mut sr, mut minpsr) = (0.0f64, 0.0f64, 0.0, 0.0, f64::MAX);
             for (k, m) in cases.iter().enumerate() {
                 let pose0: (f64, f64, f64) = (1.0, 0.5, 0.3);
@@ -1366,7 +1556,7 @@ mod debug_probe {
                 wt = wt.max(et); wr = wr.max(er); st += et * et; sr += er * er; minpsr = minpsr.min(out.quality.psr);
             }
             let n = cases.len() as f64;
-            eprintln!("sigma {sigma} lowcut {lowcut} speckle {speckle} iters {iters} coarse {coarse}: worst {wt:.3} px {wr:.3} deg, rms {:.3} px {:.3} deg, min psr {minpsr:.1}", (st / n).sqrt(), (sr / n).sqrt());
+            eprintln!("sigma {sigma} lowcut {lowcut} speckle {speckle} iters {iters} coarse {coarse} full {fullres}: worst {wt:.3} px {wr:.3} deg, rms {:.3} px {:.3} deg, min psr {minpsr:.1}", (st / n).sqrt(), (sr / n).sqrt());
         }
     }
 }
