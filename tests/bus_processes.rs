@@ -339,12 +339,46 @@ fn log_info_reads_a_log_cut_short_by_kill_9_and_the_next_start_cleans_up() {
     let count: u64 = fls_line.split_whitespace().nth(2).unwrap().parse().unwrap();
     assert!(count >= 5, "{fls_line}");
 
-    // The killed launcher left its files; the next start removes them.
+    // The children, stopped by the parent-death signal, removed the dead launcher's files.
     wait_for(Duration::from_secs(5), || {
-        (!namespace_files(&ns_killed).is_empty()).then_some(())
+        namespace_files(&ns_killed).is_empty().then_some(())
     });
-    // Files of a namespace without any node are only removed once they are 1 s old.
-    std::thread::sleep(Duration::from_millis(1200));
+
+    // Now kill a whole run at once (children frozen first, so none can clean up): its files
+    // stay until the next start removes them.
+    let ns_all = ns("cutall");
+    let run = diag_run(
+        &dir.join("all"),
+        &ns_all,
+        1,
+        &["--set", "duration_s=100000"],
+    )
+    .stdout(Stdio::null())
+    .stderr(Stdio::null())
+    .spawn()
+    .unwrap();
+    let run_pid = run.id();
+    let kids = wait_for(Duration::from_secs(20), || {
+        let k = children_of(run_pid, "catena");
+        (k.len() == 3).then_some(k)
+    });
+    std::thread::sleep(Duration::from_millis(300));
+    for k in &kids {
+        catena_bus::os::send_signal(*k, catena_bus::os::SIGSTOP).unwrap();
+    }
+    let mut run = run;
+    run.kill().unwrap();
+    run.wait().unwrap();
+    for k in &kids {
+        catena_bus::os::send_signal(*k, catena_bus::os::SIGKILL).unwrap();
+    }
+    wait_for(Duration::from_secs(5), || {
+        kids.iter()
+            .all(|k| !Path::new(&format!("/proc/{k}")).exists())
+            .then_some(())
+    });
+    // Its files stay until a start removes them (run alone, this test sees them here; in
+    // parallel, another test's run may remove them first).
     let o = diag_run(
         &dir.join("next"),
         &ns("cutnext"),
@@ -354,7 +388,7 @@ fn log_info_reads_a_log_cut_short_by_kill_9_and_the_next_start_cleans_up() {
     .output()
     .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert_no_files(&ns_killed);
+    assert_no_files(&ns_all);
 }
 
 #[test]

@@ -28,11 +28,10 @@ pub enum BusError {
     #[error("{0}")]
     Usage(String),
     /// A file operation of the runtime (cleanup, recording) failed.
-    #[error("{context}: {source}")]
+    #[error("{context}: {error}")]
     Io {
         context: String,
-        #[source]
-        source: std::io::Error,
+        error: std::io::Error,
     },
 }
 

@@ -291,7 +291,7 @@ impl HeartbeatThread {
             })
             .map_err(|e| BusError::Io {
                 context: "spawning the heartbeat thread".into(),
-                source: e,
+                error: e,
             })?;
         match rx.recv() {
             Ok(Ok(())) => Ok(Self {

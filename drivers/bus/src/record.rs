@@ -31,11 +31,10 @@ use crate::services;
 /// Recording and log-reading errors.
 #[derive(Debug, thiserror::Error)]
 pub enum RecordError {
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Io {
         path: PathBuf,
-        #[source]
-        source: std::io::Error,
+        error: std::io::Error,
     },
     #[error("{path}: MCAP: {detail}")]
     Mcap { path: PathBuf, detail: String },
@@ -298,12 +297,12 @@ impl Recorder {
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).map_err(|e| RecordError::Io {
                 path: dir.to_path_buf(),
-                source: e,
+                error: e,
             })?;
         }
         let file = File::create(path).map_err(|e| RecordError::Io {
             path: path.to_path_buf(),
-            source: e,
+            error: e,
         })?;
         let mut writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
@@ -455,7 +454,7 @@ impl Recorder {
             .spawn(move || write_loop(writer, rx, &wpath))
             .map_err(|e| RecordError::Io {
                 path: path.to_path_buf(),
-                source: e,
+                error: e,
             })?;
         Ok(Recorder {
             topics,
@@ -563,11 +562,11 @@ fn write_loop(mut w: McapWriter, rx: Receiver<Cmd>, path: &Path) -> Result<(), R
     let buf = w.into_inner();
     let file = buf.into_inner().map_err(|e| RecordError::Io {
         path: path.to_path_buf(),
-        source: e.into_error(),
+        error: e.into_error(),
     })?;
     file.sync_all().map_err(|e| RecordError::Io {
         path: path.to_path_buf(),
-        source: e,
+        error: e,
     })
 }
 
@@ -613,7 +612,7 @@ pub struct LogInfo {
 pub fn read_log_info(path: &Path) -> Result<LogInfo, RecordError> {
     let io_err = |e: std::io::Error| RecordError::Io {
         path: path.to_path_buf(),
-        source: e,
+        error: e,
     };
     let mut file = File::open(path).map_err(io_err)?;
     let file_bytes = file.metadata().map_err(io_err)?.len();

@@ -203,16 +203,9 @@ impl fmt::Display for LaunchError {
     }
 }
 
-impl std::error::Error for LaunchError {
-    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
-        match self {
-            LaunchError::Spawn { source, .. } | LaunchError::Io { source, .. } => Some(source),
-            LaunchError::Bus(e) => Some(e),
-            LaunchError::Record(e) => Some(e),
-            _ => None,
-        }
-    }
-}
+/// The cause is part of the message (`Display`), so `source()` is left empty: printed with
+/// `{:#}` nothing repeats.
+impl std::error::Error for LaunchError {}
 
 impl From<BusError> for LaunchError {
     fn from(e: BusError) -> Self {
@@ -612,10 +605,11 @@ impl Drop for Session {
 }
 
 fn validate(cfg: &SessionConfig) -> Result<(), LaunchError> {
-    catena_bus::node::validate_namespace(&cfg.namespace)?;
+    let config = |e: BusError| LaunchError::Config(e.to_string());
+    catena_bus::node::validate_namespace(&cfg.namespace).map_err(config)?;
     let mut seen = std::collections::BTreeSet::new();
     for n in &cfg.nodes {
-        catena_bus::node::validate_node_name(&n.name)?;
+        catena_bus::node::validate_node_name(&n.name).map_err(config)?;
         if n.name == EXECUTIVE {
             return Err(LaunchError::Config(format!(
                 "'{EXECUTIVE}' is the launcher itself, not a node to start"
