@@ -29,8 +29,8 @@ pub enum ClockArg {
 
 #[derive(clap::Args, Debug)]
 pub struct NodeArgs {
-    /// Process to run: sim, navigator, perception, planner, controller; diagnostic: clock,
-    /// talker, listener, fls-echo.
+    /// Process to run: sim, navigator, perception, planner, controller; recorded sensor data:
+    /// aris-replay; diagnostic: clock, talker, listener, fls-echo.
     pub name: String,
     /// Bus namespace (runs in different namespaces never see each other).
     #[arg(long, default_value = "vehicle")]
