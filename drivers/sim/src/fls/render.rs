@@ -1,7 +1,7 @@
 //! FLS image formation by ray casting.
 //!
 //! For every beam, `azimuth_subrays x elevation_rays` rays leave the sonar origin across the
-//! beam width and across 1.5 x the elevation aperture. Each ray stops at the first surface it
+//! beam width and across 1.8 x the elevation aperture. Each ray stops at the first surface it
 //! meets (so objects cast acoustic shadows) and returns an energy
 //! `pattern(el) * dOmega * sigma(beta) / cos(beta)` (backscatter per unit area times the
 //! area `r^2 dOmega / cos(beta)` a ray covers, see [`BackscatterConfig`]). Consecutive rays of
