@@ -112,7 +112,9 @@ fn footprint(a: FootprintArgs) -> anyhow::Result<ExitCode> {
         let b = f.beam_bearing_rad();
         let (lo, hi) = b
             .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, c), &x| (a.min(x), c.max(x)));
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, c), &x| {
+                (a.min(x), c.max(x))
+            });
         hi - lo
     };
     println!(
