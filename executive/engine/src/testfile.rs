@@ -71,6 +71,8 @@ pub struct TestOutcome {
     /// Tick on which the root finished.
     pub finished_at: Option<u64>,
     pub trace: Vec<Status>,
+    /// Problems that do not fail the test (a mock that matches no node).
+    pub warnings: Vec<Diagnostic>,
 }
 
 impl TestOutcome {
@@ -95,8 +97,14 @@ impl TestOutcome {
         };
         if self.passed() {
             let _ = writeln!(s, "PASS {f} ({end})");
+            for w in &self.warnings {
+                let _ = writeln!(s, "  {w}");
+            }
         } else {
             let _ = writeln!(s, "FAIL {f} ({end})");
+            for w in &self.warnings {
+                let _ = writeln!(s, "  {w}");
+            }
             for m in &self.mismatches {
                 let _ = writeln!(s, "  {m}");
             }
@@ -326,6 +334,7 @@ fn error_outcome(file: &Path, e: LoadError) -> TestOutcome {
         ticks_run: 0,
         finished_at: None,
         trace: Vec::new(),
+        warnings: Vec::new(),
     }
 }
 
@@ -499,19 +508,20 @@ pub fn run_test_source(path: &Path, text: &str, registry: &Registry) -> TestOutc
         Ok(t) => t,
         Err(e) => return error_outcome(path, e),
     };
-    let mut unmatched = Vec::new();
+    // A mock for a node the tree does not have is allowed (one test file may serve several
+    // trees), but reported.
+    let mut warnings = Vec::new();
     for (name, span, h) in &handles {
         if h.matched() == 0 {
-            unmatched.push(Diagnostic::error(
+            warnings.push(Diagnostic::warning(
                 span,
                 format!("mock '{name}' matches no leaf or subtree of the tree (by name or kind)"),
             ));
         }
     }
-    if !unmatched.is_empty() {
-        return error_outcome(path, LoadError::new(unmatched));
-    }
-    run_loop(path, &mut tree, tick_s, limit, &sets, &expect)
+    let mut o = run_loop(path, &mut tree, tick_s, limit, &sets, &expect);
+    o.warnings = warnings;
+    o
 }
 
 fn run_loop(
@@ -626,7 +636,11 @@ fn run_loop(
                 Some((got, by)) => mm.push(format!(
                     "{what} {key}: expected {want}, got {got} (by {by})"
                 )),
-                None => mm.push(format!("{what} {key}: no node has this name or kind")),
+                // A node the tree does not have was ticked (and halted) 0 times.
+                None if *want == 0 => {}
+                None => mm.push(format!(
+                    "{what} {key}: expected {want}, but no node has this name or kind"
+                )),
             }
         }
     }
@@ -649,5 +663,6 @@ fn run_loop(
         ticks_run,
         finished_at,
         trace,
+        warnings: Vec::new(),
     }
 }

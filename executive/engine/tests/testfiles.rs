@@ -64,7 +64,7 @@ expect:
         "ticks: expected 3, finished on tick 2",
         "trace: expected [running, success] (2 ticks), got [running, failure] (2 ticks); first difference at tick 2",
         "ticked A: expected 2, got 1 (by kind)",
-        "ticked Nobody: no node has this name or kind",
+        "ticked Nobody: expected 1, but no node has this name or kind",
         "halted B: expected 1, got 0 (by kind)",
         "blackboard x: expected 1, but the key has no value",
     ] {
@@ -143,11 +143,21 @@ expect:
 }
 
 #[test]
-fn a_mock_that_matches_nothing_is_an_error() {
-    let o = run("main: { Sequence: [A] }\nmocks: { A: [success], Ghost: [success] }\nexpect: { status: success }\n");
+fn a_mock_that_matches_nothing_is_a_warning() {
+    // As in the example: a mock and a zero count for a node the tree does not have.
+    let o = run("main: { Sequence: [A] }\nmocks: { A: [success], Ghost: [success] }\nexpect: { status: success, halted: { Ghost: 0 } }\n");
+    assert!(o.passed(), "{}", o.report());
     assert!(
         o.report()
-            .contains("t.test.yaml:2:24: error: mock 'Ghost' matches no leaf or subtree"),
+            .contains("t.test.yaml:2:24: warning: mock 'Ghost' matches no leaf or subtree"),
+        "{}",
+        o.report()
+    );
+    let o =
+        run("main: { Sequence: [A] }\nmocks: { A: [success] }\nexpect: { ticked: { Ghost: 1 } }\n");
+    assert!(
+        o.report()
+            .contains("ticked Ghost: expected 1, but no node has this name or kind"),
         "{}",
         o.report()
     );
