@@ -468,6 +468,10 @@ fn same_seed_same_bytes_other_seed_other_bytes() {
     let c = r.render(&scene, &pose, 1.0, &mut ChaCha8Rng::seed_from_u64(43));
     assert_eq!(a.samples, b.samples);
     assert_ne!(a.samples, c.samples);
+    // A second renderer built from the same configuration gives the same bytes too.
+    let r2 = renderer(cfg.clone());
+    let d = r2.render(&scene, &pose, 1.0, &mut ChaCha8Rng::seed_from_u64(42));
+    assert_eq!(a.samples, d.samples);
     assert_eq!(a.samples.len(), 128 * 500);
     // Consecutive frames from one stream differ (independent speckle).
     let mut rng = ChaCha8Rng::seed_from_u64(42);
