@@ -138,8 +138,19 @@ struct JsonTopic<T: Message + JsonMessage> {
 
 impl<T: Message + JsonMessage> Topic for JsonTopic<T> {
     fn record(&mut self, step: &Step, out: &mut Vec<Cmd>) {
-        for m in self.sub.take(step) {
-            let h = *m.header();
+        // `take` orders by (step, stamp, seq); messages of two publishers that tie on all
+        // three are put in the order of their JSON text, so the file never depends on which
+        // publisher's sample arrived first.
+        let mut msgs: Vec<(Header, Vec<u8>, T)> = self
+            .sub
+            .take(step)
+            .into_iter()
+            .map(|m| (*m.header(), m.to_json().to_string().into_bytes(), m))
+            .collect();
+        msgs.sort_by(|a, b| {
+            (a.0.step, a.0.stamp_ns, a.0.seq, &a.1).cmp(&(b.0.step, b.0.stamp_ns, b.0.seq, &b.1))
+        });
+        for (h, json, m) in msgs {
             let mut push = |channel: u16, data: Vec<u8>| {
                 out.push(Cmd::Msg {
                     channel,
@@ -149,7 +160,7 @@ impl<T: Message + JsonMessage> Topic for JsonTopic<T> {
                     data,
                 })
             };
-            push(self.channel, m.to_json().to_string().into_bytes());
+            push(self.channel, json);
             for (ch, view) in &self.views {
                 push(*ch, view(&m));
             }
