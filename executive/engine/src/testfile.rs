@@ -42,7 +42,14 @@ const EXPECT_KEYS: &[&str] = &[
     "halted",
     "blackboard",
 ];
-const MOCK_KEYS: &[&str] = &["statuses", "status", "outputs", "reason", "halt_ticks"];
+const MOCK_KEYS: &[&str] = &[
+    "statuses",
+    "status",
+    "outputs",
+    "reason",
+    "code",
+    "halt_ticks",
+];
 
 #[derive(Debug, Default)]
 struct Expect {
@@ -274,7 +281,7 @@ impl Parser<'_> {
                                 ok = false;
                             }
                         },
-                        "reason" => match self.reason(v) {
+                        "reason" | "code" => match self.reason(v) {
                             Some((code, msg, _)) => {
                                 if let Some(c) = code {
                                     spec.reason_code = c;
