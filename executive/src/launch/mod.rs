@@ -539,15 +539,22 @@ impl Session {
         self.node = None;
         // 4. Children: SIGTERM, grace, SIGKILL, reap.
         child::stop_all(&mut self.children, self.cfg.stop_grace);
-        // 5. Files of the run.
-        match cleanup::clean_namespace(&self.cfg.namespace) {
-            Ok(r) if r.alive_nodes > 0 => tracing::warn!(
-                "namespace '{}': {} node(s) still alive after stop",
-                self.cfg.namespace,
-                r.alive_nodes
-            ),
-            Ok(_) => {}
-            Err(e) => tracing::warn!("cleaning namespace '{}': {e}", self.cfg.namespace),
+        // 5. Files of the run. Retried briefly: another run's start may be cleaning the same
+        //    dead nodes at this moment (then one of the two cleanups skips them).
+        for attempt in 0..10 {
+            match cleanup::clean_namespace(&self.cfg.namespace) {
+                Ok(r) if r.alive_nodes > 0 && attempt == 9 => tracing::warn!(
+                    "namespace '{}': {} node(s) still alive after stop",
+                    self.cfg.namespace,
+                    r.alive_nodes
+                ),
+                Ok(_) => {}
+                Err(e) => tracing::warn!("cleaning namespace '{}': {e}", self.cfg.namespace),
+            }
+            if cleanup::namespace_files(&self.cfg.namespace).is_empty() {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(20));
         }
         self.report.leftover_files = cleanup::namespace_files(&self.cfg.namespace);
         if !self.report.leftover_files.is_empty() {
