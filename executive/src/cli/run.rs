@@ -70,6 +70,11 @@ pub enum Outcome {
 pub trait MissionHook {
     /// Handles step `step` (inputs stamped <= k; outputs are consumed in step k + 1).
     fn on_step(&mut self, step: &Step, node: &mut BusNode) -> anyhow::Result<ControlFlow<Outcome>>;
+
+    /// Called once after the last step with the mission's outcome (e.g. to write a report).
+    fn finish(&mut self, _outcome: &Outcome, _ctx: &MissionContext) -> anyhow::Result<()> {
+        Ok(())
+    }
 }
 
 /// What a hook is built from.
@@ -80,6 +85,12 @@ pub struct MissionContext {
     pub out_dir: PathBuf,
     /// Mission-wide `--set` values (not the `NODE.KEY` ones).
     pub params: Params,
+    /// The same values parsed as YAML, as blackboard overrides for a mission file.
+    pub overrides: Vec<(String, catena_engine::Value)>,
+    /// Distance within which the report counts a link as visited, m.
+    pub visit_tolerance_m: f64,
+    /// Wall-clock start of the run (for the report's wall time and speed-up only).
+    pub started: std::time::Instant,
 }
 
 /// First hook: runs `duration_s` (default 60) of simulated time, publishing `mission/status`
@@ -137,8 +148,19 @@ impl MissionHook for TimedHook {
 }
 
 /// Builds the mission's hook. (The behaviour tree replaces `TimedHook` here.)
+/// A mission file runs its behaviour tree (with the run report); the mission name `diag`
+/// runs the [`TimedHook`] (bus diagnostics).
 fn make_hook(ctx: &MissionContext, node: &mut BusNode) -> anyhow::Result<Box<dyn MissionHook>> {
-    Ok(Box::new(TimedHook::new(ctx, node)?))
+    if ctx.mission == "diag" {
+        return Ok(Box::new(TimedHook::new(ctx, node)?));
+    }
+    let collector = crate::report::Collector::new(&ctx.world, ctx.seed, ctx.visit_tolerance_m)?;
+    Ok(Box::new(crate::mission::TreeHook::new(
+        Path::new(&ctx.mission),
+        ctx.overrides.clone(),
+        node,
+        collector,
+    )?))
 }
 
 /// The step loop: until the hook ends the mission or the session fails.
@@ -228,6 +250,40 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
             }
         }
     }
+    let started = std::time::Instant::now();
+    // A mission file is loaded and checked before any process starts: its errors (and bad
+    // --set values) exit here, located, with nothing started and nothing written.
+    let mut overrides = Vec::new();
+    for (k, v) in common.iter() {
+        let value = catena_engine::Value::from_yaml_str(v)
+            .map_err(|e| anyhow::anyhow!("--set {k}={v}: {e}"))?;
+        overrides.push((k.to_string(), value));
+    }
+    let mut visit_tolerance_m = 0.3;
+    if a.mission != "diag" {
+        let mission = crate::mission::check_mission(Path::new(&a.mission), overrides.clone())?;
+        if let Some(v) = mission
+            .initial_blackboard()
+            .get("arrival_tolerance_m")
+            .and_then(|v| v.as_f64())
+        {
+            visit_tolerance_m = v;
+        }
+    }
+    // On the simulated vehicle the navigator starts from the dive point's surface fix (what
+    // GPS gives a real vehicle before it dives): the world's start position.
+    if a.clock_owner == "sim" && a.nodes.iter().any(|n| n == "navigator") {
+        let world = catena_sim::world::World::resolve(&a.world)
+            .map_err(|e| anyhow::anyhow!("world '{}': {e}", a.world))?;
+        let [n, e, _] = world.vehicle_start.position_ned_m;
+        let nav = per_node.entry("navigator".to_string()).or_default();
+        if !nav.contains("initial_north_m") {
+            nav.set("initial_north_m", n.to_string());
+        }
+        if !nav.contains("initial_east_m") {
+            nav.set("initial_east_m", e.to_string());
+        }
+    }
     let out_dir = match &a.out {
         Some(d) => d.clone(),
         None => default_out_dir(&a.mission, a.seed)?,
@@ -264,12 +320,19 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
         world: a.world.clone(),
         out_dir: out_dir.clone(),
         params: common,
+        overrides,
+        visit_tolerance_m,
+        started,
     };
 
     let mut session = match Session::start(cfg) {
         Ok(s) => s,
         Err(e) => {
             eprintln!("error: {e}");
+            if a.out.is_none() {
+                // The reserved run directory, if nothing was written into it.
+                let _ = std::fs::remove_dir(&out_dir);
+            }
             print_outcome(&out_dir, &Outcome::Failure(e.reason()), None);
             return Ok(ExitCode::FAILURE);
         }
@@ -282,6 +345,9 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
     let outcome = match make_hook(&ctx, session.node()) {
         Ok(mut hook) => {
             let o = step_loop(&mut session, hook.as_mut());
+            if let Err(e) = hook.finish(&o, &ctx) {
+                eprintln!("error: writing the run report: {e:#}");
+            }
             drop(hook); // the executive's ports go before the session
             o
         }
