@@ -2,8 +2,8 @@
 //! 1-3.5 m, 5 mm pixels: a 507 x 366 Cartesian image): polar -> Cartesian, FFTs, registration of
 //! one frame pair, enhancement of 3 frames. One thread.
 //!
-//! Times are the benchmark thread's CPU time (from `/proc/thread-self/schedstat`, falling back to
-//! wall time elsewhere), so that other processes sharing the machine do not inflate them.
+//! Times are the benchmark thread's CPU time (`CLOCK_THREAD_CPUTIME_ID`, wall time where it is
+//! missing), so that other processes sharing the machine do not inflate them.
 //!
 //! Run: `cargo bench -p catena-perception --bench registration [-- <filter>]`
 
@@ -13,28 +13,13 @@ use catena_perception::polar::synthetic::{SeabedTexture, SyntheticSonar};
 use catena_perception::polar::{Image, PolarToCartesian};
 use catena_perception::registration::{Motion2, Registrar, RegistrationConfig};
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-mod cputime {
-    use std::time::Duration;
-    /// CPU time consumed by this thread, if the kernel exposes it.
-    pub fn thread_cpu() -> Option<Duration> {
-        let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
-        let ns: u64 = s.split_whitespace().next()?.parse().ok()?;
-        Some(Duration::from_nanos(ns))
-    }
-}
+mod common;
 
 /// Runs `f` `iters` times and returns the thread CPU time taken (wall time if unavailable).
 fn cpu_timed<R>(iters: u64, mut f: impl FnMut() -> R) -> Duration {
-    let (c0, w0) = (cputime::thread_cpu(), Instant::now());
-    for _ in 0..iters {
-        black_box(f());
-    }
-    match (c0, cputime::thread_cpu()) {
-        (Some(a), Some(b)) => b.saturating_sub(a),
-        _ => w0.elapsed(),
-    }
+    common::timed(iters, &mut f).0
 }
 
 struct Setup {
@@ -109,9 +94,9 @@ fn benches(c: &mut Criterion) {
             })
         })
     });
-    let mut fast = Registrar::new(&s.p2c, RegistrationConfig::fast()).expect("registrar");
+    let mut fast = Registrar::new(&s.p2c, RegistrationConfig::accurate()).expect("registrar");
     let fa = fast.prepare(&s.cart[0]).expect("prepare");
-    group.bench_function("registration_per_frame_streaming_fast", |b| {
+    group.bench_function("registration_per_frame_streaming_accurate", |b| {
         b.iter_custom(|n| {
             cpu_timed(n, || {
                 let p = fast.prepare(black_box(&s.cart[1])).expect("prepare");

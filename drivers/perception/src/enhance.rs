@@ -7,12 +7,13 @@
 //! `sum_i warp(frame_i) / sum_i warp(mask_i)` (frames are 0 outside their fan, so edge pixels
 //! covered by only some frames are averaged over those). The weight image is
 //! `sum_i warp(mask_i) / n`: 1 where every frame covers the pixel, less near the edges that
-//! moved; 0 where none does. Independent noise falls by about `sqrt(n)` where all cover.
+//! moved; 0 where none does. Only the newest frame's fan is computed (0 outside it).
+//! Independent noise falls by about `sqrt(n)` where all frames cover.
 
 use std::collections::VecDeque;
 
 use crate::polar::{CartesianGrid, Image};
-use crate::registration::{warp_slice_pair, Motion2};
+use crate::registration::{row_spans, warp_slice_pair_within, Motion2};
 
 /// Errors of the enhancement (sizes and parameters; never data-dependent).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -83,13 +84,28 @@ pub fn average_registered(
     let npx = grid.rows * grid.cols;
     let mut sum = frames[n - 1].data.clone();
     let mut weight = mask.data.clone();
+    // Outside the newest fan: nothing (older frames may reach there, but the image is the
+    // newest frame's view).
+    for (s, &m) in sum.iter_mut().zip(&mask.data) {
+        if m == 0.0 {
+            *s = 0.0;
+        }
+    }
     let mut tmp = vec![0.0f32; npx];
     let mut tmp_w = vec![0.0f32; npx];
+    // Only the newest frame's fan is computed: the enhanced image lives there.
+    let spans = row_spans(mask);
     // Pose of the newest frame in frame i, built from the newest backwards.
     let mut pose = Motion2::IDENTITY;
     for i in (0..n - 1).rev() {
         pose = motions[i + 1].then(&pose);
-        warp_slice_pair([&frames[i].data, &mask.data], grid, &pose, [&mut tmp, &mut tmp_w]);
+        warp_slice_pair_within(
+            [&frames[i].data, &mask.data],
+            grid,
+            &pose,
+            [&mut tmp, &mut tmp_w],
+            &spans,
+        );
         for (s, t) in sum.iter_mut().zip(&tmp) {
             *s += t;
         }

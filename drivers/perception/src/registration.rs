@@ -186,9 +186,10 @@ pub struct RegistrationConfig {
     /// round: refines the spectral rotation cheaply so that the final round is not smeared by
     /// the residual rotation.
     pub coarse_round: bool,
-    /// Final round at full resolution (true, the default: best accuracy) or at half
-    /// resolution (false: about 3x cheaper, about twice the error in pixels — still a
-    /// fraction of a millimetre at 5 mm pixels, ample for enhancement and grouping).
+    /// Final round at full resolution (true: best accuracy, [`RegistrationConfig::accurate`])
+    /// or at half resolution (false, the default: about 2.5x cheaper per frame, errors about
+    /// 1.3x larger in pixels — 0.07 px worst on the synthetic 5 mm fan, a fraction of a
+    /// millimetre, ample for enhancement and grouping).
     pub full_resolution: bool,
     /// Extra final-level two-band rounds after the first (each: one warp, two band FFTs and
     /// two inverse FFTs).
@@ -215,6 +216,10 @@ pub struct RegistrationConfig {
     /// `1 - exp(-f^2 / (2 lowcut^2))`, which removes the smooth sensor-fixed intensity pattern
     /// (range gain, beam pattern) that would pull the estimate towards no motion. 0 = off.
     pub lowcut_cycles_px: f64,
+    /// Minimum standard deviation of the intensities inside the fan window (raw sample units)
+    /// for a frame to be registered at all: blank, saturated or flat frames have no texture
+    /// (their phase correlation would only match rounding residue of the window shape).
+    pub min_texture_std: f64,
     /// Minimum peak-to-sidelobe ratio for the image estimate to be trusted.
     pub min_psr: f64,
     /// Minimum normalised peak height (0..1) for the image estimate to be trusted.
@@ -231,7 +236,7 @@ impl Default for RegistrationConfig {
             taper_m: 0.06,
             split_taper_m: 0.1,
             coarse_round: true,
-            full_resolution: true,
+            full_resolution: false,
             refine_iterations: 0,
             estimate_rotation: true,
             max_rotation_rad: 8f64.to_radians(),
@@ -243,6 +248,7 @@ impl Default for RegistrationConfig {
             angle_highpass_rad: 10f64.to_radians(),
             peak_sigma_px: 1.5,
             lowcut_cycles_px: 0.02,
+            min_texture_std: 0.5,
             min_psr: 10.0,
             min_peak: 0.02,
             max_deviation_m: 0.1,
@@ -252,12 +258,17 @@ impl Default for RegistrationConfig {
 }
 
 impl RegistrationConfig {
-    /// The cheaper preset: both two-band rounds at half resolution (about 3x cheaper per
-    /// frame; on the synthetic tests about 0.08 px / 0.03 deg worst instead of 0.06 px /
-    /// 0.03 deg).
+    /// The cheaper preset, identical to the default: both two-band rounds at half resolution.
     pub fn fast() -> RegistrationConfig {
+        RegistrationConfig::default()
+    }
+
+    /// The accurate preset: the final two-band round at full resolution (about 2.5x the cost
+    /// per frame; on the synthetic tests 0.05 px / 0.02 deg worst instead of 0.07 px /
+    /// 0.02 deg).
+    pub fn accurate() -> RegistrationConfig {
         RegistrationConfig {
-            full_resolution: false,
+            full_resolution: true,
             ..RegistrationConfig::default()
         }
     }
@@ -288,6 +299,9 @@ impl RegistrationConfig {
         }
         if !(self.min_psr.is_finite() && self.min_peak.is_finite()) {
             return bad("min_psr and min_peak must be finite");
+        }
+        if !(self.min_texture_std.is_finite() && self.min_texture_std >= 0.0) {
+            return bad("min_texture_std must be >= 0");
         }
         if !pos(self.max_deviation_m) || !pos(self.max_deviation_rad) {
             return bad("max_deviation_m and max_deviation_rad must be > 0");
@@ -345,9 +359,19 @@ struct LevelFrame {
 /// A frame ready for registration (computed once per frame, reused for two pairs).
 #[derive(Debug, Clone)]
 pub struct PreparedFrame {
-    /// Full resolution, then (if enabled) half resolution.
+    /// One per level of the registrar (see `Registrar::full` / `half`).
     levels: Vec<LevelFrame>,
     signature: Vec<f32>,
+    /// Window-weighted standard deviation of the frame's intensities, raw sample units.
+    texture_std: f64,
+}
+
+impl PreparedFrame {
+    /// Window-weighted standard deviation of the frame's intensities (raw sample units): a
+    /// measure of how much texture there is to register.
+    pub fn texture_std(&self) -> f64 {
+        self.texture_std
+    }
 }
 
 /// One bilinear tap of the rotation signature into the half spectrum.
@@ -719,6 +743,8 @@ pub struct Registrar {
     half: Option<usize>,
     /// Index of the level of the final rounds (and of the rotation signature).
     fine: usize,
+    /// The full-resolution apodised window.
+    window_full: Image,
     sig_taps: Vec<SigTap>,
     reduced: Vec<f32>,
 }
@@ -811,6 +837,7 @@ impl Registrar {
             full,
             half,
             fine,
+            window_full: window,
             sig_taps,
             reduced,
         })
@@ -821,9 +848,9 @@ impl Registrar {
         &self.cfg
     }
 
-    /// The apodised window of the final level (full resolution by default).
+    /// The apodised fan window (full resolution).
     pub fn window(&self) -> &Image {
-        &self.levels[self.fine].window
+        &self.window_full
     }
 
     /// Size of the final level's band FFTs, (rows, cols).
@@ -846,6 +873,23 @@ impl Registrar {
     /// Windowing, band FFTs (per level) and rotation signature of one frame.
     pub fn prepare(&mut self, img: &Image) -> Result<PreparedFrame, RegistrationError> {
         self.check_image(img)?;
+        let texture_std = {
+            let (mut sw, mut s1, mut s2) = (0.0f64, 0.0f64, 0.0f64);
+            for (&v, &w) in img.data.iter().zip(&self.window_full.data) {
+                if v.is_finite() && w > 0.0 {
+                    let (v, w) = (v as f64, w as f64);
+                    sw += w;
+                    s1 += w * v;
+                    s2 += w * v * v;
+                }
+            }
+            if sw > 0.0 {
+                let m = s1 / sw;
+                (s2 / sw - m * m).max(0.0).sqrt()
+            } else {
+                0.0
+            }
+        };
         let mut levels: Vec<Option<LevelFrame>> = vec![None; self.levels.len()];
         if let Some(f) = self.full {
             levels[f] = Some(self.levels[f].prepare(&img.data)?);
@@ -860,7 +904,11 @@ impl Registrar {
         // Every level was prepared just above.
         let levels: Vec<LevelFrame> = levels.into_iter().flatten().collect();
         let signature = self.signature(&levels[self.fine].bands);
-        Ok(PreparedFrame { levels, signature })
+        Ok(PreparedFrame {
+            levels,
+            signature,
+            texture_std,
+        })
     }
 
     /// Rotation signature from the summed power spectra of the full-resolution bands.
@@ -946,6 +994,19 @@ impl Registrar {
         }
         let predicted = predicted.filter(|p| p.is_finite());
         let cfg = self.cfg.clone();
+        if prev.texture_std < cfg.min_texture_std || cur.texture_std < cfg.min_texture_std {
+            tracing::trace!(prev = prev.texture_std, cur = cur.texture_std, "no texture to register");
+            let (motion, source) = match predicted {
+                Some(p) => (p, MotionSource::Predicted),
+                None => (Motion2::IDENTITY, MotionSource::Unavailable),
+            };
+            return Ok(Registration {
+                motion,
+                source,
+                image_motion: Motion2::IDENTITY,
+                quality: RegistrationQuality::default(),
+            });
+        }
         // 1. Coarse rotation from the spectra.
         let (mut theta0, rot_peak) = if cfg.estimate_rotation {
             let (lo, hi) = match predicted {
@@ -1034,7 +1095,7 @@ impl Registrar {
 /// (bilinear, 0 where the source falls outside), `m` = pose of the newer frame in the older.
 /// `src` and `out` are `grid.rows x grid.cols`.
 pub fn warp_slice(src: &[f32], grid: &CartesianGrid, m: &Motion2, out: &mut [f32]) {
-    warp_n([src], grid, m, [out]);
+    warp_n([src], grid, m, [out], None);
 }
 
 /// [`warp_slice`] of two images with the same motion in one pass (e.g. a frame and its
@@ -1045,7 +1106,33 @@ pub fn warp_slice_pair(
     m: &Motion2,
     out: [&mut [f32]; 2],
 ) {
-    warp_n(src, grid, m, out);
+    warp_n(src, grid, m, out, None);
+}
+
+/// Column range `[start, end)` of the non-zero pixels of each row of a mask (`(0, 0)` for an
+/// empty row), to restrict [`warp_slice_pair_within`] to a frame's fan.
+pub fn row_spans(mask: &Image) -> Vec<(usize, usize)> {
+    (0..mask.rows)
+        .map(|r| {
+            let row = &mask.data[r * mask.cols..(r + 1) * mask.cols];
+            match (row.iter().position(|&v| v != 0.0), row.iter().rposition(|&v| v != 0.0)) {
+                (Some(a), Some(b)) => (a, b + 1),
+                _ => (0, 0),
+            }
+        })
+        .collect()
+}
+
+/// [`warp_slice_pair`] computing only the output columns inside `spans` (one per row, see
+/// [`row_spans`]); the other output pixels are 0.
+pub fn warp_slice_pair_within(
+    src: [&[f32]; 2],
+    grid: &CartesianGrid,
+    m: &Motion2,
+    out: [&mut [f32]; 2],
+    spans: &[(usize, usize)],
+) {
+    warp_n(src, grid, m, out, Some(spans));
 }
 
 fn warp_n<const N: usize>(
@@ -1053,10 +1140,16 @@ fn warp_n<const N: usize>(
     grid: &CartesianGrid,
     m: &Motion2,
     mut out: [&mut [f32]; N],
+    spans: Option<&[(usize, usize)]>,
 ) {
     let (rows, cols) = (grid.rows, grid.cols);
     let n = rows * cols;
-    if rows < 2 || cols < 2 || src.iter().any(|s| s.len() < n) || out.iter().any(|o| o.len() < n) {
+    if rows < 2
+        || cols < 2
+        || src.iter().any(|s| s.len() < n)
+        || out.iter().any(|o| o.len() < n)
+        || spans.is_some_and(|s| s.len() < rows)
+    {
         for o in out.iter_mut() {
             o.fill(0.0);
         }
@@ -1091,8 +1184,12 @@ fn warp_n<const N: usize>(
                 hi = hi.min(a.max(b));
             }
         }
-        let k0 = lo.max(0.0).ceil() as usize;
-        let k1 = if hi < 0.0 { 0 } else { (hi.floor() as usize + 1).min(cols) };
+        let mut k0 = lo.max(0.0).ceil() as usize;
+        let mut k1 = if hi < 0.0 { 0 } else { (hi.floor() as usize + 1).min(cols) };
+        if let Some(sp) = spans {
+            k0 = k0.max(sp[row].0);
+            k1 = k1.min(sp[row].1);
+        }
         for o in out.iter_mut() {
             let dst = &mut o[span.clone()];
             if k0 >= k1 {
@@ -1419,7 +1516,8 @@ mod tests {
         let p2c = PolarToCartesian::new(&bearings, f.num_samples, f.range_start_m, f.range_end_m, None).unwrap();
         let g = *p2c.grid();
         let a = p2c.to_image(&f.samples).unwrap();
-        let mut reg = Registrar::new(&p2c, RegistrationConfig::default()).unwrap();
+        for cfg in [RegistrationConfig::default(), RegistrationConfig::accurate()] {
+        let mut reg = Registrar::new(&p2c, cfg).unwrap();
         for m in [Motion2::new(0.043, -0.021, 0.0), Motion2::new(-0.02, 0.035, 0.6f64.to_radians()), Motion2::new(0.05, 0.0, -1.1f64.to_radians())] {
             let mut b = warp_image(&a, &g, &m);
             for (v, w) in b.data.iter_mut().zip(&p2c.mask().data) {
@@ -1436,7 +1534,8 @@ mod tests {
             assert_eq!(out.source, MotionSource::Image);
             // 1 cm pixels and a fan centre 13 m out: 0.005 deg of rotation error is already
             // 0.1 px there, hence the looser translation bound than on the 5 mm synthetic fan.
-            assert!(et < 0.25 && er < 0.05, "error {et:.3} px {er:.4} deg");
+            assert!(et < 0.3 && er < 0.05, "error {et:.3} px {er:.4} deg");
+        }
         }
     }
 
@@ -1499,7 +1598,7 @@ mod tests {
             Motion2::new(0.04, -0.02, -0.45f64.to_radians()),
             Motion2::new(0.0137, 0.0061, 3.1f64.to_radians()),
         ];
-        for (name, cfg) in [("default", RegistrationConfig::default()), ("fast", RegistrationConfig::fast())] {
+        for (name, cfg) in [("default", RegistrationConfig::default()), ("accurate", RegistrationConfig::accurate())] {
             let mut reg = Registrar::new(&r.p2c, cfg).unwrap();
             let mut worst = (0.0f64, 0.0f64);
             for (k, m) in cases.iter().enumerate() {
