@@ -1,18 +1,35 @@
 //! `Wait`: succeeds once `duration_s` seconds of engine time have passed since it started.
 
-use catena_engine::{Leaf, LeafCtx, LeafKind, LeafResult, PortSpec, PortType, Status, TIME_EPS_S};
+use catena_engine::{
+    Leaf, LeafCtx, LeafKind, LeafResult, PortSpec, PortType, Status, Value, TIME_EPS_S,
+};
 
 pub fn kind() -> LeafKind {
     LeafKind::action(
         "Wait",
         "Succeeds after duration_s seconds of engine time (running until then)",
-        |_| Ok(Box::new(Wait { until_s: 0.0 })),
+        |init| {
+            // A literal duration is checked at load time (`catena validate`); a "{key}" one
+            // when the leaf starts.
+            if let Some(d) = init.literal("duration_s").and_then(Value::as_f64) {
+                check_duration(d)?;
+            }
+            Ok(Box::new(Wait { until_s: 0.0 }))
+        },
     )
     .port(PortSpec::input(
         "duration_s",
         PortType::F64,
         "seconds of engine time, >= 0",
     ))
+}
+
+fn check_duration(d: f64) -> Result<(), String> {
+    if d >= 0.0 && d.is_finite() {
+        Ok(())
+    } else {
+        Err(format!("duration_s = {d}: must be a finite number >= 0"))
+    }
 }
 
 struct Wait {
@@ -32,9 +49,7 @@ impl Wait {
 impl Leaf for Wait {
     fn start(&mut self, ctx: &mut LeafCtx<'_>) -> LeafResult {
         let d: f64 = ctx.input("duration_s")?;
-        if !(d >= 0.0 && d.is_finite()) {
-            return Err(ctx.failure("bad_input", format!("duration_s = {d}: must be >= 0")));
-        }
+        check_duration(d).map_err(|e| ctx.failure("bad_input", e))?;
         self.until_s = ctx.now_s() + d;
         Ok(self.poll(ctx.now_s()))
     }
@@ -69,5 +84,25 @@ mod tests {
         let r = t.tick(0.0);
         assert_eq!(r.status, Status::Failure);
         assert_eq!(r.failure.unwrap().code, "bad_input");
+    }
+
+    #[test]
+    fn a_bad_literal_duration_is_a_located_load_error() {
+        let mut reg = catena_engine::Registry::new();
+        crate::register_standard(&mut reg).unwrap();
+        let opts = catena_engine::LoadOptions::default();
+        for bad in ["-1", ".nan", ".inf"] {
+            let src = format!("main:\n  Wait: {{ duration_s: {bad} }}\n");
+            let m = catena_engine::Mission::from_source(
+                std::path::Path::new("t.yaml"),
+                &src,
+                &reg,
+                &opts,
+            )
+            .unwrap();
+            let e = m.build(&reg, &opts).err().unwrap().to_string();
+            assert!(e.starts_with("t.yaml:2:3: error: Wait: duration_s = "), "{e}");
+            assert!(e.ends_with("must be a finite number >= 0"), "{e}");
+        }
     }
 }
