@@ -101,7 +101,10 @@ mod tests {
             )
             .unwrap();
             let e = m.build(&reg, &opts).err().unwrap().to_string();
-            assert!(e.starts_with("t.yaml:2:3: error: Wait: duration_s = "), "{e}");
+            assert!(
+                e.starts_with("t.yaml:2:3: error: Wait: duration_s = "),
+                "{e}"
+            );
             assert!(e.ends_with("must be a finite number >= 0"), "{e}");
         }
     }
