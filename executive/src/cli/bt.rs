@@ -121,10 +121,10 @@ pub fn validate(a: ValidateArgs) -> anyhow::Result<ExitCode> {
                 }
                 if !m.has_main() {
                     println!(
-                        "ok {}: library of {} subtrees ({} warnings)",
+                        "ok {}: library of {} ({})",
                         f.display(),
-                        m.subtree_names().len(),
-                        m.warnings().len()
+                        count(m.subtree_names().len(), "subtree"),
+                        count(m.warnings().len(), "warning")
                     );
                     continue;
                 }
@@ -132,29 +132,37 @@ pub fn validate(a: ValidateArgs) -> anyhow::Result<ExitCode> {
                     Ok(tree) => {
                         let leaves: Vec<&str> = m.leaf_kinds().iter().map(String::as_str).collect();
                         println!(
-                            "ok {}: mission '{}', {} nodes, leaves: {} ({} warnings)",
+                            "ok {}: mission '{}', {}, leaves: {} ({})",
                             f.display(),
                             m.name(),
-                            tree.node_count(),
+                            count(tree.node_count(), "node"),
                             if leaves.is_empty() {
                                 "none".to_string()
                             } else {
                                 leaves.join(", ")
                             },
-                            m.warnings().len()
+                            count(m.warnings().len(), "warning")
                         );
                     }
                     Err(e) => {
                         bad += 1;
                         eprintln!("{e}");
-                        println!("FAILED {}: {} errors", f.display(), e.error_count());
+                        println!(
+                            "FAILED {}: {}",
+                            f.display(),
+                            count(e.error_count(), "error")
+                        );
                     }
                 }
             }
             Err(e) => {
                 bad += 1;
                 eprintln!("{e}");
-                println!("FAILED {}: {} errors", f.display(), e.error_count());
+                println!(
+                    "FAILED {}: {}",
+                    f.display(),
+                    count(e.error_count(), "error")
+                );
             }
         }
     }
@@ -163,6 +171,15 @@ pub fn validate(a: ValidateArgs) -> anyhow::Result<ExitCode> {
     } else {
         ExitCode::FAILURE
     })
+}
+
+/// `1 error`, `2 errors`.
+fn count(n: usize, noun: &str) -> String {
+    if n == 1 {
+        format!("1 {noun}")
+    } else {
+        format!("{n} {noun}s")
+    }
 }
 
 fn load(
