@@ -1154,7 +1154,8 @@ fn read_fls(f: &MapReader, out: &mut SensorSettings) {
     let win = range(0.5, 20.0, "m");
     c.range_start_m = f.f64_or("range_start_m", c.range_start_m, win);
     c.range_end_m = f.f64_or("range_end_m", c.range_end_m, win);
-    if c.range_start_m >= c.range_end_m {
+    let window_reported = c.range_start_m >= c.range_end_m;
+    if window_reported {
         f.issues.push(
             f.get("range_end_m")
                 .or(f.get("range_start_m"))
@@ -1193,6 +1194,9 @@ fn read_fls(f: &MapReader, out: &mut SensorSettings) {
     // The renderer's own checks (noise and backscatter ranges), located at the field.
     if let Err(e) = c.validate() {
         for r in e.0 {
+            if window_reported && r.field == "fls.range_end_m" {
+                continue; // said above, at the field
+            }
             let key = r.field.rsplit('.').next().unwrap_or("");
             let section = r.field.split('.').nth(1).unwrap_or("");
             let pos = f

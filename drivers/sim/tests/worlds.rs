@@ -197,6 +197,11 @@ fn syntax_errors_and_inconsistencies_are_located() {
         e.to_string().contains("must be larger than range_start_m"),
         "{e}"
     );
+    assert_eq!(
+        e.to_string().matches("range_end_m").count(),
+        1,
+        "said once: {e}"
+    );
 
     let e = World::from_yaml("", "e.yaml").unwrap_err();
     assert!(e.to_string().starts_with("e.yaml:1:1:"), "{e}");
