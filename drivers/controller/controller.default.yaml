@@ -20,11 +20,12 @@ pose_pid:
 # Twist PID: velocity error -> normalised wrench in [-1, 1] (times limits.max_wrench), with the
 # open-loop model and the trim added before the saturation (so the back-calculation anti-windup,
 # time constant tracking_time_s, 0 = ti_s, sees the total). integral_limit is normalised.
-# kp (notes): 5.0, 0.2, 0.5, 1.5 — heave raised to 2.0 (see the README: with 0.5 depth
-# oscillates). Integral times are not in the notes: chosen slow against each loop.
+# kp (notes): 5.0, 0.2, 0.5, 1.5 — heave and sway raised to 2.0 (see the README: with 0.5
+# depth oscillates; with 0.2 a cross current pushes the vehicle off its line for ~10 s).
+# Integral times are not in the notes: chosen slow against each loop.
 twist_pid:
   surge: {kp: 5.0, ti_s: 5.0, td_s: 0.0, integral_limit: 0.5, tracking_time_s: 0.0, derivative_filter_n: 10.0}
-  sway: {kp: 0.2, ti_s: 5.0, td_s: 0.0, integral_limit: 0.5, tracking_time_s: 0.0, derivative_filter_n: 10.0}
+  sway: {kp: 2.0, ti_s: 5.0, td_s: 0.0, integral_limit: 0.5, tracking_time_s: 0.0, derivative_filter_n: 10.0}
   heave: {kp: 2.0, ti_s: 5.0, td_s: 0.0, integral_limit: 0.5, tracking_time_s: 0.0, derivative_filter_n: 10.0}
   yaw: {kp: 1.5, ti_s: 5.0, td_s: 0.0, integral_limit: 0.5, tracking_time_s: 0.0, derivative_filter_n: 10.0}
 
@@ -50,13 +51,17 @@ limits:
 # speed / gain metres before the waypoint), plus cross_track_gain * offset towards the line
 # from where the vehicle was when the target was set. The line is re-anchored when the target
 # moves more than retarget_distance_m; below min_tangent_length_m the path-tangent yaw keeps
-# the heading. default_speed_m_s is used when a goal gives max_speed_m_s = 0.
+# the heading. default_speed_m_s is used when a goal gives max_speed_m_s = 0. With the
+# path-tangent yaw the along-track speed fades out linearly between align_full_speed_rad and
+# align_stop_rad of heading error: a new leg starts with a turn on the spot.
 waypoint:
   default_speed_m_s: 0.1
   approach_gain_per_s: 0.5
   cross_track_gain_per_s: 0.5
   retarget_distance_m: 0.05
   min_tangent_length_m: 0.3
+  align_full_speed_rad: 0.1
+  align_stop_rad: 0.35
 
 # The paper's yaw-rate controller (YawMode::LookAt): r = gain * y, y the look-at point's
 # coordinate in the frame of the middle of the FLS view (mid_range_m along the sonar axis,

@@ -139,6 +139,19 @@ impl TwistController {
     }
 }
 
+impl TwistController {
+    /// Tells the twist PIDs what the thrusters actually deliver (`achieved`, N / N m, DOF order,
+    /// from the allocation), so that a DOF starved by the priority allocation (e.g. sway while
+    /// the surge pair is saturated by a turn) does not wind up its integral.
+    pub fn track_achieved(&mut self, achieved: &[f64; 4], active: [bool; 4], dt_s: f64) {
+        for i in 0..4 {
+            if active[i] && self.max_wrench[i] > 0.0 {
+                self.pids[i].track_achieved(achieved[i] / self.max_wrench[i], dt_s);
+            }
+        }
+    }
+}
+
 /// Scales the (u, v) pair so that both fit their limits, keeping the direction.
 pub fn saturate_planar(uv: [f64; 2], max: [f64; 2]) -> [f64; 2] {
     let mut s: f64 = 1.0;

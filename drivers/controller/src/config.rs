@@ -164,6 +164,11 @@ pub struct WaypointConfig {
     pub retarget_distance_m: f64,
     /// Below this line length the path-tangent yaw keeps the current heading, m.
     pub min_tangent_length_m: f64,
+    /// Path-tangent yaw: full along-track speed while the heading error is at most this, rad.
+    pub align_full_speed_rad: f64,
+    /// Path-tangent yaw: no along-track speed (turn on the spot, the cross-track correction
+    /// still acts) from this heading error on, rad; linear in between.
+    pub align_stop_rad: f64,
 }
 
 impl Default for WaypointConfig {
@@ -174,6 +179,8 @@ impl Default for WaypointConfig {
             cross_track_gain_per_s: 0.5,
             retarget_distance_m: 0.05,
             min_tangent_length_m: 0.3,
+            align_full_speed_rad: 0.1,
+            align_stop_rad: 0.35,
         }
     }
 }
@@ -354,11 +361,14 @@ impl Default for ControllerConfig {
             // linear heave damping) the velocity loop's bandwidth, 50 / 147 kg = 0.34 rad/s, is
             // below the outer depth gain 0.5 1/s and depth oscillates (damping ratio < 0.1 with
             // any integral; measured on the test plant: 17 cm overshoot on a 1 m step, +-6 cm
-            // still after 40 s). Integral times are not in the notes: chosen slow against each
-            // loop's bandwidth; the clamp is 50% of the wrench range.
+            // still after 40 s). Sway: 2.0 instead of 0.2 for the same reason: with 0.2 (20 N
+            // per m/s against 147 kg) a 4 cm/s cross current took ~10 s to be countered and the
+            // line was flown 6-15 cm off in catena-sim (see the README, "in the loop").
+            // Integral times are not in the notes: chosen slow against each loop's bandwidth;
+            // the clamp is 50% of the wrench range.
             twist_pid: PerDof {
                 surge: PidGains::pi(5.0, 5.0, 0.5),
-                sway: PidGains::pi(0.2, 5.0, 0.5),
+                sway: PidGains::pi(2.0, 5.0, 0.5),
                 heave: PidGains::pi(2.0, 5.0, 0.5),
                 yaw: PidGains::pi(1.5, 5.0, 0.5),
             },
@@ -591,6 +601,11 @@ impl ControllerConfig {
             "waypoint.min_tangent_length_m".into(),
             w.min_tangent_length_m,
         );
+        nonneg(
+            "waypoint.align_full_speed_rad".into(),
+            w.align_full_speed_rad,
+        );
+        nonneg("waypoint.align_stop_rad".into(), w.align_stop_rad);
         let l = &self.look_at;
         nonneg("look_at.gain_rad_s_per_m".into(), l.gain_rad_s_per_m);
         nonneg("look_at.mid_range_m".into(), l.mid_range_m);

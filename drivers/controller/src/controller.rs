@@ -346,6 +346,7 @@ impl Controller {
         // --- twist stage and allocation ------------------------------------------------------
         let wrench = self.twist.update(&req, &state.twist, active, dt);
         let alloc = self.allocator.allocate(&wrench);
+        self.twist.track_achieved(&alloc.achieved, active, dt);
         let speed = (0..3).map(|i| state.twist[i].powi(2)).sum::<f64>().sqrt();
         let stopped = speed < self.cfg.status.stopped_speed_m_s
             && state.twist[3].abs() < self.cfg.status.stopped_yaw_rate_rad_s;
@@ -428,16 +429,28 @@ impl Controller {
             self.cfg.waypoint.default_speed_m_s
         }
         .min(maxv.surge.max(maxv.sway));
-        let cmd = approach
+        let yaw_mode = YawMode::from_u8(g.yaw_mode).unwrap_or(YawMode::PathTangent);
+        let mut cmd = approach
             .line
             .command([p[0], p[1]], speed, &self.cfg.waypoint);
-        let uv = world_to_body_xy(cmd.velocity_ned_m_s, state.yaw_rad);
-        let yaw_mode = YawMode::from_u8(g.yaw_mode).unwrap_or(YawMode::PathTangent);
         let yaw_target = match yaw_mode {
             YawMode::PathTangent => cmd.tangent_yaw_rad.unwrap_or(approach.initial_yaw_rad),
             YawMode::Absolute => g.pose[3],
             YawMode::LookAt | YawMode::Rate => state.yaw_rad,
         };
+        if yaw_mode == YawMode::PathTangent && cmd.tangent_yaw_rad.is_some() {
+            // Turn towards the line first: the along-track speed fades out with the heading
+            // error (the cross-track correction stays), so a new leg starts with a turn on
+            // the spot instead of a crab.
+            let scale = crate::guidance::alignment_scale(
+                wrap_angle(yaw_target - state.yaw_rad),
+                &self.cfg.waypoint,
+            );
+            cmd = approach
+                .line
+                .command_scaled([p[0], p[1]], speed, scale, &self.cfg.waypoint);
+        }
+        let uv = world_to_body_xy(cmd.velocity_ned_m_s, state.yaw_rad);
         // The pose PID gives heave and (for pose-like yaw modes) the yaw rate; its x/y outputs
         // are not used (zero error).
         let pose_req = self.pose.update(&[p[0], p[1], z_t, yaw_target], state, dt);

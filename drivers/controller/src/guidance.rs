@@ -37,6 +37,23 @@ impl Line {
         speed_m_s: f64,
         cfg: &WaypointConfig,
     ) -> LineCommand {
+        self.command_scaled(position_xy, speed_m_s, 1.0, cfg)
+    }
+
+    /// [`Line::command`] with the along-track velocity multiplied by `along_scale` in [0, 1]
+    /// (the cross-track correction is not scaled).
+    pub fn command_scaled(
+        &self,
+        position_xy: [f64; 2],
+        speed_m_s: f64,
+        along_scale: f64,
+        cfg: &WaypointConfig,
+    ) -> LineCommand {
+        let along_scale = if along_scale.is_finite() {
+            along_scale.clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
         let d = [
             self.target_xy[0] - self.anchor_xy[0],
             self.target_xy[1] - self.anchor_xy[1],
@@ -50,7 +67,7 @@ impl Line {
         if len < 1e-6 {
             // Degenerate line: go straight for the target.
             let dist = (to_target[0].powi(2) + to_target[1].powi(2)).sqrt();
-            let v = (cfg.approach_gain_per_s * dist).min(speed);
+            let v = (cfg.approach_gain_per_s * dist).min(speed) * along_scale;
             let vel = if dist > 1e-9 {
                 [to_target[0] / dist * v, to_target[1] / dist * v]
             } else {
@@ -72,7 +89,7 @@ impl Line {
             position_xy[1] - self.anchor_xy[1],
         ];
         let cross = from_anchor[0] * n[0] + from_anchor[1] * n[1];
-        let v_along = (cfg.approach_gain_per_s * along).clamp(-speed, speed);
+        let v_along = (cfg.approach_gain_per_s * along).clamp(-speed, speed) * along_scale;
         let v_cross = (-cfg.cross_track_gain_per_s * cross).clamp(-speed, speed);
         let mut vel = [
             v_along * t[0] + v_cross * n[0],
@@ -88,6 +105,23 @@ impl Line {
             cross_track_m: cross,
             tangent_yaw_rad: (len >= cfg.min_tangent_length_m).then(|| t[1].atan2(t[0])),
         }
+    }
+}
+
+/// Fraction of the along-track speed allowed with heading error `yaw_error_rad` (path-tangent
+/// yaw): 1 up to `align_full_speed_rad`, 0 from `align_stop_rad` on, linear in between.
+pub fn alignment_scale(yaw_error_rad: f64, cfg: &WaypointConfig) -> f64 {
+    let e = yaw_error_rad.abs();
+    if !e.is_finite() {
+        return 0.0;
+    }
+    let (full, stop) = (cfg.align_full_speed_rad, cfg.align_stop_rad);
+    if e <= full {
+        1.0
+    } else if e >= stop || stop <= full {
+        0.0
+    } else {
+        (stop - e) / (stop - full)
     }
 }
 
@@ -184,5 +218,21 @@ mod tests {
         assert!(c.velocity_ned_m_s[1] < 0.0);
         let n = (c.velocity_ned_m_s[0].powi(2) + c.velocity_ned_m_s[1].powi(2)).sqrt();
         assert!(n <= 0.3 + 1e-12);
+        // Scaled along-track (turning first): only the cross-track correction remains.
+        let c = line.command_scaled([5.0, 1.0], 0.3, 0.0, &cfg);
+        assert_eq!(c.velocity_ned_m_s[0], 0.0);
+        assert!((c.velocity_ned_m_s[1] + 0.3).abs() < 1e-12);
+    }
+
+    #[test]
+    fn alignment_fades_the_speed_out_with_the_heading_error() {
+        let cfg = WaypointConfig::default();
+        assert_eq!(alignment_scale(0.0, &cfg), 1.0);
+        assert_eq!(alignment_scale(-cfg.align_full_speed_rad, &cfg), 1.0);
+        assert_eq!(alignment_scale(cfg.align_stop_rad, &cfg), 0.0);
+        assert_eq!(alignment_scale(PI, &cfg), 0.0);
+        let mid = 0.5 * (cfg.align_full_speed_rad + cfg.align_stop_rad);
+        assert!((alignment_scale(-mid, &cfg) - 0.5).abs() < 1e-12);
+        assert_eq!(alignment_scale(f64::NAN, &cfg), 0.0);
     }
 }

@@ -19,6 +19,8 @@ pub struct Pid {
     integral: f64,
     last_measurement: Option<f64>,
     filtered_rate: f64,
+    /// Output of the last update (after the PID's own saturation).
+    last_output: f64,
 }
 
 impl Pid {
@@ -30,6 +32,7 @@ impl Pid {
             integral: 0.0,
             last_measurement: None,
             filtered_rate: 0.0,
+            last_output: 0.0,
         }
     }
 
@@ -47,6 +50,30 @@ impl Pid {
         self.integral = 0.0;
         self.last_measurement = None;
         self.filtered_rate = 0.0;
+        self.last_output = 0.0;
+    }
+
+    /// Back-calculation against a saturation downstream of the PID: the actuators delivered
+    /// `achieved` (output units) of the last output. The integral is pulled towards the value
+    /// that would have produced it, at the same tracking rate as the PID's own saturation
+    /// (`dt / tracking_time`), so it does not wind up while e.g. the thruster allocation serves
+    /// a higher-priority DOF. No effect when `achieved` equals the last output or without
+    /// an integral.
+    pub fn track_achieved(&mut self, achieved: f64, dt_s: f64) {
+        let g = self.gains;
+        if !(dt_s > 0.0 && g.ti_s > 0.0 && achieved.is_finite()) {
+            return;
+        }
+        let tt = if g.tracking_time_s > 0.0 {
+            g.tracking_time_s
+        } else {
+            g.ti_s
+        };
+        let excess = achieved - self.last_output;
+        // Never more than the excess itself (a tracking time shorter than dt would overshoot).
+        self.integral += excess * (dt_s / tt).min(1.0);
+        self.integral = self.integral.clamp(-g.integral_limit, g.integral_limit);
+        self.last_output = achieved;
     }
 
     /// One update with error `error = setpoint - measurement`, returning the saturated output.
@@ -94,6 +121,7 @@ impl Pid {
             self.integral += dt_s * (g.kp / g.ti_s * error + (out - raw) / tt);
             self.integral = self.integral.clamp(-g.integral_limit, g.integral_limit);
         }
+        self.last_output = out;
         out
     }
 }
@@ -165,6 +193,42 @@ mod tests {
             clamp.update(1.0, 0.0, None, 0.0, 0.01);
         }
         assert_eq!(clamp.integral(), 0.3);
+    }
+
+    #[test]
+    fn a_downstream_saturation_stops_windup_too() {
+        // The PID asks for 0.5 and more (its own limit is far) but the actuators deliver
+        // nothing, for 10 s.
+        let wide = || {
+            Pid::new(
+                PidGains {
+                    kp: 2.0,
+                    ti_s: 1.0,
+                    integral_limit: 10.0,
+                    ..PidGains::default()
+                },
+                100.0,
+            )
+        };
+        let mut free = wide();
+        let mut tracked = wide();
+        for _ in 0..1000 {
+            free.update(0.25, 0.0, None, 0.0, 0.01);
+            tracked.update(0.25, 0.0, None, 0.0, 0.01);
+            tracked.track_achieved(0.0, 0.01);
+        }
+        assert!(free.integral() > 4.9, "{}", free.integral());
+        // With tracking the integral settles where kp/ti e = (raw - achieved)/tt: small.
+        assert!(tracked.integral() < 0.1, "{}", tracked.integral());
+        // Delivered in full: tracking changes nothing.
+        let mut a = pi();
+        let mut b = pi();
+        for _ in 0..100 {
+            let out = a.update(0.1, 0.0, None, 0.0, 0.01);
+            b.update(0.1, 0.0, None, 0.0, 0.01);
+            b.track_achieved(out, 0.01);
+        }
+        assert_eq!(a.integral(), b.integral());
     }
 
     #[test]

@@ -4,9 +4,9 @@
 //! vehicle velocity in the **body** frame (m/s). Orientation is not a state: it is an input
 //! taken from the AHRS, as on the Girona 500.
 //!
-//! - Prediction (constant velocity): `p' = p + R(rpy) v dt`, `v' = v`, with white body-frame
-//!   acceleration noise `a ~ N(0, diag(sigma_a^2))` entering as `p += R a dt^2/2`,
-//!   `v += a dt`. The orientation used over an interval is the latest AHRS reading at its
+//! - Prediction (constant velocity): `p' = p + R(rpy) v dt`, `v' = v`, with continuous white
+//!   body-frame acceleration noise of spectral density `diag(sigma_a^2)` (velocity variance
+//!   grows by `sigma_a^2` per second, independent of the prediction step). The orientation used over an interval is the latest AHRS reading at its
 //!   start (piecewise constant; every AHRS message first predicts up to its own stamp).
 //! - Updates: depth (`z`), DVL bottom velocity (`u v w`), each checked by a Mahalanobis gate
 //!   (`y^T S^-1 y <= chi2`). DVL readings faster than `dvl_max_speed_m_s` or without bottom
@@ -31,6 +31,24 @@ use serde::{Deserialize, Serialize};
 type Vec6 = SVector<f64, 6>;
 type Mat6 = SMatrix<f64, 6, 6>;
 
+/// Process noise of one prediction step of `dt_s` for body-frame white acceleration noise of
+/// spectral density `sigma^2` per axis (continuous white-noise acceleration model, discretised
+/// exactly for a constant rotation `r`): `Q_vv = S dt`, `Q_pv = R S dt^2/2`,
+/// `Q_pp = R S R^T dt^3/3`. The covariance added over an interval does not depend on how it is
+/// split into steps (the node predicts every 10 ms lockstep step; a per-step "piecewise constant
+/// acceleration" noise would shrink with the step and lock the DVL out behind the gate).
+fn process_noise(r: &Matrix3<f64>, sigma: &[f64; 3], dt_s: f64) -> Mat6 {
+    let s = Matrix3::from_diagonal(&Vector3::from(*sigma).map(|v| v * v));
+    let mut q = Mat6::zeros();
+    let pv = r * s * (0.5 * dt_s * dt_s);
+    q.fixed_view_mut::<3, 3>(0, 0)
+        .copy_from(&(r * s * r.transpose() * (dt_s * dt_s * dt_s / 3.0)));
+    q.fixed_view_mut::<3, 3>(0, 3).copy_from(&pv);
+    q.fixed_view_mut::<3, 3>(3, 0).copy_from(&pv.transpose());
+    q.fixed_view_mut::<3, 3>(3, 3).copy_from(&(s * dt_s));
+    q
+}
+
 /// Upper bound on the substeps of one prediction.
 const MAX_SUBSTEPS: f64 = 1000.0;
 
@@ -47,7 +65,9 @@ pub struct NavigatorConfig {
     pub initial_position_ne_m: [f64; 2],
     /// Standard deviation of the initial horizontal position, m.
     pub initial_position_std_m: f64,
-    /// Standard deviation of the white acceleration noise of the prediction, per body axis, m/s^2.
+    /// White acceleration noise of the prediction, per body axis, as the square root of its
+    /// spectral density, m/s^2/sqrt(Hz): the velocity variance grows by `accel_noise^2` per
+    /// second of prediction, whatever the step.
     pub accel_noise_m_s2: [f64; 3],
     /// Depth standard deviation used when a message carries none (<= 0), m.
     pub default_depth_std_m: f64,
@@ -85,9 +105,12 @@ impl Default for NavigatorConfig {
         Self {
             initial_position_ne_m: [0.0, 0.0],
             initial_position_std_m: 0.01,
-            // The vehicle accelerates at most ~0.7 m/s^2 (100 N on ~150 kg incl. added
-            // mass); manoeuvres at following speed are much gentler.
-            accel_noise_m_s2: [0.1, 0.1, 0.1],
+            // The vehicle accelerates at up to ~1.4 m/s^2 in surge and heave (2 x 100 N on
+            // ~147 kg incl. added mass), 0.7 m/s^2 in sway. With 0.3 m/s^2/sqrt(Hz) the velocity
+            // uncertainty grows by 0.13 m/s between two 5 Hz DVL readings, so a full-thrust
+            // change (0.27 m/s in 0.2 s) passes the gate (squared distance ~4 per axis), while a
+            // jump of 0.8 m/s, beyond what the thrusters can do, does not.
+            accel_noise_m_s2: [0.3, 0.3, 0.3],
             default_depth_std_m: 0.02,
             min_depth_std_m: 0.001,
             default_dvl_std_m_s: 0.02,
@@ -328,15 +351,9 @@ impl Navigator {
             .clamp(1.0, MAX_SUBSTEPS);
         let dt = total / steps;
         let r = rotation(o.rpy);
-        let qa = Matrix3::from_diagonal(&Vector3::from(self.cfg.accel_noise_m_s2).map(|s| s * s));
         let mut fm = Mat6::identity();
         fm.fixed_view_mut::<3, 3>(0, 3).copy_from(&(r * dt));
-        let mut g = SMatrix::<f64, 6, 3>::zeros();
-        g.fixed_view_mut::<3, 3>(0, 0)
-            .copy_from(&(r * (0.5 * dt * dt)));
-        g.fixed_view_mut::<3, 3>(3, 0)
-            .copy_from(&(Matrix3::identity() * dt));
-        let q = g * qa * g.transpose();
+        let q = process_noise(&r, &self.cfg.accel_noise_m_s2, dt);
         let (mut x, mut p) = (f.x, f.p);
         for _ in 0..steps as u64 {
             x = fm * x;
@@ -530,8 +547,9 @@ impl Navigator {
             }
             *n = 0;
             // Persistent disagreement: the filter, not the sensor, is wrong. Take the
-            // measurement as the new value of the observed states.
-            tracing::warn!(
+            // measurement as the new value of the observed states. (The node reports resets
+            // at WARN level, rate-limited.)
+            tracing::debug!(
                 mahalanobis2 = d2,
                 "navigator: {limit} consecutive gate rejections; resetting the observed states"
             );

@@ -12,6 +12,53 @@ use crate::filter::{ConfigError, Navigator, NavigatorConfig, Outcome};
 /// Inputs stamped further than this after the step time are dropped, ns.
 const MAX_FUTURE_NS: u64 = 1_000_000_000;
 
+/// Default shortest interval between two warnings of one kind, s of bus time.
+pub const DEFAULT_WARN_INTERVAL_S: f64 = 10.0;
+
+/// Rate limit for one kind of warning, on bus time: the first event warns, later ones within
+/// `interval_ns` are only counted, and the next warning says how many were held back. A
+/// vehicle log stays readable when a sensor misbehaves for minutes.
+#[derive(Debug, Clone)]
+pub struct WarnLimiter {
+    interval_ns: u64,
+    last_ns: Option<u64>,
+    held: u64,
+}
+
+impl WarnLimiter {
+    pub fn new(interval_ns: u64) -> Self {
+        Self {
+            interval_ns,
+            last_ns: None,
+            held: 0,
+        }
+    }
+
+    /// An event at bus time `now_ns`: `Some(n)` when it should be logged now (`n` = events
+    /// held back since the last warning), `None` when it is only counted.
+    pub fn event(&mut self, now_ns: u64) -> Option<u64> {
+        match self.last_ns {
+            Some(t) if now_ns.saturating_sub(t) < self.interval_ns => {
+                self.held += 1;
+                None
+            }
+            _ => {
+                self.last_ns = Some(now_ns);
+                Some(std::mem::take(&mut self.held))
+            }
+        }
+    }
+}
+
+/// What one step did besides updating the filter.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct StepReport {
+    /// Inputs dropped because they were stamped more than 1 s after the step time.
+    pub dropped_future: usize,
+    /// Sensors whose states were reset this step (`"depth"` or `"dvl"`), in input order.
+    pub resets: Vec<&'static str>,
+}
+
 /// Why the navigator node stopped.
 #[derive(Debug, thiserror::Error)]
 pub enum NavigatorError {
@@ -98,14 +145,14 @@ impl Input {
 }
 
 /// Applies one step's inputs to the filter in stamp order and predicts to `time_ns`.
-/// Inputs stamped more than 1 s after `time_ns` are dropped; returns how many were.
+/// Inputs stamped more than 1 s after `time_ns` are dropped (counted in the report).
 pub fn apply_step(
     nav: &mut Navigator,
     time_ns: u64,
     ahrs: Vec<Ahrs>,
     depth: Vec<Depth>,
     dvl: Vec<Dvl>,
-) -> usize {
+) -> StepReport {
     let mut inputs: Vec<Input> = ahrs
         .into_iter()
         .map(Input::Ahrs)
@@ -113,10 +160,10 @@ pub fn apply_step(
         .chain(dvl.into_iter().map(Input::Dvl))
         .collect();
     inputs.sort_by_key(Input::key);
-    let mut dropped = 0;
+    let mut report = StepReport::default();
     for input in inputs {
         if input.key().0 > time_ns.saturating_add(MAX_FUTURE_NS) {
-            dropped += 1;
+            report.dropped_future += 1;
             continue;
         }
         let out = match input {
@@ -127,12 +174,18 @@ pub fn apply_step(
         match out {
             Outcome::Rejected(r) => tracing::debug!(?r, ?input, "navigator: input rejected"),
             Outcome::Initialised => tracing::info!(time_ns, "navigator: filter initialised"),
-            Outcome::Reset => tracing::warn!(?input, "navigator: states reset"),
+            Outcome::Reset => {
+                tracing::debug!(?input, "navigator: states reset");
+                report.resets.push(match input {
+                    Input::Depth(_) => "depth",
+                    _ => "dvl",
+                });
+            }
             Outcome::Accepted | Outcome::Buffered => {}
         }
     }
     nav.predict_to(time_ns);
-    dropped
+    report
 }
 
 /// The estimate as published: the filter state, stamped with the filter time (or the step
@@ -176,6 +229,16 @@ pub fn run_node(cfg: &NodeConfig, params: &Params) -> Result<(), NavigatorError>
     let mut depth_sub = node.subscriber::<Depth>(services::DEPTH)?;
     let mut nav_pub = node.publisher::<NavState>(services::NAV)?;
     node.ready()?;
+    let warn_interval_s = params.get_f64("warn_interval_s", DEFAULT_WARN_INTERVAL_S)?;
+    if !(warn_interval_s.is_finite() && warn_interval_s >= 0.0) {
+        return Err(ParamError::Type {
+            key: "warn_interval_s".into(),
+            expected: "a finite interval >= 0 s",
+            value: warn_interval_s.to_string(),
+        }
+        .into());
+    }
+    let mut reset_warnings = WarnLimiter::new((warn_interval_s * 1e9) as u64);
     let mut dropped_future = 0usize;
     let mut last_status = String::new();
     loop {
@@ -188,7 +251,20 @@ pub fn run_node(cfg: &NodeConfig, params: &Params) -> Result<(), NavigatorError>
         let ahrs = ahrs_sub.take(&step);
         let depth = depth_sub.take(&step);
         let dvl = dvl_sub.take(&step);
-        dropped_future += apply_step(&mut nav, step.time_ns, ahrs, depth, dvl);
+        let report = apply_step(&mut nav, step.time_ns, ahrs, depth, dvl);
+        dropped_future += report.dropped_future;
+        for sensor in &report.resets {
+            if let Some(held) = reset_warnings.event(step.time_ns) {
+                let c = nav.counters();
+                tracing::warn!(
+                    "navigator: {} consecutive {sensor} readings outside the gate; took the \
+                     reading and reset the states it observes ({} resets so far, {held} more \
+                     since the last warning; next warning in {warn_interval_s} s at the earliest)",
+                    nav.config().reset_after_rejections,
+                    c.resets,
+                );
+            }
+        }
         // Wall clock: at the publication rate (half a step early is on time).
         let due = match last_publish_ns {
             None => true,
@@ -272,6 +348,55 @@ mod tests {
     }
 
     #[test]
+    fn warnings_are_rate_limited_on_bus_time() {
+        let mut w = WarnLimiter::new(10_000_000_000);
+        assert_eq!(w.event(1_000_000_000), Some(0));
+        assert_eq!(w.event(2_000_000_000), None);
+        assert_eq!(w.event(10_999_999_999), None);
+        assert_eq!(w.event(11_000_000_000), Some(2));
+        assert_eq!(w.event(12_000_000_000), None);
+        assert_eq!(w.event(30_000_000_000), Some(1));
+        // Interval 0: every event warns.
+        let mut all = WarnLimiter::new(0);
+        assert_eq!(all.event(5), Some(0));
+        assert_eq!(all.event(5), Some(0));
+    }
+
+    #[test]
+    fn a_step_reports_the_sensors_it_reset() {
+        let mut nav = Navigator::new(NavigatorConfig::default()).expect("config");
+        let h = |ns| Header {
+            step: 1,
+            stamp_ns: ns,
+            seq: 0,
+        };
+        let dvl = |ns| Dvl {
+            header: h(ns),
+            velocity_valid: 1,
+            ..Default::default()
+        };
+        let depth = |ns, d| Depth {
+            header: h(ns),
+            depth_m: d,
+            depth_std_m: 0.01,
+        };
+        let ahrs = |ns| Ahrs {
+            header: h(ns),
+            ..Default::default()
+        };
+        apply_step(&mut nav, 0, vec![ahrs(0)], vec![depth(0, 5.0)], vec![dvl(0)]);
+        // A depth sensor that jumps by 2 m and stays there: rejected, then trusted.
+        let mut resets = Vec::new();
+        for k in 1..=12u64 {
+            let t = k * 200_000_000;
+            let r = apply_step(&mut nav, t, vec![ahrs(t)], vec![depth(t, 7.0)], vec![dvl(t)]);
+            resets.extend(r.resets);
+        }
+        assert_eq!(resets, vec!["depth"]);
+        assert!((estimate(&nav).position_ned_m[2] - 7.0).abs() < 0.05);
+    }
+
+    #[test]
     fn a_step_applies_inputs_in_stamp_order_and_drops_future_ones() {
         let mut nav = Navigator::new(NavigatorConfig::default()).expect("config");
         let h = |ns| Header {
@@ -302,8 +427,9 @@ mod tests {
             velocity_valid: 1,
             ..Default::default()
         }];
-        let dropped = apply_step(&mut nav, 100_000_000, ahrs, depth, dvl);
-        assert_eq!(dropped, 1);
+        let report = apply_step(&mut nav, 100_000_000, ahrs, depth, dvl);
+        assert_eq!(report.dropped_future, 1);
+        assert!(report.resets.is_empty());
         let s = estimate(&nav);
         assert_eq!(s.valid, 1);
         assert_eq!(s.header.stamp_ns, 100_000_000);

@@ -248,10 +248,16 @@ fn error_stays_small_and_drifts_like_dead_reckoning() {
         let early = &samples[30];
         assert!(last.nav.position_std_m[0] > 1.5 * early.nav.position_std_m[0]);
         assert!(last.nav.position_std_m[2] < 0.02);
-        // Velocity is tracked.
+        // Velocity is tracked, within the DVL noise (the filter follows the DVL closely:
+        // its process noise must admit full-thrust accelerations).
         let v = last.nav.velocity_body_m_s;
         let (tv, _) = Truth::controls(last.t_s);
-        assert!((v[0] - tv.x).abs() < 0.02, "surge {} vs {}", v[0], tv.x);
+        assert!(
+            (v[0] - tv.x).abs() < 3.5 * NOISE.dvl_m_s,
+            "surge {} vs {}",
+            v[0],
+            tv.x
+        );
     }
 }
 
@@ -268,8 +274,10 @@ fn altitude_is_passed_through() {
 fn dvl_outliers_are_gated_and_do_not_move_the_state() {
     let mut spikes = 0;
     let (with, nav) = run(5, 120.0, |t, d| {
+        // 0.8 m/s in one 0.2 s DVL period: 4 m/s^2, three times what the thrusters can do
+        // (a jump of ~0.3 m/s is a real full-thrust manoeuvre and must pass the gate).
         if t > 5.0 && (t as u64).is_multiple_of(10) && t.fract() < 0.15 {
-            d.velocity_body_m_s[0] += 0.4;
+            d.velocity_body_m_s[0] += 0.8;
             spikes += 1;
         }
         true
@@ -499,6 +507,20 @@ fn depth_outliers_are_gated_and_a_persistent_offset_resets() {
     let mut t = 3_000_000u64;
     let mut next = |nav: &mut Navigator, depth_m: f64| {
         t += 200_000_000;
+        // The DVL keeps the velocity known (as on the vehicle): without it the depth
+        // uncertainty grows with the unobserved heave velocity and a 1 m step is plausible.
+        nav.on_dvl(&Dvl {
+            header: Header {
+                step: 0,
+                stamp_ns: t,
+                seq: 0,
+            },
+            velocity_body_m_s: [0.2, 0.0, 0.0],
+            velocity_std_m_s: [0.01; 3],
+            altitude_m: 2.0,
+            velocity_valid: 1,
+            altitude_valid: 1,
+        });
         nav.on_depth(&Depth {
             header: Header {
                 step: 0,
@@ -616,4 +638,105 @@ fn a_silent_ahrs_invalidates_the_estimate_until_it_returns() {
         ..Default::default()
     });
     assert_eq!(nav.state().valid, 1);
+}
+
+#[test]
+fn the_prediction_noise_does_not_depend_on_the_step() {
+    // One prediction of 1 s and a hundred of 10 ms (the lockstep node) give the same
+    // covariance: the process noise is a rate, not a per-call amount.
+    let mut one = initialised_navigator();
+    let mut many = initialised_navigator();
+    let t0 = one.time_ns().expect("initialised");
+    one.predict_to(t0 + 1_000_000_000);
+    for k in 1..=100u64 {
+        many.predict_to(t0 + k * 10_000_000);
+    }
+    let (a, b) = (
+        one.covariance().expect("cov"),
+        many.covariance().expect("cov"),
+    );
+    for i in 0..6 {
+        for j in 0..6 {
+            assert!(
+                (a[i][j] - b[i][j]).abs() <= 1e-9 + 1e-6 * a[i][j].abs(),
+                "P[{i}][{j}]: {} vs {}",
+                a[i][j],
+                b[i][j]
+            );
+        }
+    }
+    // Velocity variance grows by accel_noise^2 per second.
+    let q = one.config().accel_noise_m_s2[0].powi(2);
+    assert!((a[3][3] - (1e-4 + q)).abs() < 1e-6, "{}", a[3][3]);
+}
+
+#[test]
+fn full_thrust_manoeuvres_pass_the_gate() {
+    // Bang-bang surge and heave at the Girona 500's full thrust (2 x 100 N on ~147 kg:
+    // 1.36 m/s^2) between +-0.35 m/s, as an oscillating saturated controller does; predicted
+    // every 10 ms like the lockstep node. Every DVL and depth reading must be accepted.
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let noise = Normal::new(0.0, 0.01).expect("normal");
+    let cfg = NavigatorConfig {
+        initial_position_ne_m: [0.0, 0.0],
+        ..Default::default()
+    };
+    let mut nav = Navigator::new(cfg).expect("config");
+    let mut pos = Vector3::new(0.0, 0.0, 10.0);
+    let mut vel = Vector3::<f64>::zeros();
+    let a_max = 200.0 / 147.0;
+    let h = |ns| Header {
+        step: 0,
+        stamp_ns: ns,
+        seq: 0,
+    };
+    let mut worst_v = 0.0f64;
+    let mut s = 1.0;
+    for k in 0..6000u64 {
+        let t_ns = k * DT_NS;
+        if vel.x.abs() > 0.35 {
+            s = -vel.x.signum();
+        }
+        let acc = Vector3::new(s * a_max, 0.0, -s * a_max);
+        if k % 5 == 0 {
+            nav.on_ahrs(&Ahrs {
+                header: h(t_ns),
+                orientation_std_rad: [1e-3; 3],
+                ..Default::default()
+            });
+        }
+        if k % 20 == 0 {
+            nav.on_depth(&Depth {
+                header: h(t_ns),
+                depth_m: pos.z + noise.sample(&mut rng),
+                depth_std_m: 0.01,
+            });
+            nav.on_dvl(&Dvl {
+                header: h(t_ns),
+                velocity_body_m_s: [
+                    vel.x + noise.sample(&mut rng),
+                    vel.y + noise.sample(&mut rng),
+                    vel.z + noise.sample(&mut rng),
+                ],
+                velocity_std_m_s: [0.01; 3],
+                altitude_m: 5.0,
+                velocity_valid: 1,
+                altitude_valid: 1,
+            });
+            if let Some(x) = nav.state_vector() {
+                worst_v = worst_v.max((x[3] - vel.x).abs()).max((x[5] - vel.z).abs());
+            }
+        }
+        nav.predict_to(t_ns);
+        let dt = DT_NS as f64 * 1e-9;
+        pos += vel * dt + acc * (0.5 * dt * dt);
+        vel += acc * dt;
+    }
+    let c = nav.counters();
+    assert_eq!(c.dvl_rejected, 0, "{c:?}");
+    assert_eq!(c.depth_rejected, 0, "{c:?}");
+    assert_eq!(c.resets, 0, "{c:?}");
+    // Right after an update the velocity is the DVL's, within its noise (1 cm/s; worst of
+    // 600 readings) although it changed by 0.27 m/s since the previous one.
+    assert!(worst_v < 0.06, "worst velocity error {worst_v:.3} m/s");
 }
