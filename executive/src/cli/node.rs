@@ -64,6 +64,18 @@ pub const NODE_KINDS: &[&str] = &[
 ];
 
 pub fn run(a: NodeArgs) -> anyhow::Result<ExitCode> {
+    // Arguments first, before a node loads its world or configuration.
+    if !NODE_KINDS.contains(&a.name.as_str()) {
+        bail!(
+            "unknown node '{}'; known: {}",
+            a.name,
+            NODE_KINDS.join(", ")
+        );
+    }
+    catena_bus::node::validate_namespace(&a.namespace)?;
+    if let Some(n) = &a.bus_name {
+        catena_bus::node::validate_node_name(n)?;
+    }
     let params = Params::parse(&a.params)?;
     let clock = match a.clock {
         ClockArg::Lockstep => ClockSource::Lockstep,
