@@ -16,17 +16,33 @@ pub(crate) fn spec() -> BuiltinSpec {
         "ReactiveSequence",
         "Re-ticks all children from the first on every tick; a failure halts the running child",
         |b: BuildInput| {
-            Ok(Box::new(ReactiveSequence {
-                children: b.children,
-                latch: Latch::default(),
-            }))
+            Ok(Box::new(ReactiveSequence::new(
+                b.children,
+                Status::Failure,
+                Status::Success,
+            )))
         },
     )
 }
 
+/// Children from the first on every tick until one returns `stop_on`; `ReactiveSequence`
+/// stops on Failure (all done: Success), `ReactiveFallback` on Success (all done: Failure).
 pub(crate) struct ReactiveSequence {
     children: Vec<Node>,
+    stop_on: Status,
+    all_done: Status,
     latch: Latch,
+}
+
+impl ReactiveSequence {
+    pub(crate) fn new(children: Vec<Node>, stop_on: Status, all_done: Status) -> Self {
+        ReactiveSequence {
+            children,
+            stop_on,
+            all_done,
+            latch: Latch::default(),
+        }
+    }
 }
 
 impl Behavior for ReactiveSequence {
@@ -44,18 +60,14 @@ impl Behavior for ReactiveSequence {
                     self.latch.resume_after(h);
                     return Status::Running;
                 }
-                Status::Failure => {
-                    return self
-                        .latch
-                        .conclude(&mut self.children, ctx, Status::Failure)
-                }
-                Status::Success | Status::Skipped | Status::Idle => {}
+                s if s == self.stop_on => return self.latch.conclude(&mut self.children, ctx, s),
+                Status::Success | Status::Failure | Status::Skipped | Status::Idle => {}
             }
         }
         let s = if all_skipped {
             Status::Skipped
         } else {
-            Status::Success
+            self.all_done
         };
         self.latch.conclude(&mut self.children, ctx, s)
     }

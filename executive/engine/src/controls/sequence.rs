@@ -14,21 +14,37 @@ pub(crate) fn spec() -> BuiltinSpec {
         "Sequence",
         "Ticks children in order; fails at the first failure, succeeds when all succeed; resumes at the running child",
         |b: BuildInput| {
-            Ok(Box::new(Sequence {
-                children: b.children,
-                idx: 0,
-                skipped: 0,
-                latch: Latch::default(),
-            }))
+            Ok(Box::new(Sequence::new(
+                b.children,
+                Status::Failure,
+                Status::Success,
+            )))
         },
     )
 }
 
+/// Children in order, resuming at the running one, until one returns `stop_on`; `Sequence`
+/// stops on Failure (all done: Success), `Fallback` on Success (all done: Failure).
 pub(crate) struct Sequence {
     children: Vec<Node>,
+    stop_on: Status,
+    all_done: Status,
     idx: usize,
     skipped: usize,
     latch: Latch,
+}
+
+impl Sequence {
+    pub(crate) fn new(children: Vec<Node>, stop_on: Status, all_done: Status) -> Self {
+        Sequence {
+            children,
+            stop_on,
+            all_done,
+            idx: 0,
+            skipped: 0,
+            latch: Latch::default(),
+        }
+    }
 }
 
 impl Behavior for Sequence {
@@ -43,18 +59,16 @@ impl Behavior for Sequence {
         while self.idx < n {
             match self.children[self.idx].tick(ctx) {
                 Status::Running => return Status::Running,
-                Status::Failure => {
+                s if s == self.stop_on => {
                     self.idx = 0;
                     self.skipped = 0;
-                    return self
-                        .latch
-                        .conclude(&mut self.children, ctx, Status::Failure);
+                    return self.latch.conclude(&mut self.children, ctx, s);
                 }
                 Status::Skipped => {
                     self.skipped += 1;
                     self.idx += 1;
                 }
-                Status::Success | Status::Idle => self.idx += 1,
+                Status::Success | Status::Failure | Status::Idle => self.idx += 1,
             }
         }
         let all_skipped = self.skipped == n;
@@ -63,7 +77,7 @@ impl Behavior for Sequence {
         let s = if all_skipped {
             Status::Skipped
         } else {
-            Status::Success
+            self.all_done
         };
         self.latch.conclude(&mut self.children, ctx, s)
     }
