@@ -146,23 +146,13 @@ pub fn validate(a: ValidateArgs) -> anyhow::Result<ExitCode> {
                     }
                     Err(e) => {
                         bad += 1;
-                        eprintln!("{e}");
-                        println!(
-                            "FAILED {}: {}",
-                            f.display(),
-                            count(e.error_count(), "error")
-                        );
+                        report_failed(f, &e);
                     }
                 }
             }
             Err(e) => {
                 bad += 1;
-                eprintln!("{e}");
-                println!(
-                    "FAILED {}: {}",
-                    f.display(),
-                    count(e.error_count(), "error")
-                );
+                report_failed(f, &e);
             }
         }
     }
@@ -171,6 +161,16 @@ pub fn validate(a: ValidateArgs) -> anyhow::Result<ExitCode> {
     } else {
         ExitCode::FAILURE
     })
+}
+
+/// The diagnostics on stderr, the verdict on stdout.
+fn report_failed(file: &Path, e: &catena_engine::LoadError) {
+    eprintln!("{e}");
+    println!(
+        "FAILED {}: {}",
+        file.display(),
+        count(e.error_count(), "error")
+    );
 }
 
 /// `1 error`, `2 errors`.
