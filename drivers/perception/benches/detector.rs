@@ -24,7 +24,10 @@ fn bench(c: &mut Criterion) {
         .measurement_time(Duration::from_secs(6));
     for (name, reg) in [
         ("process_frame_128x500", RegistrationConfig::default()),
-        ("process_frame_128x500_accurate_registration", RegistrationConfig::accurate()),
+        (
+            "process_frame_128x500_accurate_registration",
+            RegistrationConfig::accurate(),
+        ),
     ] {
         let mut det = LinkDetector::with_registration(DetectorConfig::default(), reg);
         // The first frame builds the geometry (polar map, FFT plans, templates): a one-off

@@ -30,7 +30,10 @@ use std::process::ExitCode;
 fn write_npy(dir: &Path, name: &str, shape: &[usize], data: &[f32]) -> Result<(), String> {
     let n: usize = shape.iter().product();
     if n != data.len() {
-        return Err(format!("{name}: shape {shape:?} does not hold {} values", data.len()));
+        return Err(format!(
+            "{name}: shape {shape:?} does not hold {} values",
+            data.len()
+        ));
     }
     let dims: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
     let shape_txt = if dims.len() == 1 {
@@ -119,13 +122,17 @@ fn run(out: &Path, runs: usize) -> Result<(), String> {
     // --- Registration inputs.
     let sonar = SyntheticSonar::aris_like(128, 500);
     let tex = SeabedTexture::new(7, (-0.5, 4.5), (-2.0, 2.0), 0.005);
-    let p2c = PolarToCartesian::new(&sonar.bearings_rad, 500, 1.0, 3.5, None).map_err(|e| e.to_string())?;
+    let p2c = PolarToCartesian::new(&sonar.bearings_rad, 500, 1.0, 3.5, None)
+        .map_err(|e| e.to_string())?;
     let g = *p2c.grid();
     let truth = Motion2::new(0.015, 0.004, 0.5f64.to_radians());
     let mut pose = (0.5, 0.2, 0.1f64);
     let mut frames = Vec::new();
     for k in 0..3 {
-        frames.push(p2c.to_image(&sonar.render(&tex, pose, 40 + k)).map_err(|e| e.to_string())?);
+        frames.push(
+            p2c.to_image(&sonar.render(&tex, pose, 40 + k))
+                .map_err(|e| e.to_string())?,
+        );
         let (s, c) = pose.2.sin_cos();
         pose = (
             pose.0 + c * truth.dx_m - s * truth.dy_m,
@@ -163,13 +170,28 @@ fn run(out: &Path, runs: usize) -> Result<(), String> {
     let (tr_cpu, tr_wall) = median_ms(runs, || tr.register(&frames[0], &frames[1], None));
 
     // --- Matching inputs: the enhanced image of the three frames, as the detector builds it.
-    let m1 = reg.register(&frames[0], &frames[1], None).map_err(err)?.motion;
-    let m2 = reg.register(&frames[1], &frames[2], None).map_err(err)?.motion;
-    let enhanced = average_registered(&[&frames[0], &frames[1], &frames[2]], &[Motion2::IDENTITY, m1, m2], p2c.mask(), &g, 0.5)
-        .map_err(|e| e.to_string())?;
+    let m1 = reg
+        .register(&frames[0], &frames[1], None)
+        .map_err(err)?
+        .motion;
+    let m2 = reg
+        .register(&frames[1], &frames[2], None)
+        .map_err(err)?
+        .motion;
+    let enhanced = average_registered(
+        &[&frames[0], &frames[1], &frames[2]],
+        &[Motion2::IDENTITY, m1, m2],
+        p2c.mask(),
+        &g,
+        0.5,
+    )
+    .map_err(|e| e.to_string())?;
     let cfg = DetectorConfig::default();
     let mut matching = Vec::new();
-    for (prefix, ds) in [("match", cfg.image.matching_downsample.max(1)), ("full", 1usize)] {
+    for (prefix, ds) in [
+        ("match", cfg.image.matching_downsample.max(1)),
+        ("full", 1usize),
+    ] {
         let (img, rows, cols) = downsample(&enhanced.image.data, g.rows, g.cols, ds);
         let (mask, _, _) = downsample(&p2c.mask().data, g.rows, g.cols, ds);
         let res = g.resolution_m * ds as f64;
@@ -182,10 +204,19 @@ fn run(out: &Path, runs: usize) -> Result<(), String> {
         if set.templates.iter().any(|t| t.rows != th || t.cols != tw) {
             return Err("templates of different sizes: the export expects one size".into());
         }
-        let stack: Vec<f32> = set.templates.iter().flat_map(|t| t.data.iter().copied()).collect();
+        let stack: Vec<f32> = set
+            .templates
+            .iter()
+            .flat_map(|t| t.data.iter().copied())
+            .collect();
         write_npy(out, &format!("{prefix}_image.npy"), &[rows, cols], &img)?;
         write_npy(out, &format!("{prefix}_mask.npy"), &[rows, cols], &mask)?;
-        write_npy(out, &format!("{prefix}_templates.npy"), &[set.templates.len(), th, tw], &stack)?;
+        write_npy(
+            out,
+            &format!("{prefix}_templates.npy"),
+            &[set.templates.len(), th, tw],
+            &stack,
+        )?;
         let mut matcher = Matcher::new(rows, cols, &set.templates);
         let d = cfg.link.bar_diameter_m;
         let opt = MatchOptions {
@@ -196,7 +227,9 @@ fn run(out: &Path, runs: usize) -> Result<(), String> {
             min_std: cfg.matching.min_window_std,
         };
         let peaks = matcher.match_all(&img, &mask, &opt);
-        let (m_cpu, m_wall) = median_ms(runs.div_ceil(3).max(5), || matcher.match_all(&img, &mask, &opt));
+        let (m_cpu, m_wall) = median_ms(runs.div_ceil(3).max(5), || {
+            matcher.match_all(&img, &mask, &opt)
+        });
         let peaks_json: Vec<String> = peaks
             .iter()
             .map(|p| match p.first() {
@@ -224,7 +257,10 @@ fn run(out: &Path, runs: usize) -> Result<(), String> {
         matching.join(",\n  ")
     );
     write_atomic(&out.join("rust.json"), json.as_bytes())?;
-    eprintln!("opencv_export: wrote inputs and Rust timings to {}", out.display());
+    eprintln!(
+        "opencv_export: wrote inputs and Rust timings to {}",
+        out.display()
+    );
     Ok(())
 }
 
@@ -245,7 +281,10 @@ fn main() -> ExitCode {
                     i += 1;
                 }
                 _ => {
-                    eprintln!("opencv_export: --runs expects a positive integer, got {:?}", args[i + 1]);
+                    eprintln!(
+                        "opencv_export: --runs expects a positive integer, got {:?}",
+                        args[i + 1]
+                    );
                     return ExitCode::from(2);
                 }
             },

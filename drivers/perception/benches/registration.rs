@@ -62,19 +62,32 @@ fn benches(c: &mut Criterion) {
 
     let mut out = Image::default();
     group.bench_function("polar_to_cartesian_128x500", |b| {
-        b.iter_custom(|n| cpu_timed(n, || s.p2c.convert(black_box(&s.polar[0]), &mut out).expect("convert")))
+        b.iter_custom(|n| {
+            cpu_timed(n, || {
+                s.p2c
+                    .convert(black_box(&s.polar[0]), &mut out)
+                    .expect("convert")
+            })
+        })
     });
 
     let mut fft = Fft2::for_image(g.rows, g.cols).expect("fft");
     let label = format!("fft_real_forward_{}x{}", fft.rows(), fft.cols());
     group.bench_function(&label, |b| {
-        b.iter_custom(|n| cpu_timed(n, || fft.forward_padded(black_box(&s.cart[0].data), g.rows, g.cols).expect("fft")))
+        b.iter_custom(|n| {
+            cpu_timed(n, || {
+                fft.forward_padded(black_box(&s.cart[0].data), g.rows, g.cols)
+                    .expect("fft")
+            })
+        })
     });
     let spec = fft
         .forward_padded(&s.cart[0].data, g.rows, g.cols)
         .expect("fft");
     let label = format!("fft_real_inverse_{}x{}", fft.rows(), fft.cols());
-    group.bench_function(&label, |b| b.iter_custom(|n| cpu_timed(n, || fft.inverse(black_box(&spec)).expect("ifft"))));
+    group.bench_function(&label, |b| {
+        b.iter_custom(|n| cpu_timed(n, || fft.inverse(black_box(&spec)).expect("ifft")))
+    });
 
     let mut reg = Registrar::new(&s.p2c, RegistrationConfig::default()).expect("registrar");
     let a = reg.prepare(&s.cart[0]).expect("prepare");
@@ -83,7 +96,12 @@ fn benches(c: &mut Criterion) {
         b.iter_custom(|n| cpu_timed(n, || reg.prepare(black_box(&s.cart[1])).expect("prepare")))
     });
     group.bench_function("registration_pair_prepared", |b| {
-        b.iter_custom(|n| cpu_timed(n, || reg.register_prepared(&a, black_box(&bp), None).expect("register")))
+        b.iter_custom(|n| {
+            cpu_timed(n, || {
+                reg.register_prepared(&a, black_box(&bp), None)
+                    .expect("register")
+            })
+        })
     });
     // Streaming cost per new frame: prepare it + register against the previous prepared one.
     group.bench_function("registration_per_frame_streaming", |b| {
@@ -105,7 +123,12 @@ fn benches(c: &mut Criterion) {
         })
     });
     group.bench_function("registration_pair_from_scratch", |b| {
-        b.iter_custom(|n| cpu_timed(n, || reg.register(&s.cart[0], black_box(&s.cart[1]), None).expect("register")))
+        b.iter_custom(|n| {
+            cpu_timed(n, || {
+                reg.register(&s.cart[0], black_box(&s.cart[1]), None)
+                    .expect("register")
+            })
+        })
     });
     let mut tr = Registrar::new(
         &s.p2c,
@@ -127,12 +150,23 @@ fn benches(c: &mut Criterion) {
         })
     });
 
-    let m1 = reg.register(&s.cart[0], &s.cart[1], None).expect("register").motion;
-    let m2 = reg.register(&s.cart[1], &s.cart[2], None).expect("register").motion;
+    let m1 = reg
+        .register(&s.cart[0], &s.cart[1], None)
+        .expect("register")
+        .motion;
+    let m2 = reg
+        .register(&s.cart[1], &s.cart[2], None)
+        .expect("register")
+        .motion;
     let frames = [&s.cart[0], &s.cart[1], &s.cart[2]];
     let motions = [Motion2::IDENTITY, m1, m2];
     group.bench_function("enhance_3_frames", |b| {
-        b.iter_custom(|n| cpu_timed(n, || average_registered(black_box(&frames), &motions, s.p2c.mask(), &g, 0.5).expect("enhance")))
+        b.iter_custom(|n| {
+            cpu_timed(n, || {
+                average_registered(black_box(&frames), &motions, s.p2c.mask(), &g, 0.5)
+                    .expect("enhance")
+            })
+        })
     });
     group.finish();
 }

@@ -61,7 +61,8 @@ pub fn average_registered(
         return Err(EnhanceError::BadFrameCount(n));
     }
     let check = |img: &Image| {
-        if img.rows != grid.rows || img.cols != grid.cols || img.data.len() != grid.rows * grid.cols {
+        if img.rows != grid.rows || img.cols != grid.cols || img.data.len() != grid.rows * grid.cols
+        {
             Err(EnhanceError::SizeMismatch {
                 rows: img.rows,
                 cols: img.cols,
@@ -154,7 +155,10 @@ impl Enhancer {
         if n == 0 {
             return Err(EnhanceError::BadFrameCount(n));
         }
-        if mask.rows != grid.rows || mask.cols != grid.cols || mask.data.len() != grid.rows * grid.cols {
+        if mask.rows != grid.rows
+            || mask.cols != grid.cols
+            || mask.data.len() != grid.rows * grid.cols
+        {
             return Err(EnhanceError::SizeMismatch {
                 rows: mask.rows,
                 cols: mask.cols,
@@ -196,7 +200,10 @@ impl Enhancer {
         frame: &Image,
         prev_to_this: Option<&Motion2>,
     ) -> Result<Option<Enhanced>, EnhanceError> {
-        if frame.rows != self.grid.rows || frame.cols != self.grid.cols || frame.data.len() != self.grid.rows * self.grid.cols {
+        if frame.rows != self.grid.rows
+            || frame.cols != self.grid.cols
+            || frame.data.len() != self.grid.rows * self.grid.cols
+        {
             return Err(EnhanceError::SizeMismatch {
                 rows: frame.rows,
                 cols: frame.cols,
@@ -261,9 +268,9 @@ mod tests {
     /// Noise standard deviation of `img` against the clean reference over `sel` pixels.
     fn noise_std(img: &Image, clean: &Image, sel: &[bool]) -> f64 {
         let (mut s1, mut s2, mut n) = (0.0, 0.0, 0.0);
-        for i in 0..sel.len() {
-            if sel[i] {
-                let d = (img.data[i] - clean.data[i]) as f64;
+        for ((&keep, &v), &c) in sel.iter().zip(&img.data).zip(&clean.data) {
+            if keep {
+                let d = (v - c) as f64;
                 s1 += d;
                 s2 += d * d;
                 n += 1.0;
@@ -293,12 +300,18 @@ mod tests {
         let mut out = None;
         for (k, st) in steps.iter().enumerate() {
             pose = apply(pose, st);
-            let noisy = p2c.to_image(&sonar.render(&tex, pose, 900 + k as u64)).unwrap();
-            let motion = prev.as_ref().map(|p| reg.register(p, &noisy, None).unwrap().motion);
+            let noisy = p2c
+                .to_image(&sonar.render(&tex, pose, 900 + k as u64))
+                .unwrap();
+            let motion = prev
+                .as_ref()
+                .map(|p| reg.register(p, &noisy, None).unwrap().motion);
             out = enh.push(&noisy, motion.as_ref()).unwrap();
             assert_eq!(out.is_some(), k == 2);
             prev = Some(noisy.clone());
-            newest_clean = p2c.to_image(&sonar.render_with(&tex, pose, 0, 0.0)).unwrap();
+            newest_clean = p2c
+                .to_image(&sonar.render_with(&tex, pose, 0, 0.0))
+                .unwrap();
             newest_noisy = noisy;
         }
         assert!(enh.is_empty());
@@ -331,8 +344,16 @@ mod tests {
         let a = p2c.to_image(&sonar.render(&tex, p0, 1)).unwrap();
         let b = p2c.to_image(&sonar.render(&tex, p1, 2)).unwrap();
         let clean = p2c.to_image(&sonar.render_with(&tex, p1, 0, 0.0)).unwrap();
-        let good = average_registered(&[&a, &b], &[Motion2::IDENTITY, m], p2c.mask(), &g, 0.5).unwrap();
-        let bad = average_registered(&[&a, &b], &[Motion2::IDENTITY, Motion2::IDENTITY], p2c.mask(), &g, 0.5).unwrap();
+        let good =
+            average_registered(&[&a, &b], &[Motion2::IDENTITY, m], p2c.mask(), &g, 0.5).unwrap();
+        let bad = average_registered(
+            &[&a, &b],
+            &[Motion2::IDENTITY, Motion2::IDENTITY],
+            p2c.mask(),
+            &g,
+            0.5,
+        )
+        .unwrap();
         let sel: Vec<bool> = (0..g.rows * g.cols)
             .map(|i| good.weight.data[i] > 0.999 && bad.weight.data[i] > 0.999)
             .collect();
@@ -343,7 +364,14 @@ mod tests {
 
     #[test]
     fn bad_inputs_are_errors_and_batches_restart() {
-        let p2c = PolarToCartesian::new(&crate::polar::synthetic::uneven_bearings(16, 10.0), 50, 1.0, 2.0, None).unwrap();
+        let p2c = PolarToCartesian::new(
+            &crate::polar::synthetic::uneven_bearings(16, 10.0),
+            50,
+            1.0,
+            2.0,
+            None,
+        )
+        .unwrap();
         let g = *p2c.grid();
         assert!(Enhancer::new(&g, p2c.mask(), 0).is_err());
         let mut e = Enhancer::new(&g, p2c.mask(), 2).unwrap();
@@ -354,7 +382,10 @@ mod tests {
         assert!(e.push(&z, Some(&Motion2::new(f64::NAN, 0.0, 0.0))).is_err());
         // An unknown motion restarts the batch: two more frames are needed.
         assert!(e.push(&z, None).unwrap().is_none());
-        let done = e.push(&z, Some(&Motion2::new(0.01, 0.0, 0.0))).unwrap().unwrap();
+        let done = e
+            .push(&z, Some(&Motion2::new(0.01, 0.0, 0.0)))
+            .unwrap()
+            .unwrap();
         assert_eq!(done.frames, 2);
         assert!(done.weight.data.iter().all(|w| (0.0..=1.0).contains(w)));
         assert!(e.is_empty());

@@ -57,7 +57,7 @@ pub fn fast_size(n: usize) -> usize {
         loop {
             let mut k = m;
             for &p in primes {
-                while k % p == 0 {
+                while k.is_multiple_of(p) {
                     k /= p;
                 }
             }
@@ -582,10 +582,11 @@ mod tests {
         let fa = f.forward(&a).unwrap();
         let fb = f.forward(&b).unwrap();
         let corr = f.inverse(&fa.multiply_conj(&fb).unwrap()).unwrap();
-        let (imax, _) = corr
-            .iter()
-            .enumerate()
-            .fold((0, f32::MIN), |acc, (i, &v)| if v > acc.1 { (i, v) } else { acc });
+        let (imax, _) =
+            corr.iter().enumerate().fold(
+                (0, f32::MIN),
+                |acc, (i, &v)| if v > acc.1 { (i, v) } else { acc },
+            );
         assert_eq!((imax / cols, imax % cols), (sr, sc));
     }
 

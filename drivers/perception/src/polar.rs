@@ -21,7 +21,9 @@ use catena_bus::msg::FlsFrameHeader;
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PolarError {
     /// Fewer than 2 beams or 2 samples: nothing to interpolate.
-    #[error("FLS geometry: need at least 2 beams and 2 samples, got {beams} beams x {samples} samples")]
+    #[error(
+        "FLS geometry: need at least 2 beams and 2 samples, got {beams} beams x {samples} samples"
+    )]
     TooFew { beams: usize, samples: usize },
     /// The range window is not `0 <= start < end`, finite.
     #[error("FLS geometry: bad range window {start_m} .. {end_m} m")]
@@ -37,7 +39,11 @@ pub enum PolarError {
     BadResolution(f64),
     /// The Cartesian image would be unreasonably large.
     #[error("Cartesian image of {rows}x{cols} pixels exceeds the limit of {max} pixels (resolution too fine?)")]
-    TooLarge { rows: usize, cols: usize, max: usize },
+    TooLarge {
+        rows: usize,
+        cols: usize,
+        max: usize,
+    },
     /// The frame's sample count does not match the geometry.
     #[error("FLS frame holds {actual} samples, the geometry expects {expected} ({beams} beams x {samples} samples)")]
     BadFrameSize {
@@ -175,8 +181,14 @@ impl FanShape {
         let d_far = self.range_end_m - r;
         // Perpendicular distance to the radial edges (exact while the angle difference is
         // below 90 deg, which holds for sonar fans).
-        let d_left = r * (th - self.bearing_min_rad).min(std::f64::consts::FRAC_PI_2).sin();
-        let d_right = r * (self.bearing_max_rad - th).min(std::f64::consts::FRAC_PI_2).sin();
+        let d_left = r
+            * (th - self.bearing_min_rad)
+                .min(std::f64::consts::FRAC_PI_2)
+                .sin();
+        let d_right = r
+            * (self.bearing_max_rad - th)
+                .min(std::f64::consts::FRAC_PI_2)
+                .sin();
         d_near.min(d_far).min(d_left).min(d_right)
     }
 }
@@ -312,7 +324,9 @@ impl PolarToCartesian {
         };
         let rows_f = ((x_max - x_min) / res).floor() + 1.0;
         let cols_f = ((y_max - y_min) / res).floor() + 1.0;
-        if !(rows_f * cols_f <= MAX_PIXELS as f64) {
+        // (NaN-safe: anything but a finite product within the limit is refused.)
+        let pixels = rows_f * cols_f;
+        if pixels.is_nan() || pixels > MAX_PIXELS as f64 {
             return Err(PolarError::TooLarge {
                 rows: rows_f.min(usize::MAX as f64) as usize,
                 cols: cols_f.min(usize::MAX as f64) as usize,
@@ -506,7 +520,6 @@ impl PolarToCartesian {
         Ok(out)
     }
 }
-
 
 /// Synthetic sonar-like polar frames for tests and benchmarks: a persistent random seabed
 /// texture (speckle-scale grain, larger patches and bright blobs) seen by a fan in the plane,
@@ -713,7 +726,12 @@ pub mod synthetic {
 
         /// Renders one polar frame (bus layout) for a sonar at world `(x, y)` m with heading
         /// `yaw_rad` (clockwise from north); `noise_seed` draws this frame's speckle.
-        pub fn render(&self, tex: &SeabedTexture, pose: (f64, f64, f64), noise_seed: u64) -> Vec<u8> {
+        pub fn render(
+            &self,
+            tex: &SeabedTexture,
+            pose: (f64, f64, f64),
+            noise_seed: u64,
+        ) -> Vec<u8> {
             self.render_with(tex, pose, noise_seed, self.speckle)
         }
 
@@ -777,7 +795,8 @@ mod tests {
 
     #[test]
     fn grid_round_trip_and_axes() {
-        let p = PolarToCartesian::new(&uneven_bearings(32, 15.0), 200, 1.0, 3.5, Some(0.01)).unwrap();
+        let p =
+            PolarToCartesian::new(&uneven_bearings(32, 15.0), 200, 1.0, 3.5, Some(0.01)).unwrap();
         let g = *p.grid();
         // Row 0 is the far edge, column 0 the port edge.
         let (x0, y0) = g.pixel_to_sonar(0.0, 0.0);
@@ -809,7 +828,10 @@ mod tests {
         let area = 0.5 * span * (3.5f64.powi(2) - 1.0f64.powi(2));
         let px: f32 = p.mask().data.iter().sum();
         let got = px as f64 * 0.005 * 0.005;
-        assert!((got / area - 1.0).abs() < 0.01, "mask {got} m2 vs fan {area} m2");
+        assert!(
+            (got / area - 1.0).abs() < 0.01,
+            "mask {got} m2 vs fan {area} m2"
+        );
     }
 
     #[test]
@@ -847,7 +869,11 @@ mod tests {
                     .unwrap();
                 let t = (bearings[k] - th) / (bearings[k] - bearings[k + 1]);
                 let want_b = 5.0 * (k as f32 + t);
-                assert!((imb.get(row, col) - want_b).abs() < 2e-2, "{} vs {want_b}", imb.get(row, col));
+                assert!(
+                    (imb.get(row, col) - want_b).abs() < 2e-2,
+                    "{} vs {want_b}",
+                    imb.get(row, col)
+                );
                 checked += 1;
             }
         }
@@ -874,7 +900,10 @@ mod tests {
             let th = bearings[b] as f64;
             let (wr, wc) = g.sonar_to_pixel(r * th.cos(), r * th.sin());
             let (gr, gc) = ((imax / g.cols) as f64, (imax % g.cols) as f64);
-            assert!((gr - wr).abs() <= 1.0 && (gc - wc).abs() <= 1.0, "target ({s},{b}): got ({gr},{gc}) want ({wr},{wc})");
+            assert!(
+                (gr - wr).abs() <= 1.0 && (gc - wc).abs() <= 1.0,
+                "target ({s},{b}): got ({gr},{gc}) want ({wr},{wc})"
+            );
             // Beam 0 (starboard-most) ends up on the right half.
             if b < 20 {
                 assert!(gc > g.cols as f64 / 2.0);
@@ -884,7 +913,8 @@ mod tests {
 
     #[test]
     fn apodised_mask_is_smooth_and_inside_the_mask() {
-        let p = PolarToCartesian::new(&uneven_bearings(64, 15.0), 250, 1.0, 3.5, Some(0.01)).unwrap();
+        let p =
+            PolarToCartesian::new(&uneven_bearings(64, 15.0), 250, 1.0, 3.5, Some(0.01)).unwrap();
         let w = p.apodised_mask(0.1);
         let mut full = 0;
         for (wv, mv) in w.data.iter().zip(&p.mask().data) {
@@ -910,19 +940,43 @@ mod tests {
     #[test]
     fn bad_geometry_and_frames_are_errors() {
         let b = uneven_bearings(16, 10.0);
-        assert!(matches!(PolarToCartesian::new(&b[..1], 100, 1.0, 2.0, None), Err(PolarError::TooFew { .. })));
-        assert!(matches!(PolarToCartesian::new(&b, 100, 2.0, 1.0, None), Err(PolarError::BadRange { .. })));
-        assert!(matches!(PolarToCartesian::new(&b, 100, f64::NAN, 1.0, None), Err(PolarError::BadRange { .. })));
+        assert!(matches!(
+            PolarToCartesian::new(&b[..1], 100, 1.0, 2.0, None),
+            Err(PolarError::TooFew { .. })
+        ));
+        assert!(matches!(
+            PolarToCartesian::new(&b, 100, 2.0, 1.0, None),
+            Err(PolarError::BadRange { .. })
+        ));
+        assert!(matches!(
+            PolarToCartesian::new(&b, 100, f64::NAN, 1.0, None),
+            Err(PolarError::BadRange { .. })
+        ));
         let mut nm = b.clone();
         nm[5] = nm[7];
-        assert!(matches!(PolarToCartesian::new(&nm, 100, 1.0, 2.0, None), Err(PolarError::BadBearings { beam: 6, .. })));
+        assert!(matches!(
+            PolarToCartesian::new(&nm, 100, 1.0, 2.0, None),
+            Err(PolarError::BadBearings { beam: 6, .. })
+        ));
         nm[5] = f32::NAN;
-        assert!(matches!(PolarToCartesian::new(&nm, 100, 1.0, 2.0, None), Err(PolarError::BadBearings { .. })));
-        assert!(matches!(PolarToCartesian::new(&b, 100, 1.0, 2.0, Some(0.0)), Err(PolarError::BadResolution(_))));
-        assert!(matches!(PolarToCartesian::new(&b, 100, 1.0, 200.0, Some(1e-4)), Err(PolarError::TooLarge { .. })));
+        assert!(matches!(
+            PolarToCartesian::new(&nm, 100, 1.0, 2.0, None),
+            Err(PolarError::BadBearings { .. })
+        ));
+        assert!(matches!(
+            PolarToCartesian::new(&b, 100, 1.0, 2.0, Some(0.0)),
+            Err(PolarError::BadResolution(_))
+        ));
+        assert!(matches!(
+            PolarToCartesian::new(&b, 100, 1.0, 200.0, Some(1e-4)),
+            Err(PolarError::TooLarge { .. })
+        ));
         let p = PolarToCartesian::new(&b, 100, 1.0, 2.0, None).unwrap();
         let mut out = Image::default();
-        assert!(matches!(p.convert(&[0u8; 1599], &mut out), Err(PolarError::BadFrameSize { expected: 1600, .. })));
+        assert!(matches!(
+            p.convert(&[0u8; 1599], &mut out),
+            Err(PolarError::BadFrameSize { expected: 1600, .. })
+        ));
     }
 
     #[test]
@@ -939,7 +993,10 @@ mod tests {
         h.range_end_m = 4.5;
         assert!(!p.matches(&h));
         h.num_beams = 200; // more than the bus can hold: an error, not a panic
-        assert!(matches!(PolarToCartesian::from_header(&h, None), Err(PolarError::TooManyBeams { .. })));
+        assert!(matches!(
+            PolarToCartesian::from_header(&h, None),
+            Err(PolarError::TooManyBeams { .. })
+        ));
         assert!(!p.matches(&h));
     }
 }

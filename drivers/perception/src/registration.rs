@@ -6,27 +6,37 @@
 //! Motion model ([`Motion2`]): a rigid motion of the sonar in its own fan plane. Rotation is
 //! about the sonar origin; scale is fixed (same range resolution), so no log-polar is needed.
 //!
-//! Steps for a pair (previous `a`, current `b`):
-//! 1. Each frame is prepared once ([`Registrar::prepare`]): its weighted mean is removed, it is
-//!    multiplied by the apodised fan window, Fourier transformed (real FFT, padded to fast
-//!    sizes), and its magnitude spectrum is resampled on rings x angles (`angle_bins` over
-//!    180 deg, frequencies `ring_min..ring_max` cycles/pixel), log-compressed, high-passed along
-//!    the angle (removes the sensor-fixed anisotropy: beam pattern, window) and normalised per
-//!    ring: the *rotation signature*.
-//! 2. Rotation: circular cross-correlation of the two signatures along the angle (a rotation of
-//!    the image is a shift of its magnitude spectrum along the angle, whatever the
-//!    translation), over +-`max_rotation_rad` (or around the prediction); parabolic sub-bin
-//!    refinement.
-//! 3. The previous frame's prepared image is rotated by the estimate about the sonar origin and
-//!    transformed again; phase correlation with the current frame (normalised cross-power
-//!    spectrum, weighted by a Gaussian of `peak_sigma_px` so the peak has a known Gaussian
-//!    shape) gives the translation; a 3-point Gaussian fit per axis refines it below a pixel.
+//! Steps for a pair (previous, current):
+//! 1. Each frame is prepared once ([`Registrar::prepare`]): its window-weighted mean is
+//!    removed, it is multiplied by the apodised fan window (raised cosine over `taper_m`), and
+//!    split by range into a far and a near band (cross-faded over `split_taper_m`); each band is
+//!    Fourier transformed (real FFT, 3-smooth padded sizes). From the band power spectra the
+//!    *rotation signature* is sampled on rings x angles (`angle_bins` over 180 deg, `ring_min ..
+//!    ring_max` cycles/pixel), log-compressed, high-passed along the angle (removes the
+//!    sensor-fixed anisotropy: beam pattern, window) and normalised per ring.
+//! 2. Rotation, coarse: circular cross-correlation of the two signatures along the angle (a
+//!    rotation of the image is a shift of its magnitude spectrum along the angle, whatever the
+//!    translation), searched over +-`max_rotation_rad` (or around the prediction), parabolic
+//!    sub-bin refinement. This estimate is biased towards 0 by what is fixed to the sensor (a
+//!    few hundredths to a tenth of a degree), hence:
+//! 3. Two-band rounds: the previous frame is rotated by the current estimate about the sonar
+//!    origin; each band is phase-correlated with the current frame's band (normalised
+//!    cross-power spectrum times a Gaussian of `peak_sigma_px`, so the peak has a known
+//!    Gaussian shape, and a low cut at `lowcut_cycles_px` against smooth sensor-fixed
+//!    patterns), the peak refined by a 3-point Gaussian fit per axis. A residual rotation `d`
+//!    about the origin moves the far band sideways relative to the near one (`u_b = t' + d (-c_y,
+//!    c_x)` at the band centroids `c_b`): least squares on the four shift components give the
+//!    translation and `d`. One round at half resolution (`coarse_round`) refines the rotation,
+//!    the final round gives the result — at half resolution by default, at full resolution
+//!    with [`RegistrationConfig::accurate`].
 //! 4. Quality: the normalised peak height (1 = identical shifted images) and the
-//!    peak-to-sidelobe ratio (PSR). When weak, or far from the navigation-predicted motion,
-//!    the prediction is used instead ([`MotionSource::Predicted`]).
+//!    peak-to-sidelobe ratio (PSR) of the bands used. When weak, when the frame has no texture
+//!    (`min_texture_std`), or when far from the navigation-predicted motion, the prediction is
+//!    used instead ([`MotionSource::Predicted`]), or no motion ([`MotionSource::Unavailable`]).
 //!
-//! Cost per pair: three real FFTs of the padded frame size (one of them is the current frame's,
-//! reused as the reference for the next pair) plus one warp.
+//! Accuracy on the synthetic 128 x 500 fan (5 mm pixels, tests below): worst 0.07 px at the fan
+//! centre and 0.02 deg (default), 0.05 px / 0.02 deg (accurate). Cost per new frame (release,
+//! one thread): about 1.7 ms (default) / 4 ms (accurate); see `benches/registration.rs`.
 
 use catena_bus::msg::FlsFrameHeader;
 use nalgebra::{Isometry3, Rotation3, Translation3, UnitQuaternion, Vector3};
@@ -106,11 +116,7 @@ impl Motion2 {
     /// frame k-1; the result is the pose of frame k in frame k-2.
     pub fn then(&self, next: &Motion2) -> Motion2 {
         let (x, y) = self.new_to_old(next.dx_m, next.dy_m);
-        Motion2::new(
-            x,
-            y,
-            wrap_angle(self.dtheta_rad + next.dtheta_rad),
-        )
+        Motion2::new(x, y, wrap_angle(self.dtheta_rad + next.dtheta_rad))
     }
 
     /// Whether every field is finite.
@@ -492,7 +498,12 @@ impl Level {
     }
 
     /// FFT of band `b` of a windowed level-size image into `out`.
-    fn band_fft(&mut self, src: &[f32], b: usize, out: &mut Spectrum) -> Result<(), RegistrationError> {
+    fn band_fft(
+        &mut self,
+        src: &[f32],
+        b: usize,
+        out: &mut Spectrum,
+    ) -> Result<(), RegistrationError> {
         let cols = self.grid.cols;
         let band = &self.bands[b];
         let n = band.rows * cols;
@@ -549,7 +560,11 @@ impl Level {
         // e.g. blank frames, stay 0).
         for (v, &g) in self.cross.as_mut_slice().iter_mut().zip(&self.gauss) {
             let n2 = v.norm_sqr();
-            *v = if n2 > 1e-30 { *v * (g / n2.sqrt()) } else { Complex32::new(0.0, 0.0) };
+            *v = if n2 > 1e-30 {
+                *v * (g / n2.sqrt())
+            } else {
+                Complex32::new(0.0, 0.0)
+            };
         }
         self.fft.inverse_into(&self.cross, &mut self.corr)?;
         // cur(p) = ref(p - s) in pixels; a band shift u (m, model cur(q) = K(q + u)) is the
@@ -559,9 +574,14 @@ impl Level {
         let half_px = (half_m / res).ceil() as isize;
         let hr = half_px.min(fr / 2 - 2).max(1);
         let hcl = half_px.min(fc / 2 - 2).max(1);
-        let (cr, cc) = ((center_m.0 / res).round() as isize, (-center_m.1 / res).round() as isize);
+        let (cr, cc) = (
+            (center_m.0 / res).round() as isize,
+            (-center_m.1 / res).round() as isize,
+        );
         let corr = &self.corr;
-        let at = |r: isize, c: isize| -> f32 { corr[(r.rem_euclid(fr) * fc + c.rem_euclid(fc)) as usize] };
+        let at = |r: isize, c: isize| -> f32 {
+            corr[(r.rem_euclid(fr) * fc + c.rem_euclid(fc)) as usize]
+        };
         let mut best = (cr, cc, f32::MIN);
         for r in cr - hr..=cr + hr {
             for c in cc - hcl..=cc + hcl {
@@ -589,8 +609,16 @@ impl Level {
         }
         let mean = s1 / n.max(1.0);
         let var = (s2 / n.max(1.0) - mean * mean).max(0.0);
-        let psr = if var > 0.0 { (pv as f64 - mean) / var.sqrt() } else { 0.0 };
-        let peak = if self.gauss_norm > 0.0 { (pv / self.gauss_norm) as f64 } else { 0.0 };
+        let psr = if var > 0.0 {
+            (pv as f64 - mean) / var.sqrt()
+        } else {
+            0.0
+        };
+        let peak = if self.gauss_norm > 0.0 {
+            (pv / self.gauss_norm) as f64
+        } else {
+            0.0
+        };
         Ok(BandShift {
             u_m: (sr * res, -sc * res),
             peak,
@@ -642,7 +670,10 @@ impl Level {
         let (center_t, half_m) = match predicted {
             Some(p) => {
                 let (s, c) = (-theta0).sin_cos();
-                ((c * p.dx_m - s * p.dy_m, s * p.dx_m + c * p.dy_m), cfg.max_deviation_m)
+                (
+                    (c * p.dx_m - s * p.dy_m, s * p.dx_m + c * p.dy_m),
+                    cfg.max_deviation_m,
+                )
             }
             None => ((0.0, 0.0), cfg.max_shift_m),
         };
@@ -697,7 +728,11 @@ fn make_bands(grid: &CartesianGrid, window: &Image, half_px: f64) -> [Band; 2] {
                 sy += w2 * y;
             }
         }
-        let centroid_m = if sw > 0.0 { (sx / sw, sy / sw) } else { (0.0, 0.0) };
+        let centroid_m = if sw > 0.0 {
+            (sx / sw, sy / sw)
+        } else {
+            (0.0, 0.0)
+        };
         Band {
             row0,
             rows: nrows,
@@ -705,7 +740,10 @@ fn make_bands(grid: &CartesianGrid, window: &Image, half_px: f64) -> [Band; 2] {
             centroid_m,
         }
     };
-    [make(0, far_end, true), make(near_start, rows - near_start, false)]
+    [
+        make(0, far_end, true),
+        make(near_start, rows - near_start, false),
+    ]
 }
 
 /// 2x2 box reduction of a `grid`-sized image and the grid of the result (pixel centres at the
@@ -716,7 +754,10 @@ fn reduce2(data: &[f32], grid: &CartesianGrid, out: &mut Vec<f32>) -> CartesianG
     out.resize(rows * cols, 0.0);
     let w = grid.cols;
     for r in 0..rows {
-        let (a, b) = (&data[2 * r * w..(2 * r + 1) * w], &data[(2 * r + 1) * w..(2 * r + 2) * w]);
+        let (a, b) = (
+            &data[2 * r * w..(2 * r + 1) * w],
+            &data[(2 * r + 1) * w..(2 * r + 2) * w],
+        );
         for (c, o) in out[r * cols..(r + 1) * cols].iter_mut().enumerate() {
             *o = 0.25 * (a[2 * c] + a[2 * c + 1] + b[2 * c] + b[2 * c + 1]);
         }
@@ -751,7 +792,10 @@ pub struct Registrar {
 
 impl Registrar {
     /// A registrar for the images of `p2c`, windowed with its apodised fan mask.
-    pub fn new(p2c: &PolarToCartesian, cfg: RegistrationConfig) -> Result<Registrar, RegistrationError> {
+    pub fn new(
+        p2c: &PolarToCartesian,
+        cfg: RegistrationConfig,
+    ) -> Result<Registrar, RegistrationError> {
         cfg.check()?;
         let window = p2c.apodised_mask(cfg.taper_m);
         Registrar::with_window(p2c.grid(), window, cfg)
@@ -764,7 +808,10 @@ impl Registrar {
         cfg: RegistrationConfig,
     ) -> Result<Registrar, RegistrationError> {
         cfg.check()?;
-        if window.rows != grid.rows || window.cols != grid.cols || window.data.len() != grid.rows * grid.cols {
+        if window.rows != grid.rows
+            || window.cols != grid.cols
+            || window.data.len() != grid.rows * grid.cols
+        {
             return Err(RegistrationError::SizeMismatch {
                 rows: window.rows,
                 cols: window.cols,
@@ -804,7 +851,8 @@ impl Registrar {
         let hc = fc / 2 + 1;
         let mut sig_taps = Vec::with_capacity(cfg.rings * cfg.angle_bins);
         for i in 0..cfg.rings {
-            let rho = cfg.ring_min + (cfg.ring_max - cfg.ring_min) * i as f64 / (cfg.rings - 1) as f64;
+            let rho =
+                cfg.ring_min + (cfg.ring_max - cfg.ring_min) * i as f64 / (cfg.rings - 1) as f64;
             for j in 0..cfg.angle_bins {
                 let phi = std::f64::consts::PI * j as f64 / cfg.angle_bins as f64;
                 let (mut fy, mut fx) = (rho * phi.sin(), rho * phi.cos());
@@ -855,11 +903,17 @@ impl Registrar {
 
     /// Size of the final level's band FFTs, (rows, cols).
     pub fn fft_size(&self) -> (usize, usize) {
-        (self.levels[self.fine].fft.rows(), self.levels[self.fine].fft.cols())
+        (
+            self.levels[self.fine].fft.rows(),
+            self.levels[self.fine].fft.cols(),
+        )
     }
 
     fn check_image(&self, img: &Image) -> Result<(), RegistrationError> {
-        if img.rows != self.grid.rows || img.cols != self.grid.cols || img.data.len() != img.rows * img.cols {
+        if img.rows != self.grid.rows
+            || img.cols != self.grid.cols
+            || img.data.len() != img.rows * img.cols
+        {
             return Err(RegistrationError::SizeMismatch {
                 rows: img.rows,
                 cols: img.cols,
@@ -925,7 +979,8 @@ impl Registrar {
             *s = 0.5 * (p + 1e-20).ln();
         }
         // Per ring: remove a circular moving average (angular high-pass), then unit norm.
-        let half = ((self.cfg.angle_highpass_rad / std::f64::consts::PI * na as f64 / 2.0).round() as usize)
+        let half = ((self.cfg.angle_highpass_rad / std::f64::consts::PI * na as f64 / 2.0).round()
+            as usize)
             .clamp(1, na / 2 - 1);
         let w = (2 * half + 1) as f32;
         let mut tmp = vec![0.0f32; na];
@@ -955,7 +1010,11 @@ impl Registrar {
         let corr_at = |s: isize| -> f64 {
             let sh = s.rem_euclid(na as isize) as usize;
             let mut acc = 0.0f32;
-            for (rb, ra) in b.signature.chunks_exact(na).zip(a.signature.chunks_exact(na)) {
+            for (rb, ra) in b
+                .signature
+                .chunks_exact(na)
+                .zip(a.signature.chunks_exact(na))
+            {
                 // prev(j + s) for j in 0..na is ra[sh..] followed by ra[..sh].
                 acc += dot(&rb[..na - sh], &ra[sh..]) + dot(&rb[na - sh..], &ra[..sh]);
             }
@@ -995,7 +1054,11 @@ impl Registrar {
         let predicted = predicted.filter(|p| p.is_finite());
         let cfg = self.cfg.clone();
         if prev.texture_std < cfg.min_texture_std || cur.texture_std < cfg.min_texture_std {
-            tracing::trace!(prev = prev.texture_std, cur = cur.texture_std, "no texture to register");
+            tracing::trace!(
+                prev = prev.texture_std,
+                cur = cur.texture_std,
+                "no texture to register"
+            );
             let (motion, source) = match predicted {
                 Some(p) => (p, MotionSource::Predicted),
                 None => (Motion2::IDENTITY, MotionSource::Unavailable),
@@ -1024,7 +1087,8 @@ impl Registrar {
         //    sideways relative to the near band is added to the rotation; the last round gives
         //    the translation. First (optionally) at half resolution, then at the final level.
         if let (true, Some(h)) = (self.cfg.coarse_round, self.half) {
-            let r = self.levels[h].round(&prev.levels[h], &cur.levels[h], theta0, predicted, &cfg)?;
+            let r =
+                self.levels[h].round(&prev.levels[h], &cur.levels[h], theta0, predicted, &cfg)?;
             if r.bands_used == 2 {
                 theta0 += r.d_rad;
             }
@@ -1032,7 +1096,8 @@ impl Registrar {
         let f = self.fine;
         let mut last = Round::default();
         for iter in 0..=cfg.refine_iterations {
-            last = self.levels[f].round(&prev.levels[f], &cur.levels[f], theta0, predicted, &cfg)?;
+            last =
+                self.levels[f].round(&prev.levels[f], &cur.levels[f], theta0, predicted, &cfg)?;
             if iter < cfg.refine_iterations && last.bands_used == 2 && last.d_rad.abs() > 1e-5 {
                 theta0 += last.d_rad;
             } else {
@@ -1050,7 +1115,11 @@ impl Registrar {
         let image_motion = Motion2::new(co * tpx - s * tpy, s * tpx + co * tpy, theta);
         let used: Vec<&BandShift> = match bands_used {
             2 => shifts.iter().collect(),
-            _ => vec![if shifts[0].psr >= shifts[1].psr { &shifts[0] } else { &shifts[1] }],
+            _ => vec![if shifts[0].psr >= shifts[1].psr {
+                &shifts[0]
+            } else {
+                &shifts[1]
+            }],
         };
         let quality = RegistrationQuality {
             peak: used.iter().map(|s| s.peak).sum::<f64>() / used.len() as f64,
@@ -1100,12 +1169,7 @@ pub fn warp_slice(src: &[f32], grid: &CartesianGrid, m: &Motion2, out: &mut [f32
 
 /// [`warp_slice`] of two images with the same motion in one pass (e.g. a frame and its
 /// mask): the source coordinates are computed once.
-pub fn warp_slice_pair(
-    src: [&[f32]; 2],
-    grid: &CartesianGrid,
-    m: &Motion2,
-    out: [&mut [f32]; 2],
-) {
+pub fn warp_slice_pair(src: [&[f32]; 2], grid: &CartesianGrid, m: &Motion2, out: [&mut [f32]; 2]) {
     warp_n(src, grid, m, out, None);
 }
 
@@ -1115,7 +1179,10 @@ pub fn row_spans(mask: &Image) -> Vec<(usize, usize)> {
     (0..mask.rows)
         .map(|r| {
             let row = &mask.data[r * mask.cols..(r + 1) * mask.cols];
-            match (row.iter().position(|&v| v != 0.0), row.iter().rposition(|&v| v != 0.0)) {
+            match (
+                row.iter().position(|&v| v != 0.0),
+                row.iter().rposition(|&v| v != 0.0),
+            ) {
                 (Some(a), Some(b)) => (a, b + 1),
                 _ => (0, 0),
             }
@@ -1185,7 +1252,11 @@ fn warp_n<const N: usize>(
             }
         }
         let mut k0 = lo.max(0.0).ceil() as usize;
-        let mut k1 = if hi < 0.0 { 0 } else { (hi.floor() as usize + 1).min(cols) };
+        let mut k1 = if hi < 0.0 {
+            0
+        } else {
+            (hi.floor() as usize + 1).min(cols)
+        };
         if let Some(sp) = spans {
             k0 = k0.max(sp[row].0);
             k1 = k1.min(sp[row].1);
@@ -1277,7 +1348,6 @@ pub fn warp_image(src: &Image, grid: &CartesianGrid, m: &Motion2) -> Image {
     out
 }
 
-
 /// Sub-sample offset of a peak from three samples: Gaussian (log-parabola) fit, or a parabola
 /// when a sample is not positive; within +-0.5.
 fn gauss_fit(m: f32, z: f32, p: f32) -> f64 {
@@ -1335,7 +1405,9 @@ fn solve_bands(shifts: &[BandShift; 2], c: &[(f64, f64); 2]) -> Option<(f64, f64
         }
     }
     let x = ata.lu().solve(&atb)?;
-    x.iter().all(|v| v.is_finite()).then_some((x[0], x[1], x[2]))
+    x.iter()
+        .all(|v| v.is_finite())
+        .then_some((x[0], x[1], x[2]))
 }
 
 #[cfg(test)]
@@ -1352,7 +1424,14 @@ mod tests {
     fn rig(nb: usize, ns: usize, seed: u64) -> Rig {
         let sonar = SyntheticSonar::aris_like(nb, ns);
         let tex = SeabedTexture::new(seed, (-0.5, 4.5), (-2.0, 2.0), 0.005);
-        let p2c = PolarToCartesian::new(&sonar.bearings_rad, ns, sonar.range_start_m, sonar.range_end_m, None).unwrap();
+        let p2c = PolarToCartesian::new(
+            &sonar.bearings_rad,
+            ns,
+            sonar.range_start_m,
+            sonar.range_end_m,
+            None,
+        )
+        .unwrap();
         Rig { sonar, tex, p2c }
     }
 
@@ -1389,12 +1468,16 @@ mod tests {
 
     #[test]
     fn prediction_from_navigation() {
-        let mut a = FlsFrameHeader::default();
-        a.nav_valid = 1;
-        a.nav_position_ned_m = [10.0, 5.0, 3.0];
-        a.nav_orientation_rad = [0.0, 0.0, 0.5];
-        a.mounting.position_body_m = [0.6, 0.0, 0.2];
-        a.mounting.orientation_rad = [0.0, 15f64.to_radians(), 0.0];
+        let a = FlsFrameHeader {
+            nav_valid: 1,
+            nav_position_ned_m: [10.0, 5.0, 3.0],
+            nav_orientation_rad: [0.0, 0.0, 0.5],
+            mounting: catena_bus::msg::Mounting {
+                position_body_m: [0.6, 0.0, 0.2],
+                orientation_rad: [0.0, 15f64.to_radians(), 0.0],
+            },
+            ..FlsFrameHeader::default()
+        };
         let mut b = a;
         // Vehicle moves 0.1 m forward along its heading and yaws 2 deg to starboard.
         b.nav_position_ned_m[0] += 0.1 * 0.5f64.cos();
@@ -1403,13 +1486,22 @@ mod tests {
         // +15 deg mounting pitch looks down: the sonar's x axis has a positive (down) z in NED.
         let pose = sonar_pose_world(&a).unwrap();
         let boresight = pose.rotation * Vector3::x();
-        assert!((boresight.z - 15f64.to_radians().sin()).abs() < 1e-9, "{boresight:?}");
+        assert!(
+            (boresight.z - 15f64.to_radians().sin()).abs() < 1e-9,
+            "{boresight:?}"
+        );
         let m = predict_motion(&a, &b).unwrap();
         // Forward in the tilted sonar frame: about 0.1 cos(15 deg), plus the lever arm of the
         // 0.6 m offset swung by 2 deg (sideways ~ 0.6 * 0.035 = 2 cm).
-        assert!((m.dx_m - 0.1 * 15f64.to_radians().cos()).abs() < 2e-3, "{m:?}");
+        assert!(
+            (m.dx_m - 0.1 * 15f64.to_radians().cos()).abs() < 2e-3,
+            "{m:?}"
+        );
         assert!(m.dy_m > 0.015 && m.dy_m < 0.025, "{m:?}");
-        assert!((m.dtheta_rad - 2f64.to_radians()).abs() < 0.1f64.to_radians(), "{m:?}");
+        assert!(
+            (m.dtheta_rad - 2f64.to_radians()).abs() < 0.1f64.to_radians(),
+            "{m:?}"
+        );
         b.nav_valid = 0;
         assert!(predict_motion(&a, &b).is_none());
         b.nav_valid = 1;
@@ -1424,8 +1516,14 @@ mod tests {
         let pose0 = (0.0, 0.0, 0.0);
         let m = Motion2::new(0.04, -0.02, 1.5f64.to_radians());
         let old = frame(&r, pose0, 1);
-        let new_clean = r.p2c.to_image(&r.sonar.render_with(&r.tex, apply(pose0, &m), 1, 0.0)).unwrap();
-        let old_clean = r.p2c.to_image(&r.sonar.render_with(&r.tex, pose0, 1, 0.0)).unwrap();
+        let new_clean = r
+            .p2c
+            .to_image(&r.sonar.render_with(&r.tex, apply(pose0, &m), 1, 0.0))
+            .unwrap();
+        let old_clean = r
+            .p2c
+            .to_image(&r.sonar.render_with(&r.tex, pose0, 1, 0.0))
+            .unwrap();
         let warped = warp_image(&old_clean, &g, &m);
         // Compare inside both masks, away from edges.
         let (mut err, mut n, mut var) = (0.0, 0, 0.0);
@@ -1439,11 +1537,21 @@ mod tests {
             }
         }
         assert!(n > 1000);
-        assert!(err / var < 0.1, "warp residual {:.3} of the signal variance", err / var);
+        assert!(
+            err / var < 0.1,
+            "warp residual {:.3} of the signal variance",
+            err / var
+        );
         drop(old);
     }
 
-    fn check_pair(r: &Rig, reg: &mut Registrar, m: Motion2, seed: u64, predicted: Option<Motion2>) -> (f64, f64, Registration) {
+    fn check_pair(
+        r: &Rig,
+        reg: &mut Registrar,
+        m: Motion2,
+        seed: u64,
+        predicted: Option<Motion2>,
+    ) -> (f64, f64, Registration) {
         let pose0 = (1.0, 0.5, 0.3);
         let a = frame(r, pose0, seed);
         let b = frame(r, apply(pose0, &m), seed + 1000);
@@ -1464,7 +1572,10 @@ mod tests {
     /// 3.3-23.4 m) registers without error and gives a sane motion.
     #[test]
     fn real_aris_recording_registers_every_pair() {
-        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data/aris/sample.aris");
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../../shared/data/aris/sample.aris"
+        );
         let mut file = catena_aris::ArisFile::open(path)
             .unwrap_or_else(|e| panic!("real-data fixture {path} is required: {e}"));
         let frames: Vec<catena_aris::ArisFrame> = file
@@ -1474,7 +1585,14 @@ mod tests {
         assert!(frames.len() >= 2, "{} frames", frames.len());
         let f0 = &frames[0];
         let bearings: Vec<f32> = f0.beam_bearing_rad.iter().map(|&b| b as f32).collect();
-        let p2c = PolarToCartesian::new(&bearings, f0.num_samples, f0.range_start_m, f0.range_end_m, None).unwrap();
+        let p2c = PolarToCartesian::new(
+            &bearings,
+            f0.num_samples,
+            f0.range_start_m,
+            f0.range_end_m,
+            None,
+        )
+        .unwrap();
         let g = *p2c.grid();
         let cfg = RegistrationConfig::default();
         let mut reg = Registrar::new(&p2c, cfg.clone()).unwrap();
@@ -1494,7 +1612,10 @@ mod tests {
                 );
                 assert!(m.is_finite() && out.motion.is_finite());
                 // Sane: inside the search ranges (a hand-held/ROV sonar between two pings).
-                assert!(m.dx_m.hypot(m.dy_m) <= cfg.max_shift_m * 1.5 + 2.0 * g.resolution_m, "{m:?}");
+                assert!(
+                    m.dx_m.hypot(m.dy_m) <= cfg.max_shift_m * 1.5 + 2.0 * g.resolution_m,
+                    "{m:?}"
+                );
                 assert!(m.dtheta_rad.abs() <= cfg.max_rotation_rad + 0.02, "{m:?}");
                 assert!(out.quality.psr.is_finite() && out.quality.peak.is_finite());
                 pairs += 1;
@@ -1508,34 +1629,54 @@ mod tests {
     /// motion (resampled, then cut to the fan as the sonar would see it).
     #[test]
     fn real_aris_texture_with_known_motion_is_recovered() {
-        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data/aris/sample.aris");
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../../shared/data/aris/sample.aris"
+        );
         let mut file = catena_aris::ArisFile::open(path)
             .unwrap_or_else(|e| panic!("real-data fixture {path} is required: {e}"));
         let f = file.read_frame(2).expect("fixture frame");
         let bearings: Vec<f32> = f.beam_bearing_rad.iter().map(|&b| b as f32).collect();
-        let p2c = PolarToCartesian::new(&bearings, f.num_samples, f.range_start_m, f.range_end_m, None).unwrap();
+        let p2c = PolarToCartesian::new(
+            &bearings,
+            f.num_samples,
+            f.range_start_m,
+            f.range_end_m,
+            None,
+        )
+        .unwrap();
         let g = *p2c.grid();
         let a = p2c.to_image(&f.samples).unwrap();
-        for cfg in [RegistrationConfig::default(), RegistrationConfig::accurate()] {
-        let mut reg = Registrar::new(&p2c, cfg).unwrap();
-        for m in [Motion2::new(0.043, -0.021, 0.0), Motion2::new(-0.02, 0.035, 0.6f64.to_radians()), Motion2::new(0.05, 0.0, -1.1f64.to_radians())] {
-            let mut b = warp_image(&a, &g, &m);
-            for (v, w) in b.data.iter_mut().zip(&p2c.mask().data) {
-                *v *= w;
+        for cfg in [
+            RegistrationConfig::default(),
+            RegistrationConfig::accurate(),
+        ] {
+            let mut reg = Registrar::new(&p2c, cfg).unwrap();
+            for m in [
+                Motion2::new(0.043, -0.021, 0.0),
+                Motion2::new(-0.02, 0.035, 0.6f64.to_radians()),
+                Motion2::new(0.05, 0.0, -1.1f64.to_radians()),
+            ] {
+                let mut b = warp_image(&a, &g, &m);
+                for (v, w) in b.data.iter_mut().zip(&p2c.mask().data) {
+                    *v *= w;
+                }
+                let out = reg.register(&a, &b, None).unwrap();
+                let e = out.image_motion;
+                let xc = 0.5 * (f.range_start_m + f.range_end_m);
+                let (ex, ey) = e.new_to_old(xc, 0.0);
+                let (tx, ty) = m.new_to_old(xc, 0.0);
+                let et = (ex - tx).hypot(ey - ty) / g.resolution_m;
+                let er = (e.dtheta_rad - m.dtheta_rad).to_degrees().abs();
+                eprintln!(
+                    "real texture, truth {m:?}: est {e:?}, error {et:.3} px {er:.4} deg, psr {:.1}",
+                    out.quality.psr
+                );
+                assert_eq!(out.source, MotionSource::Image);
+                // 1 cm pixels and a fan centre 13 m out: 0.005 deg of rotation error is already
+                // 0.1 px there, hence the looser translation bound than on the 5 mm synthetic fan.
+                assert!(et < 0.3 && er < 0.05, "error {et:.3} px {er:.4} deg");
             }
-            let out = reg.register(&a, &b, None).unwrap();
-            let e = out.image_motion;
-            let xc = 0.5 * (f.range_start_m + f.range_end_m);
-            let (ex, ey) = e.new_to_old(xc, 0.0);
-            let (tx, ty) = m.new_to_old(xc, 0.0);
-            let et = (ex - tx).hypot(ey - ty) / g.resolution_m;
-            let er = (e.dtheta_rad - m.dtheta_rad).to_degrees().abs();
-            eprintln!("real texture, truth {m:?}: est {e:?}, error {et:.3} px {er:.4} deg, psr {:.1}", out.quality.psr);
-            assert_eq!(out.source, MotionSource::Image);
-            // 1 cm pixels and a fan centre 13 m out: 0.005 deg of rotation error is already
-            // 0.1 px there, hence the looser translation bound than on the 5 mm synthetic fan.
-            assert!(et < 0.3 && er < 0.05, "error {et:.3} px {er:.4} deg");
-        }
         }
     }
 
@@ -1545,11 +1686,17 @@ mod tests {
         let other = SeabedTexture::new(999, (-0.5, 4.5), (-2.0, 2.0), 0.01);
         let mut reg = Registrar::new(&r.p2c, RegistrationConfig::default()).unwrap();
         let a = frame(&r, (0.0, 0.0, 0.0), 1);
-        let b = r.p2c.to_image(&r.sonar.render(&other, (0.0, 0.0, 0.0), 2)).unwrap();
+        let b = r
+            .p2c
+            .to_image(&r.sonar.render(&other, (0.0, 0.0, 0.0), 2))
+            .unwrap();
         let pred = Motion2::new(0.02, 0.0, 0.0);
         // Unrelated scenes: weak, so the prediction (or nothing) is used.
         let out = reg.register(&a, &b, Some(pred)).unwrap();
-        eprintln!("unrelated: psr {:.1} peak {:.3}", out.quality.psr, out.quality.peak);
+        eprintln!(
+            "unrelated: psr {:.1} peak {:.3}",
+            out.quality.psr, out.quality.peak
+        );
         assert_eq!(out.source, MotionSource::Predicted);
         assert_eq!(out.motion, pred);
         let out = reg.register(&a, &b, None).unwrap();
@@ -1568,7 +1715,9 @@ mod tests {
             assert!(out.image_motion.is_finite());
         }
         // A NaN prediction is ignored, not propagated.
-        let out = reg.register(&a, &a, Some(Motion2::new(f64::NAN, 0.0, 0.0))).unwrap();
+        let out = reg
+            .register(&a, &a, Some(Motion2::new(f64::NAN, 0.0, 0.0)))
+            .unwrap();
         assert_eq!(out.source, MotionSource::Image);
         assert!(out.motion.is_finite());
         // A strong estimate far from the prediction is rejected in favour of the prediction.
@@ -1577,11 +1726,16 @@ mod tests {
         let far_pred = Motion2::new(0.03 + 0.2, 0.0, 0.0);
         let out = reg.register(&a, &c, Some(far_pred)).unwrap();
         assert_eq!(out.source, MotionSource::Predicted);
-        let out = reg.register(&a, &c, Some(Motion2::new(0.04, 0.01, 0.0))).unwrap();
+        let out = reg
+            .register(&a, &c, Some(Motion2::new(0.04, 0.01, 0.0)))
+            .unwrap();
         assert_eq!(out.source, MotionSource::Image);
         assert!((out.motion.dx_m - 0.03).abs() < 0.002, "{:?}", out.motion);
         // Wrong sizes are errors.
-        assert!(matches!(reg.register(&a, &Image::new(3, 3), None), Err(RegistrationError::SizeMismatch { .. })));
+        assert!(matches!(
+            reg.register(&a, &Image::new(3, 3), None),
+            Err(RegistrationError::SizeMismatch { .. })
+        ));
     }
 
     #[test]
@@ -1598,7 +1752,10 @@ mod tests {
             Motion2::new(0.04, -0.02, -0.45f64.to_radians()),
             Motion2::new(0.0137, 0.0061, 3.1f64.to_radians()),
         ];
-        for (name, cfg) in [("default", RegistrationConfig::default()), ("accurate", RegistrationConfig::accurate())] {
+        for (name, cfg) in [
+            ("default", RegistrationConfig::default()),
+            ("accurate", RegistrationConfig::accurate()),
+        ] {
             let mut reg = Registrar::new(&r.p2c, cfg).unwrap();
             let mut worst = (0.0f64, 0.0f64);
             for (k, m) in cases.iter().enumerate() {
@@ -1616,89 +1773,5 @@ mod tests {
             assert!(worst.0 < 0.1, "{name}: translation error {:.3} px", worst.0);
             assert!(worst.1 < 0.1, "{name}: rotation error {:.3} deg", worst.1);
         }
-    }
-}
-
-#[cfg(test)]
-mod debug_probe {
-    use super::*;
-    use crate::polar::synthetic::{SeabedTexture, SyntheticSonar};
-    #[test]
-    #[ignore]
-    fn probe() {
-        let cases = [
-            Motion2::new(0.0, 0.0, 0.0), Motion2::new(0.0123, 0.0, 0.0), Motion2::new(0.031, -0.0172, 0.0),
-            Motion2::new(-0.008, 0.0257, 0.0), Motion2::new(0.0, 0.0, 0.7f64.to_radians()), Motion2::new(0.0, 0.0, -2.3f64.to_radians()),
-            Motion2::new(0.025, 0.011, 1.2f64.to_radians()), Motion2::new(0.04, -0.02, -0.45f64.to_radians()), Motion2::new(0.0137, 0.0061, 3.1f64.to_radians()),
-            Motion2::new(0.0, 0.01, 0.0), Motion2::new(0.0, -0.01, 0.0), Motion2::new(0.0, 0.0, 0.01), Motion2::new(0.0, 0.0, -0.01), Motion2::new(0.006, 0.004, 0.2f64.to_radians()),
-        ];
-        let sonar = SyntheticSonar::aris_like(128, 500);
-        let tex = SeabedTexture::new(11, (-0.5, 4.5), (-2.0, 2.0), 0.005);
-        let p2c = PolarToCartesian::new(&sonar.bearings_rad, 500, 1.0, 3.5, None).unwrap();
-        for &(sigma, lowcut, speckle, iters, coarse, fullres) in &[(1.5, 0.02, 0.3, 0usize, true, true), (1.5, 0.02, 0.3, 0, true, false), (2.0, 0.02, 0.3, 0, true, false), (1.5, 0.02, 0.6, 0, true, true), (1.5, 0.02, 0.6, 0, true, false), (2.0, 0.02, 0.6, 0, true, false), (1.5, 0.02, 0.0, 0, true, true), (1.5, 0.02, 0.0, 0, true, false)] {
-            let mut sonar = sonar.clone();
-            sonar.speckle = speckle;
-            let mut reg = Registrar::new(&p2c, RegistrationConfig { peak_sigma_px: sigma, lowcut_cycles_px: lowcut, refine_iterations: iters, coarse_round: coarse, full_resolution: fullres, ..Default::default() }).unwrap();
-            let (mut wt, mut wr, mut st, mut sr, mut minpsr) = (0.0f64, 0.0f64, 0.0, 0.0, f64::MAX);
-            for (k, m) in cases.iter().enumerate() {
-                let pose0: (f64, f64, f64) = (1.0, 0.5, 0.3);
-                let (s, c) = pose0.2.sin_cos();
-                let pose1 = (pose0.0 + c * m.dx_m - s * m.dy_m, pose0.1 + s * m.dx_m + c * m.dy_m, pose0.2 + m.dtheta_rad);
-                let a = p2c.to_image(&sonar.render(&tex, pose0, 100 + k as u64)).unwrap();
-                let b = p2c.to_image(&sonar.render(&tex, pose1, 1100 + k as u64)).unwrap();
-                let out = reg.register(&a, &b, None).unwrap();
-                let e = out.image_motion;
-                let (ex, ey) = e.new_to_old(2.25, 0.0);
-                let (tx, ty) = m.new_to_old(2.25, 0.0);
-                let et = (ex - tx).hypot(ey - ty) / 0.005;
-                let er = (e.dtheta_rad - m.dtheta_rad).to_degrees().abs();
-                wt = wt.max(et); wr = wr.max(er); st += et * et; sr += er * er; minpsr = minpsr.min(out.quality.psr);
-            }
-            let n = cases.len() as f64;
-            eprintln!("sigma {sigma} lowcut {lowcut} speckle {speckle} iters {iters} coarse {coarse} full {fullres}: worst {wt:.3} px {wr:.3} deg, rms {:.3} px {:.3} deg, min psr {minpsr:.1}", (st / n).sqrt(), (sr / n).sqrt());
-        }
-    }
-}
-#[cfg(test)]
-mod timing_probe {
-    use super::*;
-    use crate::polar::synthetic::{SeabedTexture, SyntheticSonar};
-    struct Instant(u64);
-    impl Instant {
-        fn now() -> Instant { Instant(std::fs::read_to_string("/proc/thread-self/schedstat").unwrap().split_whitespace().next().unwrap().parse().unwrap()) }
-        fn elapsed(&self) -> std::time::Duration { std::time::Duration::from_nanos(Instant::now().0 - self.0) }
-    }
-    #[test]
-    #[ignore]
-    fn timing() {
-        let sonar = SyntheticSonar::aris_like(128, 500);
-        let tex = SeabedTexture::new(11, (-0.5, 4.5), (-2.0, 2.0), 0.005);
-        let p2c = PolarToCartesian::new(&sonar.bearings_rad, 500, 1.0, 3.5, None).unwrap();
-        let mut reg = Registrar::new(&p2c, RegistrationConfig::default()).unwrap();
-        let a = p2c.to_image(&sonar.render(&tex, (1.0, 0.5, 0.3), 1)).unwrap();
-        let b = p2c.to_image(&sonar.render(&tex, (1.01, 0.505, 0.31), 2)).unwrap();
-        let pa = reg.prepare(&a).unwrap();
-        let pb = reg.prepare(&b).unwrap();
-        let n = 50;
-        let t = Instant::now();
-        for _ in 0..n { std::hint::black_box(reg.prepare(&b).unwrap()); }
-        eprintln!("prepare {:.3} ms", t.elapsed().as_secs_f64() * 1e3 / n as f64);
-        let t = Instant::now();
-        for _ in 0..n { std::hint::black_box(reg.rotation(&pa, &pb, -0.14, 0.14)); }
-        eprintln!("rotation {:.3} ms", t.elapsed().as_secs_f64() * 1e3 / n as f64);
-        let g = *p2c.grid();
-        let mut out = vec![0.0; g.rows * g.cols];
-        let t = Instant::now();
-        for _ in 0..n { warp_slice(&pa.levels[0].windowed, &g, &Motion2::new(0.0, 0.0, 0.01), &mut out); }
-        eprintln!("warp {:.3} ms", t.elapsed().as_secs_f64() * 1e3 / n as f64);
-        let cfg = reg.cfg.clone();
-        for l in 0..reg.levels.len() {
-            let t = Instant::now();
-            for _ in 0..n { std::hint::black_box(reg.levels[l].round(&pa.levels[l], &pb.levels[l], 0.01, None, &cfg).unwrap()); }
-            eprintln!("level {l} round {:.3} ms ({:?})", t.elapsed().as_secs_f64() * 1e3 / n as f64, (reg.levels[l].fft.rows(), reg.levels[l].fft.cols()));
-        }
-        let t = Instant::now();
-        for _ in 0..n { std::hint::black_box(reg.register_prepared(&pa, &pb, None).unwrap()); }
-        eprintln!("register_prepared {:.3} ms", t.elapsed().as_secs_f64() * 1e3 / n as f64);
     }
 }

@@ -43,7 +43,12 @@ pub struct Stream {
 impl Stream {
     pub fn new(n: usize, speed_m_s: f64, seed: u64) -> Stream {
         let sonar = SyntheticSonar::aris_like(128, 500);
-        let tex = SeabedTexture::new(seed, (-1.0, 4.0 + speed_m_s * n as f64 / 8.0), (-2.5, 2.5), 0.005);
+        let tex = SeabedTexture::new(
+            seed,
+            (-1.0, 4.0 + speed_m_s * n as f64 / 8.0),
+            (-2.5, 2.5),
+            0.005,
+        );
         let tilt = 15f64.to_radians();
         let mut frames = Vec::with_capacity(n);
         for k in 0..n {
