@@ -95,9 +95,9 @@ impl TryFrom<LinkDimensionsSpec> for LinkDimensions {
 }
 
 impl Default for LinkDimensions {
-    /// The paper's tank mock-up: 13 studless links, ~7 m, ~40 cm wide (d ≈ 0.135 m).
+    /// The paper's tank mock-up: 13 studless links, ~7 m, ~40 cm wide (d ≈ 0.13 m).
     fn default() -> Self {
-        Self::studless(0.135)
+        Self::studless(0.13)
     }
 }
 
@@ -125,40 +125,49 @@ impl Default for ImageConfig {
     }
 }
 
-/// Template generation: which parts, how many orientations, and the echo model that says what
-/// a bar of the link looks like in the sonar image.
+/// Template generation: how many orientations, the window, and the echo model that says what
+/// a link looks like in the sonar image (see [`crate::templates`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TemplateConfig {
     /// K: orientations of each template, evenly spread over half a turn (link orientation is
-    /// defined modulo pi; the four corner types cover the other half).
+    /// defined modulo pi; the half-turn counterpart types cover the other half).
     pub orientations: usize,
-    /// Length of the straight lead-in kept on each corner template, in bar diameters.
-    pub corner_lead_d: f64,
-    /// Margin around each part's bar in the template window, in bar diameters.
-    pub margin_d: f64,
+    /// Side of the square template window, in bar diameters (the paper: 32 px at 5 mm with
+    /// links ~0.4 m wide, about 1.3 d; larger windows see a part with its shadow context).
+    pub window_d: f64,
     /// Grazing angle of the sonar rays on the seabed used by the echo model, rad (the paper's
-    /// 15 deg tilt gives about 15-20 deg on the imaged area).
+    /// 15 deg tilt gives about 12-22 deg over the imaged area).
     pub grazing_rad: f64,
     /// Exponent of the incidence term of the echo (1 = Lambertian, larger = more specular).
     pub echo_exponent: f64,
-    /// Shadow cast behind each bar, as a fraction of the echo peak (0 = no shadow in the
-    /// template; the seabed is the zero level).
-    pub shadow_contrast: f64,
+    /// Echo peak of a bar above the lit seabed, dB (8-bit sonar images are log-compressed).
+    pub echo_db: f64,
+    /// Depth of the acoustic shadow below the lit seabed, dB.
+    pub shadow_db: f64,
     /// Blur of the rendered template (sonar point-spread), m.
     pub blur_m: f64,
+    /// Neighbours of the chain rendered on each side of a link (alternately in the other
+    /// pose, one pitch of 4 d apart along the axis): their shadows and ends fall inside the
+    /// part windows. 0 = the link alone.
+    pub context_links: usize,
+    /// Also match the parts of links standing on edge (ends and middle), so that both links
+    /// of the flat / on-edge alternation of a chain on the seabed are found.
+    pub on_edge_parts: bool,
 }
 
 impl Default for TemplateConfig {
     fn default() -> Self {
         Self {
             orientations: 8,
-            corner_lead_d: 0.6,
-            margin_d: 0.5,
-            grazing_rad: 17f64.to_radians(),
-            echo_exponent: 1.0,
-            shadow_contrast: 0.25,
-            blur_m: 0.006,
+            window_d: 3.6,
+            grazing_rad: 0.20,
+            echo_exponent: 1.5,
+            echo_db: 14.0,
+            shadow_db: 18.0,
+            blur_m: 0.004,
+            context_links: 2,
+            on_edge_parts: true,
         }
     }
 }
@@ -185,7 +194,7 @@ impl Default for MatchingConfig {
     fn default() -> Self {
         Self {
             min_score: 0.45,
-            peaks_per_template: 1,
+            peaks_per_template: 3,
             peak_separation_d: 2.0,
             min_window_coverage: 1.0,
             min_window_std: 1.0,
@@ -237,17 +246,25 @@ pub struct IdentifyConfig {
     /// Two links closer than this fraction of the outer width are the same (the better one
     /// is kept).
     pub duplicate_fraction: f64,
-    /// Accept a link made of a single part (a lone corner or straight side).
+    /// Fewest parts of one combination (1..=3; singles need `allow_single_part` or
+    /// `allow_single_on_edge` too).
+    pub min_parts: usize,
+    /// Accept a flat link made of a single part (a lone corner or straight side).
     pub allow_single_part: bool,
+    /// Accept a link on edge made of a single part (its end or its middle: one part of a link
+    /// on edge fixes it, the middle even without the orientation).
+    pub allow_single_on_edge: bool,
 }
 
 impl Default for IdentifyConfig {
     fn default() -> Self {
         Self {
-            distance_tolerance: 0.3,
-            angle_tolerance_rad: 30f64.to_radians(),
+            distance_tolerance: 0.12,
+            angle_tolerance_rad: 20f64.to_radians(),
             duplicate_fraction: 0.6,
+            min_parts: 3,
             allow_single_part: false,
+            allow_single_on_edge: false,
         }
     }
 }
@@ -358,7 +375,9 @@ impl DetectorConfig {
         pos("templates.blur_m", self.templates.blur_m);
         pos("templates.echo_exponent", self.templates.echo_exponent);
         pos("grouping.neighbourhood_radius_m", self.grouping.neighbourhood_radius_m);
-        pos("templates.margin_d", self.templates.margin_d);
+        pos("templates.window_d", self.templates.window_d);
+        pos("templates.echo_db", self.templates.echo_db);
+        pos("templates.shadow_db", self.templates.shadow_db);
         pos("matching.peak_separation_d", self.matching.peak_separation_d);
         pos(
             "projection.default_altitude_m",
@@ -408,6 +427,8 @@ impl DetectorConfig {
             8,
         );
         range("templates.orientations", self.templates.orientations, 1, 72);
+        range("templates.context_links", self.templates.context_links, 0, 4);
+        range("identify.min_parts", self.identify.min_parts, 1, 3);
         range(
             "matching.peaks_per_template",
             self.matching.peaks_per_template,
@@ -451,18 +472,7 @@ impl DetectorConfig {
             0.01,
             1.5,
         );
-        unit(
-            "templates.shadow_contrast",
-            self.templates.shadow_contrast,
-            0.0,
-            1.0,
-        );
-        unit(
-            "templates.corner_lead_d",
-            self.templates.corner_lead_d,
-            0.0,
-            3.0,
-        );
+        unit("templates.window_d", self.templates.window_d, 0.5, 8.0);
         unit(
             "identify.distance_tolerance",
             self.identify.distance_tolerance,

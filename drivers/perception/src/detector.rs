@@ -100,6 +100,17 @@ pub struct DetectorStats {
     pub resets: u64,
 }
 
+/// Wall time spent in each stage since the detector was created (diagnostics only: never used
+/// by the algorithm, so the detections stay deterministic).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StageTimes {
+    pub polar_s: f64,
+    pub registration_s: f64,
+    pub enhancement_s: f64,
+    pub matching_s: f64,
+    pub grouping_identification_s: f64,
+}
+
 /// The result of one detector cycle.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CycleOutput {
@@ -151,6 +162,7 @@ pub struct LinkDetector {
     enhanced_since_cycle: usize,
     last_enhanced: Option<Image>,
     stats: DetectorStats,
+    times: StageTimes,
 }
 
 impl std::fmt::Debug for LinkDetector {
@@ -183,6 +195,7 @@ impl LinkDetector {
             enhanced_since_cycle: 0,
             last_enhanced: None,
             stats: DetectorStats::default(),
+            times: StageTimes::default(),
         }
     }
 
@@ -192,6 +205,11 @@ impl LinkDetector {
 
     pub fn stats(&self) -> DetectorStats {
         self.stats
+    }
+
+    /// Time spent per stage (diagnostics).
+    pub fn stage_times(&self) -> StageTimes {
+        self.times
     }
 
     /// The altitude above the seabed (m) to use for frames that carry none
@@ -324,10 +342,13 @@ impl LinkDetector {
                 },
             });
         };
+        let t0 = std::time::Instant::now();
         let image = g
             .p2c
             .to_image(samples)
             .map_err(|source| FrameError::Geometry { frame, source })?;
+        let t1 = std::time::Instant::now();
+        self.times.polar_s += (t1 - t0).as_secs_f64();
         let prepared = g
             .registrar
             .prepare(&image)
@@ -351,6 +372,8 @@ impl LinkDetector {
             None => None,
         };
         self.prev = Some((*header, prepared));
+        let t2 = std::time::Instant::now();
+        self.times.registration_s += (t2 - t1).as_secs_f64();
         // Enhancement: every n frames, the n registered frames averaged into the newest.
         if let Some(m) = motion {
             self.since_enhanced = self.since_enhanced.then(&m);
@@ -359,6 +382,8 @@ impl LinkDetector {
             .enhancer
             .push(&image, motion.as_ref())
             .map_err(|source| FrameError::Enhancement { frame, source })?;
+        let t3 = std::time::Instant::now();
+        self.times.enhancement_s += (t3 - t2).as_secs_f64();
         let Some(enhanced) = enhanced else {
             return Ok(out);
         };
@@ -366,6 +391,8 @@ impl LinkDetector {
         self.stats.enhanced_images += 1;
         out.enhanced = true;
         let dets = match_templates(&enhanced, g, &self.cfg);
+        let t4 = std::time::Instant::now();
+        self.times.matching_s += (t4 - t3).as_secs_f64();
         self.stats.template_detections += dets.len() as u64;
         out.template_detections = dets.clone();
         self.last_enhanced = Some(enhanced);
@@ -384,6 +411,7 @@ impl LinkDetector {
         }
         self.enhanced_since_cycle = 0;
         out.cycle = Some(self.cycle(header));
+        self.times.grouping_identification_s += t4.elapsed().as_secs_f64();
         Ok(out)
     }
 

@@ -10,7 +10,8 @@
 //! is the very same appearance as an upper-right corner at phi + pi, so when moving a detection
 //! turns its orientation past ±pi/2 it changes type to its half-turn counterpart, and the
 //! clustering compares corner detections by their appearance (family and full-turn direction).
-//! Straight-side detections compare by axial angle.
+//! (Every type has a half-turn counterpart: the straight side on the left at phi is the one on
+//! the right at phi + pi.)
 
 use crate::templates::{is_odd_half_turn, wrap_axial, PartType};
 use nalgebra::{Isometry2, Point2};
@@ -50,15 +51,21 @@ impl TemplateDetection {
         }
     }
 
-    /// Appearance key: (family, direction). Corner families: 0 = {lower-left, upper-right},
-    /// 1 = {upper-left, lower-right}, direction over a full turn; straight: family 2, axial.
+    /// Appearance key: (family, direction over a full turn). Families of half-turn
+    /// counterparts: 0 = {lower-left, upper-right}, 1 = {upper-left, lower-right},
+    /// 2 = {straight-left, straight-right}.
     fn appearance(&self) -> (u8, f64) {
         match self.part {
             PartType::CornerLowerLeft => (0, self.orientation_rad),
             PartType::CornerUpperRight => (0, self.orientation_rad + PI),
             PartType::CornerUpperLeft => (1, self.orientation_rad),
             PartType::CornerLowerRight => (1, self.orientation_rad + PI),
-            PartType::Straight => (2, self.orientation_rad),
+            PartType::StraightLeft => (2, self.orientation_rad),
+            PartType::StraightRight => (2, self.orientation_rad + PI),
+            PartType::EdgeLowerEnd => (3, self.orientation_rad),
+            PartType::EdgeUpperEnd => (3, self.orientation_rad + PI),
+            // Its own counterpart: compared axially (family 4).
+            PartType::EdgeMiddle => (4, self.orientation_rad),
         }
     }
 }
@@ -107,41 +114,57 @@ pub fn group(detections: &[TemplateDetection], p: &GroupingParams) -> Vec<Groupe
         if fi != fj {
             return false;
         }
-        let period = if fi == 2 { PI } else { 2.0 * PI };
+        let period = if fi == 4 { PI } else { 2.0 * PI };
         if angle_diff(ai, aj, period) > p.angle_tolerance_rad {
             return false;
         }
         let (a, b) = (detections[i].position_m, detections[j].position_m);
         (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) <= p.radius_m * p.radius_m
     };
-    let mut alive = vec![true; detections.len()];
+    // Neighbour lists once (O(n^2) pair tests), then greedy seeds with incrementally
+    // maintained counts of alive compatible neighbours (each detection is its own neighbour).
+    let n = detections.len();
+    let mut neigh: Vec<Vec<usize>> = vec![Vec::new(); n];
+    for i in 0..n {
+        neigh[i].push(i);
+        for j in i + 1..n {
+            if compatible(i, j) {
+                neigh[i].push(j);
+                neigh[j].push(i);
+            }
+        }
+    }
+    let mut count: Vec<usize> = neigh.iter().map(|v| v.len()).collect();
+    let mut alive = vec![true; n];
     let mut out = Vec::new();
     loop {
-        let mut best: Option<(usize, usize, f64)> = None; // (seed, members, score)
-        for i in 0..detections.len() {
+        let mut best: Option<usize> = None;
+        for i in 0..n {
             if !alive[i] {
                 continue;
             }
-            let n = (0..detections.len())
-                .filter(|&j| alive[j] && compatible(i, j))
-                .count();
             let better = match best {
                 None => true,
-                Some((_, bn, bs)) => n > bn || (n == bn && detections[i].score > bs),
+                Some(b) => {
+                    count[i] > count[b] || (count[i] == count[b] && detections[i].score > detections[b].score)
+                }
             };
             if better {
-                best = Some((i, n, detections[i].score));
+                best = Some(i);
             }
         }
-        let Some((seed, n, _)) = best else { break };
-        if n < p.min_detections.max(1) {
+        let Some(seed) = best else { break };
+        if count[seed] < p.min_detections.max(1) {
             break;
         }
-        let members: Vec<usize> = (0..detections.len())
-            .filter(|&j| alive[j] && compatible(seed, j))
-            .collect();
+        let members: Vec<usize> = neigh[seed].iter().copied().filter(|&j| alive[j]).collect();
         for &j in &members {
             alive[j] = false;
+        }
+        for &j in &members {
+            for &k in &neigh[j] {
+                count[k] = count[k].saturating_sub(1);
+            }
         }
         out.push(summarise(detections, &keys, &members, keys[seed]));
     }
@@ -156,9 +179,9 @@ fn summarise(
 ) -> GroupedPart {
     let wsum: f64 = members.iter().map(|&j| d[j].score.max(1e-3)).sum();
     let mut pos = [0.0; 2];
-    // Circular mean of the appearance direction (axial for straight sides: doubled angles).
+    // Circular mean of the appearance direction (axial for family 4: doubled angles).
     let (family, seed_dir) = seed_key;
-    let mult = if family == 2 { 2.0 } else { 1.0 };
+    let mult = if family == 4 { 2.0 } else { 1.0 };
     let (mut cs, mut sn) = (0.0, 0.0);
     for &j in members {
         let w = d[j].score.max(1e-3) / wsum;
@@ -173,21 +196,18 @@ fn summarise(
         sn.atan2(cs) / mult
     };
     // Back from (family, direction) to (type, orientation in [-pi/2, pi/2)).
-    let (part, orientation) = match family {
-        2 => (PartType::Straight, wrap_axial(dir)),
-        f => {
-            let base = if f == 0 {
-                PartType::CornerLowerLeft
-            } else {
-                PartType::CornerUpperLeft
-            };
-            let w = wrap_axial(dir);
-            if is_odd_half_turn(dir, w) {
-                (base.rotated_half_turn(), w)
-            } else {
-                (base, w)
-            }
-        }
+    let base = match family {
+        0 => PartType::CornerLowerLeft,
+        1 => PartType::CornerUpperLeft,
+        2 => PartType::StraightLeft,
+        3 => PartType::EdgeLowerEnd,
+        _ => PartType::EdgeMiddle,
+    };
+    let w = wrap_axial(dir);
+    let (part, orientation) = if is_odd_half_turn(dir, w) {
+        (base.rotated_half_turn(), w)
+    } else {
+        (base, w)
     };
     GroupedPart {
         part,
@@ -283,7 +303,7 @@ mod tests {
             det(PartType::CornerLowerLeft, 0.1, 1.02, 0.01, 0.7),
             det(PartType::CornerLowerLeft, -0.1, 0.99, -0.01, 0.9),
             // Same place, other type: not counted for the corner.
-            det(PartType::Straight, 0.0, 1.00, 0.00, 0.9),
+            det(PartType::StraightLeft, 0.0, 1.00, 0.00, 0.9),
             // Far away, same type.
             det(PartType::CornerLowerLeft, 0.0, 1.50, 0.30, 0.9),
             det(PartType::CornerLowerLeft, 0.0, 1.30, -0.30, 0.9),
@@ -328,15 +348,22 @@ mod tests {
     }
 
     #[test]
-    fn straight_sides_compare_axially() {
+    fn straight_sides_pair_with_their_counterpart_across_the_seam() {
         let d = vec![
-            det(PartType::Straight, -1.55, 1.0, 0.0, 0.8),
-            det(PartType::Straight, 1.55, 1.0, 0.0, 0.8),
-            det(PartType::Straight, 1.50, 1.0, 0.0, 0.8),
+            det(PartType::StraightRight, -1.55, 1.0, 0.0, 0.8),
+            det(PartType::StraightLeft, 1.55, 1.0, 0.0, 0.8),
+            det(PartType::StraightLeft, 1.50, 1.0, 0.0, 0.8),
         ];
         let g = group(&d, &params());
         assert_eq!(g.len(), 1);
         assert!(g[0].orientation_rad.abs() > 1.5);
+        // Left and right at the same orientation are different parts.
+        let d = vec![
+            det(PartType::StraightRight, 0.0, 1.0, 0.0, 0.8),
+            det(PartType::StraightLeft, 0.0, 1.0, 0.0, 0.8),
+            det(PartType::StraightLeft, 0.0, 1.0, 0.0, 0.8),
+        ];
+        assert!(group(&d, &params()).is_empty());
     }
 
     #[test]
@@ -362,7 +389,7 @@ mod tests {
             // The same fixed corner, seen 5 cm nearer in each new image.
             acc.push(
                 &step,
-                vec![det(PartType::Straight, 0.0, 2.0 - 0.05 * i as f64, 0.0, 0.9)],
+                vec![det(PartType::StraightLeft, 0.0, 2.0 - 0.05 * i as f64, 0.0, 0.9)],
             );
         }
         assert!(acc.is_full());

@@ -5,13 +5,18 @@
 //! dimensions hold.
 //!
 //! - *Link identification*: because of the interlacing, the parts of one side of a link are the
-//!   easiest to see together, so the heuristic sweeps the parts for the combination
-//!   [lower-left corner, straight side, upper-left corner] or [lower-right corner, straight side,
-//!   upper-right corner], then for their sub-combinations (pairs, and single parts if allowed),
-//!   accepting a combination when the distances between its parts match the known link
-//!   dimensions and its parts' template orientations agree with the direction they line up in.
+//!   easiest to see together: the paper sweeps for [lower-left corner, straight side, upper-left
+//!   corner] or [lower-right corner, straight side, upper-right corner] and their
+//!   sub-combinations (and here, for the links on edge, [lower end, middle, upper end]). Every
+//!   pair of parts whose distance matches the known link dimensions and whose template
+//!   orientations agree with the direction they line up in makes a link hypothesis (the
+//!   same-side pairs are the paper's sub-combinations; pairs across the link are allowed too);
+//!   the hypothesis is then verified by every part that lies where the dimensions put a part of
+//!   its type, and kept with at least `min_parts` parts. Hypotheses are ranked by their parts.
 //! - *Orientation estimation*: orthogonal regression (total least squares) of the parts' anchor
-//!   positions — they lie on the side line, parallel to the link's long axis.
+//!   positions when they lie on one line (one side: parallel to the link's long axis; the axis
+//!   of a link on edge); parts from both sides are fitted together by a rigid (Procrustes)
+//!   fit of the known anchor layout.
 //! - *Centre estimation*: from each part, the known offset of its anchor from the link centre is
 //!   projected back along the estimated orientation (2-D projection); the centre is the mean.
 //!
@@ -21,7 +26,7 @@
 
 use crate::config::{IdentifyConfig, LinkDimensions};
 use crate::grouping::GroupedPart;
-use crate::templates::{is_odd_half_turn, wrap_axial, PartType, Side};
+use crate::templates::{is_odd_half_turn, wrap_axial, PartType};
 use std::f64::consts::PI;
 
 /// One identified link.
@@ -31,8 +36,8 @@ pub struct IdentifiedLink {
     pub centre_m: [f64; 2],
     /// Orientation of the long axis, rad, [-pi/2, pi/2).
     pub orientation_rad: f64,
-    /// The parts that make the link: index into the input, its role and side.
-    pub parts: Vec<(usize, PartType, Side)>,
+    /// The parts that make the link: index into the input and its role.
+    pub parts: Vec<(usize, PartType)>,
     /// Mean NCC score of the parts.
     pub score: f64,
     /// Sum of the parts' template detections.
@@ -42,7 +47,7 @@ pub struct IdentifiedLink {
 impl IdentifiedLink {
     /// Bus bit set ([`catena_bus::msg::LinkPart`]) of the parts.
     pub fn part_bits(&self) -> u32 {
-        self.parts.iter().fold(0, |b, &(_, p, s)| b | p.bus_bit(s))
+        self.parts.iter().fold(0, |b, &(_, p)| b | p.bus_bit())
     }
 }
 
@@ -69,10 +74,10 @@ pub fn fit_orientation(points: &[[f64; 2]]) -> Option<f64> {
     Some(wrap_axial(0.5 * (2.0 * sxy).atan2(sxx - syy)))
 }
 
-/// Centre estimate from parts `(type, side, anchor position)` and an orientation `phi` (the
+/// Centre estimate from parts `(type, anchor position)` and an orientation `phi` (the
 /// full-turn direction of the link's +X axis): mean of `position - (X a + Y b)`.
 pub fn centre_from_parts(
-    parts: &[(PartType, Side, [f64; 2])],
+    parts: &[(PartType, [f64; 2])],
     phi: f64,
     link: &LinkDimensions,
 ) -> Option<[f64; 2]> {
@@ -81,13 +86,35 @@ pub fn centre_from_parts(
     }
     let (s, c) = phi.sin_cos();
     let (mut x, mut y) = (0.0, 0.0);
-    for &(part, side, p) in parts {
-        let a = part.anchor_link_frame(link, side);
+    for &(part, p) in parts {
+        let a = part.anchor_link_frame(link);
         x += p[0] - (a[0] * c - a[1] * s);
         y += p[1] - (a[0] * s + a[1] * c);
     }
     let n = parts.len() as f64;
     Some([x / n, y / n])
+}
+
+/// Rotation (rad) that best maps the centred `model` points onto the centred `observed` ones
+/// (2-D orthogonal Procrustes, least squares); `None` when degenerate.
+pub fn fit_rotation(model: &[[f64; 2]], observed: &[[f64; 2]]) -> Option<f64> {
+    if model.len() != observed.len() || model.len() < 2 {
+        return None;
+    }
+    let n = model.len() as f64;
+    let mean = |v: &[[f64; 2]]| {
+        let (x, y) = v.iter().fold((0.0, 0.0), |a, p| (a.0 + p[0], a.1 + p[1]));
+        [x / n, y / n]
+    };
+    let (mm, mo) = (mean(model), mean(observed));
+    let (mut dot, mut cross) = (0.0, 0.0);
+    for (a, p) in model.iter().zip(observed) {
+        let (ax, ay) = (a[0] - mm[0], a[1] - mm[1]);
+        let (px, py) = (p[0] - mo[0], p[1] - mo[1]);
+        dot += ax * px + ay * py;
+        cross += ax * py - ay * px;
+    }
+    (dot.abs() + cross.abs() > 1e-12).then(|| cross.atan2(dot))
 }
 
 /// One labelling of a grouped part: its type and full-turn direction.
@@ -120,225 +147,229 @@ fn full_turn_diff(a: f64, b: f64) -> f64 {
     d.min(2.0 * PI - d)
 }
 
-/// A candidate combination before selection.
-#[derive(Debug, Clone)]
-struct Candidate {
-    link: IdentifiedLink,
-    /// Full-turn direction of the link's +X axis used for the centre.
-    dir: f64,
+fn rot(phi: f64, a: [f64; 2]) -> [f64; 2] {
+    let (s, c) = phi.sin_cos();
+    [a[0] * c - a[1] * s, a[0] * s + a[1] * c]
 }
 
-/// Tries one combination of views (roles in `roles`, all on `side`).
-fn evaluate(
-    combo: &[(View, PartType)],
-    side: Side,
+/// A link hypothesis: the full-turn direction of its +X axis and its centre.
+#[derive(Debug, Clone, Copy)]
+struct Hypothesis {
+    dir: f64,
+    centre: [f64; 2],
+}
+
+/// The hypothesis two views make when they are parts of one link (distance matching the link
+/// dimensions, orientations agreeing with the direction they line up in).
+fn pair_hypothesis(
+    a: &View,
+    b: &View,
     parts: &[GroupedPart],
     link: &LinkDimensions,
     cfg: &IdentifyConfig,
-) -> Option<Candidate> {
+) -> Option<Hypothesis> {
+    if a.index == b.index || a.part.pose() != b.part.pose() || a.part == b.part {
+        return None;
+    }
+    let (ma, mb) = (a.part.anchor_link_frame(link), b.part.anchor_link_frame(link));
+    let (pa, pb) = (parts[a.index].position_m, parts[b.index].position_m);
+    let model = [mb[0] - ma[0], mb[1] - ma[1]];
+    let seen = [pb[0] - pa[0], pb[1] - pa[1]];
+    let (lm, ls) = (model[0].hypot(model[1]), seen[0].hypot(seen[1]));
+    if lm < 1e-9 || (lm - ls).abs() > cfg.distance_tolerance * link.outer_width_m {
+        return None;
+    }
+    let dir = seen[1].atan2(seen[0]) - model[1].atan2(model[0]);
+    if full_turn_diff(a.dir, dir) > cfg.angle_tolerance_rad
+        || full_turn_diff(b.dir, dir) > cfg.angle_tolerance_rad
+    {
+        return None;
+    }
+    let (ra, rb) = (rot(dir, ma), rot(dir, mb));
+    Some(Hypothesis {
+        dir,
+        centre: [
+            0.5 * (pa[0] - ra[0] + pb[0] - rb[0]),
+            0.5 * (pa[1] - ra[1] + pb[1] - rb[1]),
+        ],
+    })
+}
+
+/// The views (one per part index) that lie where `h` puts a part of their type, with a
+/// template orientation agreeing with it.
+fn consistent(
+    h: &Hypothesis,
+    vs: &[View],
+    parts: &[GroupedPart],
+    link: &LinkDimensions,
+    cfg: &IdentifyConfig,
+    pose: crate::templates::LinkPose,
+) -> Vec<View> {
     let tol = cfg.distance_tolerance * link.outer_width_m;
-    // Expected distances between anchors.
-    for i in 0..combo.len() {
-        for j in i + 1..combo.len() {
-            let (vi, ri) = combo[i];
-            let (vj, rj) = combo[j];
-            let ai = ri.anchor_link_frame(link, side);
-            let aj = rj.anchor_link_frame(link, side);
-            let expected = ((ai[0] - aj[0]).powi(2) + (ai[1] - aj[1]).powi(2)).sqrt();
-            let pi = parts[vi.index].position_m;
-            let pj = parts[vj.index].position_m;
-            let got = ((pi[0] - pj[0]).powi(2) + (pi[1] - pj[1]).powi(2)).sqrt();
-            if (got - expected).abs() > tol {
-                return None;
+    let mut out: Vec<(f64, View)> = Vec::new();
+    for v in vs.iter().filter(|v| v.part.pose() == pose) {
+        if full_turn_diff(v.dir, h.dir) > cfg.angle_tolerance_rad {
+            continue;
+        }
+        let a = rot(h.dir, v.part.anchor_link_frame(link));
+        let p = parts[v.index].position_m;
+        let e = (p[0] - h.centre[0] - a[0]).hypot(p[1] - h.centre[1] - a[1]);
+        if e <= tol {
+            match out.iter_mut().find(|(_, w)| w.index == v.index) {
+                Some(slot) if e < slot.0 => *slot = (e, *v),
+                Some(_) => {}
+                None => out.push((e, *v)),
             }
         }
     }
-    // Direction of the link's +X axis: from the anchors' line (oriented from lower to upper
-    // anchor) or, for a single part, its template orientation.
-    let dir = if combo.len() >= 2 {
-        let pts: Vec<[f64; 2]> = combo.iter().map(|(v, _)| parts[v.index].position_m).collect();
-        let axial = fit_orientation(&pts)?;
-        // Orient along increasing X of the roles.
-        let (lo, hi) = combo
-            .iter()
-            .map(|&(v, r)| (r.anchor_link_frame(link, side)[0], v))
-            .fold((None::<(f64, View)>, None::<(f64, View)>), |(lo, hi), (x, v)| {
-                let lo = match lo {
-                    Some((lx, lv)) if lx <= x => Some((lx, lv)),
-                    _ => Some((x, v)),
-                };
-                let hi = match hi {
-                    Some((hx, hv)) if hx >= x => Some((hx, hv)),
-                    _ => Some((x, v)),
-                };
-                (lo, hi)
-            });
-        let (lo, hi) = (lo?.1, hi?.1);
-        let (pl, ph) = (parts[lo.index].position_m, parts[hi.index].position_m);
-        let (ux, uy) = (ph[0] - pl[0], ph[1] - pl[1]);
-        let (s, c) = axial.sin_cos();
-        if ux * c + uy * s >= 0.0 {
+    let mut v: Vec<View> = out.into_iter().map(|(_, v)| v).collect();
+    v.sort_by_key(|v| v.index);
+    v
+}
+
+/// Orientation and centre from a set of views: the paper's orthogonal regression when the
+/// parts lie on one line (one side of a flat link, or the axis of a link on edge), a rigid
+/// (Procrustes) fit when they come from both sides; then the centre projected back from every
+/// part. The direction stays in the half turn of `prior`.
+fn refine(
+    set: &[View],
+    parts: &[GroupedPart],
+    link: &LinkDimensions,
+    prior: f64,
+) -> Option<Hypothesis> {
+    if set.is_empty() {
+        return None;
+    }
+    let model: Vec<[f64; 2]> = set.iter().map(|v| v.part.anchor_link_frame(link)).collect();
+    let seen: Vec<[f64; 2]> = set.iter().map(|v| parts[v.index].position_m).collect();
+    let one_line = model.iter().all(|m| (m[1] - model[0][1]).abs() < 1e-9);
+    let dir = if set.len() < 2 {
+        prior
+    } else if one_line {
+        let axial = fit_orientation(&seen)?;
+        if full_turn_diff(axial, prior) <= 0.5 * PI {
             axial
         } else {
             axial + PI
         }
     } else {
-        combo[0].0.dir
+        fit_rotation(&model, &seen)?
     };
-    // Every part's template orientation must agree with that direction. The straight side is
-    // axial: either of its views fits.
-    for &(v, r) in combo {
-        let ok = if r == PartType::Straight {
-            full_turn_diff(v.dir, dir).min(full_turn_diff(v.dir + PI, dir))
-                <= cfg.angle_tolerance_rad
-        } else {
-            full_turn_diff(v.dir, dir) <= cfg.angle_tolerance_rad
-        };
-        if !ok {
-            return None;
-        }
-    }
-    let with_pos: Vec<(PartType, Side, [f64; 2])> = combo
-        .iter()
-        .map(|&(v, r)| (r, side, parts[v.index].position_m))
-        .collect();
-    let centre = centre_from_parts(&with_pos, dir, link)?;
-    // Report in the canonical half turn: flip the labels if needed.
-    let canonical = wrap_axial(dir);
-    let flipped = is_odd_half_turn(dir, canonical);
-    let (out_side, relabel): (Side, fn(PartType) -> PartType) = if flipped {
-        (
-            match side {
-                Side::Left => Side::Right,
-                Side::Right => Side::Left,
-            },
-            PartType::rotated_half_turn,
-        )
-    } else {
-        (side, |p| p)
-    };
-    let score = combo.iter().map(|(v, _)| parts[v.index].score).sum::<f64>() / combo.len() as f64;
-    let support = combo.iter().map(|(v, _)| parts[v.index].support).sum();
-    Some(Candidate {
-        link: IdentifiedLink {
-            centre_m: centre,
-            orientation_rad: canonical,
-            parts: combo
-                .iter()
-                .map(|&(v, r)| (v.index, relabel(r), out_side))
-                .collect(),
-            score,
-            support,
-        },
+    let with_pos: Vec<(PartType, [f64; 2])> = set.iter().zip(&seen).map(|(v, p)| (v.part, *p)).collect();
+    Some(Hypothesis {
         dir,
+        centre: centre_from_parts(&with_pos, dir, link)?,
     })
 }
 
 /// Identifies links among `parts` (see the module documentation). Deterministic: candidates
 /// are ranked by number of parts, then support, then score, then input order; each part is
 /// used by at most one link, and a candidate whose centre falls within
-/// `duplicate_fraction * outer_width` of an accepted link (the other side of the same link)
-/// is merged into it.
+/// `duplicate_fraction * outer_width` of an accepted link is dropped.
 pub fn identify(
     parts: &[GroupedPart],
     link: &LinkDimensions,
     cfg: &IdentifyConfig,
 ) -> Vec<IdentifiedLink> {
+    use crate::templates::LinkPose;
     let vs = views(parts);
-    let mut cands: Vec<Candidate> = Vec::new();
-    for side in [Side::Left, Side::Right] {
-        let (lower, upper) = match side {
-            Side::Left => (PartType::CornerLowerLeft, PartType::CornerUpperLeft),
-            Side::Right => (PartType::CornerLowerRight, PartType::CornerUpperRight),
-        };
-        let of = |t: PartType| -> Vec<View> { vs.iter().copied().filter(|v| v.part == t).collect() };
-        let (lows, straights, ups) = (of(lower), of(PartType::Straight), of(upper));
-        let mut push = |combo: &[(View, PartType)]| {
-            let mut idx: Vec<usize> = combo.iter().map(|(v, _)| v.index).collect();
-            idx.sort_unstable();
-            idx.dedup();
-            if idx.len() == combo.len() {
-                if let Some(c) = evaluate(combo, side, parts, link, cfg) {
-                    cands.push(c);
-                }
-            }
-        };
-        for &l in &lows {
-            for &u in &ups {
-                for &s in &straights {
-                    push(&[(l, lower), (s, PartType::Straight), (u, upper)]);
-                }
-                push(&[(l, lower), (u, upper)]);
-            }
-            for &s in &straights {
-                push(&[(l, lower), (s, PartType::Straight)]);
-            }
+    let mut cands: Vec<(IdentifiedLink, f64)> = Vec::new();
+    let mut seen_sets: std::collections::BTreeSet<Vec<(usize, PartType)>> = Default::default();
+    let mut add = |set: Vec<View>, h: Hypothesis, cands: &mut Vec<(IdentifiedLink, f64)>| {
+        let canonical = wrap_axial(h.dir);
+        let flipped = is_odd_half_turn(h.dir, canonical);
+        let labelled: Vec<(usize, PartType)> = set
+            .iter()
+            .map(|v| {
+                (
+                    v.index,
+                    if flipped {
+                        v.part.rotated_half_turn()
+                    } else {
+                        v.part
+                    },
+                )
+            })
+            .collect();
+        if !seen_sets.insert(labelled.clone()) {
+            return;
         }
-        for &s in &straights {
-            for &u in &ups {
-                push(&[(s, PartType::Straight), (u, upper)]);
+        let score = set.iter().map(|v| parts[v.index].score).sum::<f64>() / set.len() as f64;
+        let support = set.iter().map(|v| parts[v.index].support).sum();
+        cands.push((
+            IdentifiedLink {
+                centre_m: h.centre,
+                orientation_rad: canonical,
+                parts: labelled,
+                score,
+                support,
+            },
+            h.dir,
+        ));
+    };
+    let min_parts = cfg.min_parts.clamp(1, 3);
+    // Hypotheses from pairs of parts (among them the paper's same-side sub-combinations),
+    // each verified by every part the known dimensions put in place.
+    for i in 0..vs.len() {
+        for j in i + 1..vs.len() {
+            let Some(h0) = pair_hypothesis(&vs[i], &vs[j], parts, link, cfg) else {
+                continue;
+            };
+            let pose = vs[i].part.pose();
+            let set = consistent(&h0, &vs, parts, link, cfg, pose);
+            let Some(h1) = refine(&set, parts, link, h0.dir) else {
+                continue;
+            };
+            let set = consistent(&h1, &vs, parts, link, cfg, pose);
+            if set.len() < min_parts.max(2) {
+                continue;
             }
-        }
-        if cfg.allow_single_part {
-            for &l in &lows {
-                push(&[(l, lower)]);
-            }
-            for &u in &ups {
-                push(&[(u, upper)]);
+            if let Some(h2) = refine(&set, parts, link, h1.dir) {
+                add(set, h2, &mut cands);
             }
         }
     }
-    // The two views of a straight side give the same candidate twice; corners' two views give
-    // the same link with mirrored labels. Ranking + "each part once" keeps one of each.
-    cands.sort_by(|a, b| {
-        b.link
-            .parts
+    // Single parts, when allowed.
+    for v in &vs {
+        let on_edge = v.part.pose() == LinkPose::OnEdge;
+        if min_parts <= 1 && (cfg.allow_single_part || (on_edge && cfg.allow_single_on_edge)) {
+            let a = rot(v.dir, v.part.anchor_link_frame(link));
+            let p = parts[v.index].position_m;
+            let h = Hypothesis {
+                dir: v.dir,
+                centre: [p[0] - a[0], p[1] - a[1]],
+            };
+            add(vec![*v], h, &mut cands);
+        }
+    }
+    cands.sort_by(|(a, da), (b, db)| {
+        b.parts
             .len()
-            .cmp(&a.link.parts.len())
-            .then(b.link.support.cmp(&a.link.support))
-            .then(b.link.score.total_cmp(&a.link.score))
-            .then_with(|| {
-                let ka: Vec<usize> = a.link.parts.iter().map(|p| p.0).collect();
-                let kb: Vec<usize> = b.link.parts.iter().map(|p| p.0).collect();
-                ka.cmp(&kb)
-            })
-            .then(a.dir.total_cmp(&b.dir))
+            .cmp(&a.parts.len())
+            .then(b.support.cmp(&a.support))
+            .then(b.score.total_cmp(&a.score))
+            .then_with(|| a.parts.cmp(&b.parts))
+            .then(da.total_cmp(db))
     });
     let dup = cfg.duplicate_fraction * link.outer_width_m;
     let mut used = vec![false; parts.len()];
-    let mut accepted: Vec<(IdentifiedLink, usize)> = Vec::new(); // (link, estimates merged)
-    for c in cands {
-        if c.link.parts.iter().any(|p| used[p.0]) {
+    let mut accepted: Vec<IdentifiedLink> = Vec::new();
+    for (c, _) in cands {
+        if c.parts.iter().any(|p| used[p.0]) {
             continue;
         }
-        for p in &c.link.parts {
+        let near = accepted.iter().any(|a| {
+            (a.centre_m[0] - c.centre_m[0]).hypot(a.centre_m[1] - c.centre_m[1]) < dup
+        });
+        if near {
+            continue;
+        }
+        for p in &c.parts {
             used[p.0] = true;
         }
-        let near = accepted.iter_mut().find(|(a, _)| {
-            (a.centre_m[0] - c.link.centre_m[0]).powi(2) + (a.centre_m[1] - c.link.centre_m[1]).powi(2)
-                < dup * dup
-        });
-        match near {
-            Some((a, merged)) => {
-                // The other side of the same link: average the estimates by their part counts.
-                let wa = a.parts.len() as f64;
-                let wc = c.link.parts.len() as f64;
-                for k in 0..2 {
-                    a.centre_m[k] = (wa * a.centre_m[k] + wc * c.link.centre_m[k]) / (wa + wc);
-                }
-                let da = 2.0 * a.orientation_rad;
-                let dc = 2.0 * c.link.orientation_rad;
-                let ang = (wa * da.sin() + wc * dc.sin()).atan2(wa * da.cos() + wc * dc.cos());
-                a.orientation_rad = wrap_axial(0.5 * ang);
-                a.score = (wa * a.score + wc * c.link.score) / (wa + wc);
-                a.support += c.link.support;
-                a.parts.extend(c.link.parts.iter().copied());
-                *merged += 1;
-            }
-            None => accepted.push((c.link, 1)),
-        }
+        accepted.push(c);
     }
-    accepted.into_iter().map(|(l, _)| l).collect()
+    accepted
 }
 
 #[cfg(test)]
@@ -349,10 +380,10 @@ mod tests {
         LinkDimensions::studless(0.135)
     }
 
-    /// The grouped part `part` on `side` of a link at `centre`, orientation `phi` (full turn),
-    /// as the grouping would report it (orientation wrapped, type relabelled).
-    fn part_of(part: PartType, side: Side, centre: [f64; 2], phi: f64, noise: [f64; 2]) -> GroupedPart {
-        let a = part.anchor_link_frame(&link(), side);
+    /// The grouped part `part` of a link at `centre`, orientation `phi` (full turn), as the
+    /// grouping would report it (orientation wrapped, type relabelled).
+    fn part_of(part: PartType, centre: [f64; 2], phi: f64, noise: [f64; 2]) -> GroupedPart {
+        let a = part.anchor_link_frame(&link());
         let (s, c) = phi.sin_cos();
         let pos = [
             centre[0] + a[0] * c - a[1] * s + noise[0],
@@ -394,13 +425,13 @@ mod tests {
         let l = link();
         let centre = [2.0, -0.3];
         let phi = 0.4;
-        let parts: Vec<(PartType, Side, [f64; 2])> = [
-            (PartType::CornerLowerLeft, Side::Left),
-            (PartType::Straight, Side::Right),
-            (PartType::CornerUpperRight, Side::Right),
+        let parts: Vec<(PartType, [f64; 2])> = [
+            PartType::CornerLowerLeft,
+            PartType::StraightRight,
+            PartType::CornerUpperRight,
         ]
         .iter()
-        .map(|&(p, s)| (p, s, part_of(p, s, centre, phi, [0.0; 2]).position_m))
+        .map(|&p| (p, part_of(p, centre, phi, [0.0; 2]).position_m))
         .collect();
         let c = centre_from_parts(&parts, phi, &l).unwrap();
         assert!((c[0] - 2.0).abs() < 1e-12 && (c[1] + 0.3).abs() < 1e-12);
@@ -412,9 +443,9 @@ mod tests {
             let centre = [2.0, 0.1];
             let noise = [[0.004, -0.003], [-0.002, 0.004], [0.003, 0.002]];
             let parts = vec![
-                part_of(PartType::CornerLowerLeft, Side::Left, centre, phi, noise[0]),
-                part_of(PartType::Straight, Side::Left, centre, phi, noise[1]),
-                part_of(PartType::CornerUpperLeft, Side::Left, centre, phi, noise[2]),
+                part_of(PartType::CornerLowerLeft, centre, phi, noise[0]),
+                part_of(PartType::StraightLeft, centre, phi, noise[1]),
+                part_of(PartType::CornerUpperLeft, centre, phi, noise[2]),
             ];
             let links = identify(&parts, &link(), &IdentifyConfig::default());
             assert_eq!(links.len(), 1, "phi {phi}: {links:?}");
@@ -433,10 +464,10 @@ mod tests {
         let centre = [1.8, -0.2];
         let phi = 0.2;
         let parts = vec![
-            part_of(PartType::CornerLowerRight, Side::Right, centre, phi, [0.003, 0.0]),
-            part_of(PartType::CornerUpperRight, Side::Right, centre, phi, [0.0, 0.002]),
-            part_of(PartType::Straight, Side::Left, centre, phi, [0.0, -0.003]),
-            part_of(PartType::CornerUpperLeft, Side::Left, centre, phi, [0.002, 0.0]),
+            part_of(PartType::CornerLowerRight, centre, phi, [0.003, 0.0]),
+            part_of(PartType::CornerUpperRight, centre, phi, [0.0, 0.002]),
+            part_of(PartType::StraightLeft, centre, phi, [0.0, -0.003]),
+            part_of(PartType::CornerUpperLeft, centre, phi, [0.002, 0.0]),
         ];
         let links = identify(&parts, &link(), &IdentifyConfig::default());
         assert_eq!(links.len(), 1, "{links:?}");
@@ -463,9 +494,9 @@ mod tests {
         let c2 = [1.5 + 2.0 * pitch * phi.cos(), 2.0 * pitch * phi.sin()];
         let mut parts = Vec::new();
         for c in [c1, c2] {
-            parts.push(part_of(PartType::CornerLowerLeft, Side::Left, c, phi, [0.0; 2]));
-            parts.push(part_of(PartType::Straight, Side::Left, c, phi, [0.0; 2]));
-            parts.push(part_of(PartType::CornerUpperLeft, Side::Left, c, phi, [0.0; 2]));
+            parts.push(part_of(PartType::CornerLowerLeft, c, phi, [0.0; 2]));
+            parts.push(part_of(PartType::StraightLeft, c, phi, [0.0; 2]));
+            parts.push(part_of(PartType::CornerUpperLeft, c, phi, [0.0; 2]));
         }
         let mut links = identify(&parts, &link(), &IdentifyConfig::default());
         links.sort_by(|a, b| a.centre_m[0].total_cmp(&b.centre_m[0]));
@@ -475,24 +506,78 @@ mod tests {
     }
 
     #[test]
+    fn parts_from_both_sides_and_the_ends_make_one_link() {
+        // Lower corners and one straight side: no same-side triple, one link of 3 parts.
+        let centre = [2.2, 0.3];
+        for phi in [0.05f64, -1.4, 2.9] {
+            let parts = vec![
+                part_of(PartType::CornerLowerLeft, centre, phi, [0.004, 0.0]),
+                part_of(PartType::CornerLowerRight, centre, phi, [0.0, -0.003]),
+                part_of(PartType::StraightRight, centre, phi, [-0.002, 0.002]),
+            ];
+            let links = identify(&parts, &link(), &IdentifyConfig::default());
+            assert_eq!(links.len(), 1, "{phi}: {links:?}");
+            assert_eq!(links[0].parts.len(), 3);
+            let e = (links[0].centre_m[0] - centre[0]).hypot(links[0].centre_m[1] - centre[1]);
+            assert!(e < 0.01, "{phi}: {e}");
+            let d = (links[0].orientation_rad - wrap_axial(phi)).abs();
+            assert!(d.min(PI - d) < 0.05);
+        }
+    }
+
+    #[test]
+    fn a_link_on_edge_from_its_ends_and_middle() {
+        let centre = [1.7, -0.1];
+        let phi = 0.1;
+        let parts = vec![
+            part_of(PartType::EdgeLowerEnd, centre, phi, [0.003, 0.0]),
+            part_of(PartType::EdgeMiddle, centre, phi, [0.0, 0.003]),
+            part_of(PartType::EdgeUpperEnd, centre, phi, [-0.003, 0.0]),
+            // A flat-link part nearby never joins a link on edge.
+            part_of(PartType::CornerLowerLeft, centre, phi, [0.0, 0.0]),
+        ];
+        let links = identify(&parts, &link(), &IdentifyConfig::default());
+        assert_eq!(links.len(), 1, "{links:?}");
+        assert_eq!(links[0].parts.len(), 3);
+        assert!(links[0].parts.iter().all(|p| p.1.pose() == crate::templates::LinkPose::OnEdge));
+        let e = (links[0].centre_m[0] - centre[0]).hypot(links[0].centre_m[1] - centre[1]);
+        assert!(e < 0.01, "{e}");
+    }
+
+    #[test]
+    fn procrustes_recovers_a_rotation() {
+        let model = [[0.0, 0.0], [1.0, 0.0], [0.0, 0.5], [0.3, -0.2]];
+        for a in [-2.5f64, -0.3, 0.0, 1.0, 3.0] {
+            let seen: Vec<[f64; 2]> = model.iter().map(|m| {
+                let r = rot(a, *m);
+                [r[0] + 4.0, r[1] - 1.0]
+            }).collect();
+            let got = fit_rotation(&model, &seen).unwrap();
+            assert!(full_turn_diff(got, a) < 1e-9, "{a} {got}");
+        }
+        assert!(fit_rotation(&[[0.0, 0.0]], &[[1.0, 1.0]]).is_none());
+    }
+
+    #[test]
     fn inconsistent_parts_are_not_a_link() {
         let centre = [2.0, 0.0];
         // Right distance but the corner's template orientation is 90 deg off.
-        let mut a = part_of(PartType::CornerLowerLeft, Side::Left, centre, 0.0, [0.0; 2]);
-        let b = part_of(PartType::CornerUpperLeft, Side::Left, centre, 0.0, [0.0; 2]);
+        let mut a = part_of(PartType::CornerLowerLeft, centre, 0.0, [0.0; 2]);
+        let b = part_of(PartType::CornerUpperLeft, centre, 0.0, [0.0; 2]);
         a.orientation_rad = 1.4;
         assert!(identify(&[a, b], &link(), &IdentifyConfig::default()).is_empty());
         // Right orientations but twice the distance.
-        let a = part_of(PartType::CornerLowerLeft, Side::Left, centre, 0.0, [-0.2, 0.0]);
+        let a = part_of(PartType::CornerLowerLeft, centre, 0.0, [-0.2, 0.0]);
         assert!(identify(&[a, b], &link(), &IdentifyConfig::default()).is_empty());
         // Upper corner below the lower one.
-        let a = part_of(PartType::CornerLowerLeft, Side::Left, centre, 0.0, [0.0; 2]);
-        let mut b2 = part_of(PartType::CornerUpperLeft, Side::Left, centre, 0.0, [0.0; 2]);
+        let a = part_of(PartType::CornerLowerLeft, centre, 0.0, [0.0; 2]);
+        let mut b2 = part_of(PartType::CornerUpperLeft, centre, 0.0, [0.0; 2]);
         b2.position_m[0] = a.position_m[0] - 2.0 * link().half_straight_m();
         assert!(identify(&[a, b2], &link(), &IdentifyConfig::default()).is_empty());
         // A single part is a link only when allowed.
         let cfg = IdentifyConfig {
             allow_single_part: true,
+            min_parts: 1,
             ..Default::default()
         };
         assert!(identify(&[a], &link(), &IdentifyConfig::default()).is_empty());

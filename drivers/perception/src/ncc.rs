@@ -297,6 +297,34 @@ impl Matcher {
             .map(|t| rows + 1 - t.rows)
             .max()
             .unwrap_or(0);
+        // 1 / (|window - mean| sqrt) per window position, once per distinct template size;
+        // 0 where the window is not valid (outside the mask or flat).
+        let mut inv_den: Vec<((usize, usize), Vec<f32>)> = Vec::new();
+        for t in self.templates.iter().filter(|t| t.norm > 0.0) {
+            if inv_den.iter().any(|(k, _)| *k == (t.rows, t.cols)) {
+                continue;
+            }
+            let vr = rows + 1 - t.rows;
+            let vc = cols + 1 - t.cols;
+            let n = (t.rows * t.cols) as f64;
+            let need_cov = opt.min_coverage * n - 1e-6;
+            let min_var = opt.min_std * opt.min_std * n;
+            let mut map = vec![0f32; vr * vc];
+            for u in 0..vr {
+                for v in 0..vc {
+                    if window_sum(&sm, cols, u, v, t.rows, t.cols) < need_cov {
+                        continue;
+                    }
+                    let a = window_sum(&s1, cols, u, v, t.rows, t.cols);
+                    let b = window_sum(&s2, cols, u, v, t.rows, t.cols);
+                    let var = b - a * a / n;
+                    if var > min_var && var > 0.0 {
+                        map[u * vc + v] = (1.0 / var.sqrt()) as f32;
+                    }
+                }
+            }
+            inv_den.push(((t.rows, t.cols), map));
+        }
         for (pi, pair) in self.pairs.iter().enumerate() {
             let ia = 2 * pi;
             let ib = 2 * pi + 1;
@@ -316,25 +344,22 @@ impl Matcher {
                 if t.norm <= 0.0 {
                     continue;
                 }
+                let Some((_, den)) = inv_den.iter().find(|(k, _)| *k == (t.rows, t.cols)) else {
+                    continue;
+                };
                 let vr = rows + 1 - t.rows;
                 let vc = cols + 1 - t.cols;
-                let n = (t.rows * t.cols) as f64;
-                let need_cov = opt.min_coverage * n - 1e-6;
+                let k = (scale / t.norm) as f32;
                 let mut score = vec![f32::NEG_INFINITY; vr * vc];
                 for u in 0..vr {
-                    for v in 0..vc {
-                        if window_sum(&sm, cols, u, v, t.rows, t.cols) < need_cov {
-                            continue;
+                    let row = &self.out[u * pcols..u * pcols + vc];
+                    let drow = &den[u * vc..(u + 1) * vc];
+                    let srow = &mut score[u * vc..(u + 1) * vc];
+                    for ((sc, z), &dv) in srow.iter_mut().zip(row).zip(drow) {
+                        if dv > 0.0 {
+                            let num = if imag { z.im } else { z.re };
+                            *sc = (num * k * dv).clamp(-1.0, 1.0);
                         }
-                        let a = window_sum(&s1, cols, u, v, t.rows, t.cols);
-                        let b = window_sum(&s2, cols, u, v, t.rows, t.cols);
-                        let var = (b - a * a / n).max(0.0);
-                        if var < opt.min_std * opt.min_std * n || var <= 0.0 {
-                            continue;
-                        }
-                        let z = self.out[u * pcols + v];
-                        let num = if imag { z.im } else { z.re } as f64 * scale;
-                        score[u * vc + v] = (num / (t.norm * var.sqrt())).clamp(-1.0, 1.0) as f32;
                     }
                 }
                 result[ti] = peaks(&score, vr, vc, opt);
@@ -477,12 +502,13 @@ pub fn ncc_direct(image: &[f32], rows: usize, cols: usize, t: &[f32], th: usize,
 mod tests {
     use super::*;
     use crate::templates::PartType;
+
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
     fn template(rows: usize, cols: usize, data: Vec<f32>) -> Template {
         Template {
-            part: PartType::Straight,
+            part: PartType::StraightLeft,
             orientation_rad: 0.0,
             rows,
             cols,
