@@ -51,6 +51,29 @@ impl_message!(
     SimTruth,
 );
 
+/// Counts the subscribers a send missed (full buffers) and warns, rate limited.
+fn count_short_delivery(
+    shared: &Shared,
+    warn: &mut RateLimit,
+    service: &str,
+    what: &str,
+    delivered: usize,
+    expected: usize,
+) {
+    if delivered < expected {
+        shared
+            .status
+            .dropped
+            .fetch_add((expected - delivered) as u64, Ordering::Relaxed);
+        if let Some(n) = warn.allow() {
+            tracing::warn!(
+                "'{}' on '{service}': {what} reached {delivered} of {expected} subscribers ({n} more not shown)",
+                shared.node_name
+            );
+        }
+    }
+}
+
 /// The `header.step` a message published now by a node in `role` carries.
 fn publish_step(role: Role, step: &Step) -> u64 {
     match role {
@@ -134,19 +157,14 @@ impl<T: Message> Publisher<T> {
 
     fn check_delivery(&mut self, delivered: usize) {
         let expected = self.factory.dynamic_config().number_of_subscribers();
-        if delivered < expected {
-            self.shared
-                .status
-                .dropped
-                .fetch_add((expected - delivered) as u64, Ordering::Relaxed);
-            if let Some(n) = self.warn_short.allow() {
-                tracing::warn!(
-                    "'{}' on '{}': sample reached {delivered} of {expected} subscribers ({n} more not shown)",
-                    self.shared.node_name,
-                    self.service
-                );
-            }
-        }
+        count_short_delivery(
+            &self.shared,
+            &mut self.warn_short,
+            &self.service,
+            "sample",
+            delivered,
+            expected,
+        );
     }
 
     /// Subscribers currently registered on the service.
@@ -440,19 +458,14 @@ impl FlsPublisher {
 
     fn check_delivery(&mut self, delivered: usize) {
         let expected = self.factory.dynamic_config().number_of_subscribers();
-        if delivered < expected {
-            self.shared
-                .status
-                .dropped
-                .fetch_add((expected - delivered) as u64, Ordering::Relaxed);
-            if let Some(n) = self.warn_short.allow() {
-                tracing::warn!(
-                    "'{}' on '{}': frame reached {delivered} of {expected} subscribers ({n} more not shown)",
-                    self.shared.node_name,
-                    self.service
-                );
-            }
-        }
+        count_short_delivery(
+            &self.shared,
+            &mut self.warn_short,
+            &self.service,
+            "frame",
+            delivered,
+            expected,
+        );
     }
 
     pub fn subscriber_count(&self) -> usize {
