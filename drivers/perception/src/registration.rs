@@ -1053,6 +1053,12 @@ impl Registrar {
         }
         let predicted = predicted.filter(|p| p.is_finite());
         let cfg = self.cfg.clone();
+        // A prediction beyond what one frame interval can hold (navigation jump or reset) stays
+        // the fallback but does not steer the searches.
+        let plausible = predicted.filter(|p| {
+            p.dx_m.hypot(p.dy_m) <= cfg.max_shift_m
+                && wrap_angle(p.dtheta_rad).abs() <= cfg.max_rotation_rad
+        });
         if prev.texture_std < cfg.min_texture_std || cur.texture_std < cfg.min_texture_std {
             tracing::trace!(
                 prev = prev.texture_std,
@@ -1072,7 +1078,7 @@ impl Registrar {
         }
         // 1. Coarse rotation from the spectra.
         let (mut theta0, rot_peak) = if cfg.estimate_rotation {
-            let (lo, hi) = match predicted {
+            let (lo, hi) = match plausible {
                 Some(p) => (
                     p.dtheta_rad - cfg.max_deviation_rad,
                     p.dtheta_rad + cfg.max_deviation_rad,
@@ -1081,14 +1087,14 @@ impl Registrar {
             };
             self.rotation(prev, cur, lo, hi)
         } else {
-            (predicted.map_or(0.0, |p| p.dtheta_rad), 0.0)
+            (plausible.map_or(0.0, |p| p.dtheta_rad), 0.0)
         };
         // 2. Two-band rounds: the rotation residual measured from how the far band moved
         //    sideways relative to the near band is added to the rotation; the last round gives
         //    the translation. First (optionally) at half resolution, then at the final level.
         if let (true, Some(h)) = (self.cfg.coarse_round, self.half) {
             let r =
-                self.levels[h].round(&prev.levels[h], &cur.levels[h], theta0, predicted, &cfg)?;
+                self.levels[h].round(&prev.levels[h], &cur.levels[h], theta0, plausible, &cfg)?;
             if r.bands_used == 2 {
                 theta0 += r.d_rad;
             }
@@ -1097,7 +1103,7 @@ impl Registrar {
         let mut last = Round::default();
         for iter in 0..=cfg.refine_iterations {
             last =
-                self.levels[f].round(&prev.levels[f], &cur.levels[f], theta0, predicted, &cfg)?;
+                self.levels[f].round(&prev.levels[f], &cur.levels[f], theta0, plausible, &cfg)?;
             if iter < cfg.refine_iterations && last.bands_used == 2 && last.d_rad.abs() > 1e-5 {
                 theta0 += last.d_rad;
             } else {
@@ -1731,6 +1737,20 @@ mod tests {
             .unwrap();
         assert_eq!(out.source, MotionSource::Image);
         assert!((out.motion.dx_m - 0.03).abs() < 0.002, "{:?}", out.motion);
+        // Absurd predictions (navigation jump) do not steer the search and cannot overflow it.
+        for huge in [
+            Motion2::new(1e9, -1e9, 0.0),
+            Motion2::new(0.0, 0.0, 1e9),
+            Motion2::new(f64::MAX, 1.0, -1e300),
+        ] {
+            let out = reg.register(&a, &c, Some(huge)).unwrap();
+            assert_eq!(out.source, MotionSource::Predicted);
+            assert!(
+                (out.image_motion.dx_m - 0.03).abs() < 0.002,
+                "{:?}",
+                out.image_motion
+            );
+        }
         // Wrong sizes are errors.
         assert!(matches!(
             reg.register(&a, &Image::new(3, 3), None),
