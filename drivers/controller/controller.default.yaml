@@ -42,8 +42,9 @@ open_loop:
 trim: {surge: 0.0, sway: 0.0, heave: 19.62, yaw: 0.0}
 
 limits:
-  # Twist request saturation, m/s and rad/s (notes).
-  max_velocity: {surge: 0.3, sway: 0.2, heave: 0.2, yaw: 0.5}
+  # Twist request saturation, m/s and rad/s (notes; yaw 0.2, not 0.5: the surge pair holds
+  # ~0.29 rad/s at most, and a turn at the limit leaves no thrust to hold the position).
+  max_velocity: {surge: 0.3, sway: 0.2, heave: 0.2, yaw: 0.2}
   # Scale of the normalised twist output, N and N m (notes).
   max_wrench: {surge: 100.0, sway: 100.0, heave: 100.0, yaw: 100.0}
 

@@ -124,7 +124,8 @@ pub struct ThrusterConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Limits {
-    /// Twist request saturation: u, v, w in m/s, r in rad/s (COLA2: 0.3, 0.2, 0.2, 0.5).
+    /// Twist request saturation: u, v, w in m/s, r in rad/s (COLA2: 0.3, 0.2, 0.2, 0.5; yaw
+    /// 0.2 here).
     pub max_velocity: PerDof<f64>,
     /// Scale of the twist PID's normalised output: X, Y, Z in N, N in N m (COLA2: 100).
     pub max_wrench: PerDof<f64>,
@@ -137,7 +138,12 @@ impl Default for Limits {
                 surge: 0.3,
                 sway: 0.2,
                 heave: 0.2,
-                yaw: 0.5,
+                // COLA2's 0.5 rad/s is beyond what the surge pair can hold against the yaw
+                // damping (52 N m: ~0.29 rad/s): a turn at the limit saturates both surge
+                // thrusters, nothing is left to hold the position against the current, and the
+                // vehicle drifted 0.18 m during a 45 deg look-around in catena-sim. At 0.2 rad/s
+                // the turn needs ~33 N m, 64 % of the pair.
+                yaw: 0.2,
             },
             max_wrench: PerDof {
                 surge: 100.0,
