@@ -17,6 +17,8 @@ blackboard:
   altitude_m: 0.9
   follow_speed_m_s: 0.1
   arrival_tolerance_m: 0.3
+  # The paper's turn-around: 45 deg each way (TurnAround also looks along the chain's
+  # direction when the detected links agree on it).
   turn_angle_deg: 45.0
   new_links: false
 

@@ -1,7 +1,8 @@
 //! `TurnAround`: stop, rotate 45 deg left and right, and look for new links (paper 2.3: when
 //! the last waypoint is reached and no link is in view).
 //!
-//! Always succeeds once the look-around is over, writing `new_links`: true as soon as the
+//! When the recent link detections agree on the chain's direction, it also looks along the
+//! chain both ways. Always succeeds once the look-around is over, writing `new_links`: true as soon as the
 //! planner holds a waypoint not yet visited (it then stops turning early), false when the
 //! whole sweep found nothing. Fails `nav_unavailable` if there is no navigation estimate.
 
@@ -9,7 +10,7 @@ use std::f64::consts::PI;
 
 use catena_engine::{Halt, Leaf, LeafCtx, LeafKind, LeafResult, PortSpec, PortType, Status};
 
-use crate::vehicle::{MotionRequest, Shared, StopOnHalt};
+use crate::vehicle::{MotionRequest, Shared, StopOnHalt, RECENT_WINDOW_S};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Stage {
@@ -25,7 +26,7 @@ struct TurnAround {
     stage: Stage,
     stage_since_s: f64,
     hold_ned_m: [f64; 3],
-    headings_rad: [f64; 3],
+    headings_rad: Vec<f64>,
     stop: StopOnHalt,
 }
 
@@ -39,7 +40,7 @@ pub fn kind(link: Shared) -> LeafKind {
                 stage: Stage::Stopping,
                 stage_since_s: 0.0,
                 hold_ned_m: [0.0; 3],
-                headings_rad: [0.0; 3],
+                headings_rad: Vec::new(),
                 stop: StopOnHalt::default(),
             }))
         },
@@ -116,7 +117,18 @@ impl Leaf for TurnAround {
             self.hold_ned_m = nav.position_ned_m;
             let yaw0 = nav.orientation_rad[2];
             // NED yaw grows clockwise seen from above: left is a smaller heading.
-            self.headings_rad = [wrap(yaw0 - angle), wrap(yaw0 + angle), wrap(yaw0)];
+            self.headings_rad = vec![wrap(yaw0 - angle), wrap(yaw0 + angle)];
+            // Beyond the paper: when the detected links agree on the chain's direction, look
+            // along it both ways too (after a survey crossing, the chain lies abeam, outside
+            // a +-45 deg sweep).
+            if let Some(axis) = link.chain_axis_rad(RECENT_WINDOW_S) {
+                for h in [wrap(axis), wrap(axis + PI)] {
+                    if self.headings_rad.iter().all(|&k| wrap(k - h).abs() > 0.35) {
+                        self.headings_rad.push(h);
+                    }
+                }
+            }
+            self.headings_rad.push(wrap(yaw0));
         }
         self.set_stage(Stage::Stopping, ctx.now_s());
         self.running(ctx)

@@ -65,8 +65,9 @@ pub struct VehicleLink {
     detection_messages: u64,
     /// Number of individual link detections received.
     links_detected: u64,
-    /// Link detections of the last [`RECENT_WINDOW_S`]: (bus time s, world position NED m).
-    recent_links: VecDeque<(f64, [f64; 3])>,
+    /// Link detections of the last [`RECENT_WINDOW_S`]: (bus time s, world position NED m,
+    /// orientation of the link's long axis in the world, rad modulo pi).
+    recent_links: VecDeque<(f64, [f64; 3], f64)>,
     motion: Option<MotionRequest>,
     look_at_ned_m: Option<[f64; 3]>,
     planner_command: Option<u8>,
@@ -108,11 +109,14 @@ impl VehicleLink {
             self.links_detected += detections.as_slice().len() as u64;
             self.links_seen_s = Some(self.now_s);
             for d in detections.as_slice() {
-                self.recent_links
-                    .push_back((self.now_s, d.center_world_ned_m));
+                self.recent_links.push_back((
+                    self.now_s,
+                    d.center_world_ned_m,
+                    d.orientation_world_rad,
+                ));
             }
         }
-        while let Some(&(t, _)) = self.recent_links.front() {
+        while let Some(&(t, _, _)) = self.recent_links.front() {
             if self.now_s - t > RECENT_WINDOW_S {
                 self.recent_links.pop_front();
             } else {
@@ -162,8 +166,29 @@ impl VehicleLink {
         let now = self.now_s;
         self.recent_links
             .iter()
-            .filter(move |(t, _)| now - t <= window_s)
-            .map(|(_, p)| *p)
+            .filter(move |(t, _, _)| now - t <= window_s)
+            .map(|(_, p, _)| *p)
+    }
+
+    /// Direction of the chain's axis (rad, modulo pi, NED yaw convention) from the orientations
+    /// of the links detected in the last `window_s`, when at least two agree (mean resultant
+    /// length of the doubled angles >= 0.8, i.e. within about +-20 deg).
+    pub fn chain_axis_rad(&self, window_s: f64) -> Option<f64> {
+        let now = self.now_s;
+        let (mut c, mut s, mut n) = (0.0, 0.0, 0usize);
+        for (_, _, o) in self
+            .recent_links
+            .iter()
+            .filter(|(t, _, _)| now - t <= window_s)
+        {
+            c += (2.0 * o).cos();
+            s += (2.0 * o).sin();
+            n += 1;
+        }
+        if n < 2 || ((c * c + s * s).sqrt() / n as f64) < 0.8 {
+            return None;
+        }
+        Some(0.5 * s.atan2(c))
     }
 
     /// Individual link detections received so far.

@@ -228,3 +228,47 @@ fn links_in_view_ignores_links_already_visited() {
     link.borrow_mut().set_time(14.0); // older than the window
     assert_eq!(t.tick(14.0).status, Status::Failure);
 }
+
+#[test]
+fn turn_around_also_looks_along_the_detected_chain_axis() {
+    let (mut t, link) =
+        tree("mission: t\nmain:\n  TurnAround: { angle_deg: 45.0, dwell_s: 0.5 }\n");
+    let axis = 70f64.to_radians();
+    let mut d = LinkDetections {
+        count: 2,
+        ..Default::default()
+    };
+    d.detections[0].orientation_world_rad = axis + 0.05;
+    d.detections[1].orientation_world_rad = axis - 0.05 + std::f64::consts::PI; // modulo pi
+    {
+        let mut l = link.borrow_mut();
+        l.set_time(1.0);
+        l.on_detections(&d);
+        l.on_nav(&nav(0.0, 0.0, 0.0));
+        l.on_controller_status(&still());
+        l.on_waypoints(&waypoints(&[[0.0, 0.0]], 1));
+    }
+    let mut headings = Vec::new();
+    let mut time = 1.0;
+    for _ in 0..60 {
+        time += 0.5;
+        link.borrow_mut().set_time(time);
+        if t.tick(time).status != Status::Running {
+            break;
+        }
+        let goal = link.borrow_mut().take_outbox().goal.unwrap();
+        if goal.mode == ControlMode::Pose as u8 && headings.last() != Some(&goal.pose[3]) {
+            headings.push(goal.pose[3]);
+            link.borrow_mut().on_nav(&nav(0.0, 0.0, goal.pose[3]));
+        }
+    }
+    let deg: Vec<i64> = headings
+        .iter()
+        .map(|h| h.to_degrees().round() as i64)
+        .collect();
+    assert_eq!(
+        deg,
+        vec![-45, 45, 70, -110, 0],
+        "left, right, along the chain both ways, back"
+    );
+}
