@@ -384,12 +384,24 @@ mod tests {
             header: h(ns),
             ..Default::default()
         };
-        apply_step(&mut nav, 0, vec![ahrs(0)], vec![depth(0, 5.0)], vec![dvl(0)]);
+        apply_step(
+            &mut nav,
+            0,
+            vec![ahrs(0)],
+            vec![depth(0, 5.0)],
+            vec![dvl(0)],
+        );
         // A depth sensor that jumps by 2 m and stays there: rejected, then trusted.
         let mut resets = Vec::new();
         for k in 1..=12u64 {
             let t = k * 200_000_000;
-            let r = apply_step(&mut nav, t, vec![ahrs(t)], vec![depth(t, 7.0)], vec![dvl(t)]);
+            let r = apply_step(
+                &mut nav,
+                t,
+                vec![ahrs(t)],
+                vec![depth(t, 7.0)],
+                vec![dvl(t)],
+            );
             resets.extend(r.resets);
         }
         assert_eq!(resets, vec!["depth"]);
