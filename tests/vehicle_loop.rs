@@ -92,7 +92,12 @@ fn the_vehicle_flies_a_square_in_the_real_loop() {
     let _ = std::fs::remove_dir_all(&out);
     let output = Command::new(env!("CARGO_BIN_EXE_catena"))
         .current_dir(repo())
-        .args(["run", "trees/goto-square.yaml", "--world", "harbor-horizontal"])
+        .args([
+            "run",
+            "trees/goto-square.yaml",
+            "--world",
+            "harbor-horizontal",
+        ])
         .arg("--out")
         .arg(&out)
         // The vehicle loop only: no FLS processing (keeps the test at a few seconds).
@@ -171,7 +176,11 @@ fn the_vehicle_flies_a_square_in_the_real_loop() {
                 along > 1.0 && along < len - 1.0
             })
             .collect();
-        assert!(steady.len() > 20, "leg {k}: {} steady samples", steady.len());
+        assert!(
+            steady.len() > 20,
+            "leg {k}: {} steady samples",
+            steady.len()
+        );
         let speed: Vec<f64> = steady.iter().map(|s| s.v[0].hypot(s.v[1])).collect();
         let mean_speed = speed.iter().sum::<f64>() / speed.len() as f64;
         // Straightness against the chord of the true steady track (the line itself is where

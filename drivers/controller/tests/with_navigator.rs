@@ -75,7 +75,7 @@ impl Loop {
             seq: self.k,
         };
         let (mut ahrs, mut depth, mut dvl) = (Vec::new(), Vec::new(), Vec::new());
-        if self.k % 5 == 0 {
+        if self.k.is_multiple_of(5) {
             let yaw = self.plant.eta[3] + self.n(1e-3);
             let r = self.plant.nu[3] + self.n(2e-3);
             ahrs.push(Ahrs {
@@ -87,7 +87,7 @@ impl Loop {
                 orientation_std_rad: [1e-3; 3],
             });
         }
-        if self.k % 20 == 0 {
+        if self.k.is_multiple_of(20) {
             let z = self.plant.eta[2] + self.n(0.01);
             depth.push(Depth {
                 header: h,
