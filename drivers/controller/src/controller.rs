@@ -45,6 +45,33 @@ pub struct ControlOutput {
     pub look_at_error_m: Option<f64>,
 }
 
+/// Shortest interval between two warnings about dropped inputs, s of bus time.
+const WARN_INTERVAL_S: f64 = 10.0;
+
+/// Rate limit for one kind of warning on bus time: the first event warns, later ones within
+/// [`WARN_INTERVAL_S`] are counted and reported with the next warning.
+#[derive(Debug, Clone, Default)]
+struct WarnLimiter {
+    last_s: Option<f64>,
+    held: u64,
+}
+
+impl WarnLimiter {
+    /// `Some(held)` when this event should be logged (`held` = events since the last warning).
+    fn event(&mut self, now_s: f64) -> Option<u64> {
+        match self.last_s {
+            Some(t) if now_s - t < WARN_INTERVAL_S && now_s >= t => {
+                self.held += 1;
+                None
+            }
+            _ => {
+                self.last_s = Some(now_s);
+                Some(std::mem::take(&mut self.held))
+            }
+        }
+    }
+}
+
 /// State of the current waypoint approach.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Approach {
@@ -76,6 +103,9 @@ pub struct Controller {
     last: Option<(ControlMode, u64)>,
     outside_fence: bool,
     rejected_goals: u64,
+    rejected_navs: u64,
+    nav_warnings: WarnLimiter,
+    goal_warnings: WarnLimiter,
 }
 
 impl Controller {
@@ -104,6 +134,9 @@ impl Controller {
             last: None,
             outside_fence: false,
             rejected_goals: 0,
+            rejected_navs: 0,
+            nav_warnings: WarnLimiter::default(),
+            goal_warnings: WarnLimiter::default(),
         })
     }
 
@@ -120,6 +153,11 @@ impl Controller {
         self.rejected_goals
     }
 
+    /// Navigation messages dropped because they did not validate.
+    pub fn rejected_navs(&self) -> u64 {
+        self.rejected_navs
+    }
+
     /// Pose held in hold mode (x, y, z, yaw), if hold is in force or was last.
     pub fn hold_pose(&self) -> Option<[f64; 4]> {
         self.hold
@@ -127,8 +165,15 @@ impl Controller {
 
     /// A navigation estimate received at bus time `now_s`.
     pub fn on_nav(&mut self, nav: &NavState, now_s: f64) {
-        if nav.validate().is_err() {
-            tracing::warn!("controller: dropping an invalid NavState");
+        if let Err(e) = nav.validate() {
+            self.rejected_navs += 1;
+            if let Some(held) = self.nav_warnings.event(now_s) {
+                tracing::warn!(
+                    "controller: dropping an invalid NavState: {e} ({} dropped so far, {held} \
+                     since the last warning)",
+                    self.rejected_navs
+                );
+            }
             return;
         }
         self.nav = Some(*nav);
@@ -140,7 +185,14 @@ impl Controller {
     pub fn on_goal(&mut self, goal: &ControllerGoal, now_s: f64) {
         if let Err(e) = goal.validate() {
             self.rejected_goals += 1;
-            tracing::warn!("controller: dropping invalid goal {}: {e}", goal.goal_id);
+            if let Some(held) = self.goal_warnings.event(now_s) {
+                tracing::warn!(
+                    "controller: dropping invalid goal {}: {e} ({} dropped so far, {held} since \
+                     the last warning)",
+                    goal.goal_id,
+                    self.rejected_goals
+                );
+            }
             return;
         }
         let refusal = check_goal(goal, &self.cfg.safety).err();
@@ -792,6 +844,28 @@ mod tests {
         c.on_goal(&g, 0.0);
         assert_eq!(c.rejected_goals(), 2);
         assert_eq!(c.update(0.0).mode, ControlMode::Hold);
+    }
+
+    #[test]
+    fn warnings_about_dropped_inputs_are_rate_limited() {
+        let mut w = WarnLimiter::default();
+        assert_eq!(w.event(0.0), Some(0));
+        assert_eq!(w.event(0.01), None);
+        assert_eq!(w.event(9.99), None);
+        assert_eq!(w.event(10.0), Some(2));
+        // A clock that went backwards (a new run) warns again.
+        assert_eq!(w.event(1.0), Some(0));
+        let mut c = controller();
+        let mut bad = nav_at(0.0, 0.0, 10.0, 0.0);
+        bad.position_ned_m[0] = f64::NAN;
+        for k in 0..100 {
+            c.on_nav(&bad, k as f64 * 0.01);
+        }
+        assert_eq!(c.rejected_navs(), 100);
+        assert!(has(
+            c.update(1.0).status.safety_flags,
+            SafetyFlag::NavInvalid
+        ));
     }
 
     #[test]
