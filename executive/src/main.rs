@@ -8,9 +8,9 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod cli;
+mod launch;
 mod mission;
 mod report;
-mod launch;
 
 #[derive(Parser)]
 #[command(
