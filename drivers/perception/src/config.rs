@@ -120,7 +120,7 @@ impl Default for ImageConfig {
         Self {
             resolution_m: None,
             frames_per_enhanced: 3,
-            matching_downsample: 2,
+            matching_downsample: 3,
         }
     }
 }
@@ -183,6 +183,10 @@ pub struct MatchingConfig {
     pub peaks_per_template: usize,
     /// Minimum distance between peaks of one template, in bar diameters.
     pub peak_separation_d: f64,
+    /// Locations of one part type found by templates of different orientations closer than
+    /// this (in bar diameters) are one part: only the best-scoring orientation is kept
+    /// (0 = keep all).
+    pub orientation_nms_d: f64,
     /// Fraction of a template window that must lie inside the valid fan area (1 = all).
     pub min_window_coverage: f64,
     /// Windows whose intensity standard deviation is below this (0..255 scale) are flat
@@ -193,9 +197,10 @@ pub struct MatchingConfig {
 impl Default for MatchingConfig {
     fn default() -> Self {
         Self {
-            min_score: 0.45,
+            min_score: 0.35,
             peaks_per_template: 3,
             peak_separation_d: 2.0,
+            orientation_nms_d: 0.5,
             min_window_coverage: 1.0,
             min_window_std: 1.0,
         }
@@ -208,9 +213,10 @@ impl Default for MatchingConfig {
 pub struct GroupingConfig {
     /// m: enhanced images whose detections are accumulated (the paper: 4).
     pub images: usize,
-    /// A grouping (detector) cycle runs every `stride` enhanced images; `stride == images`
-    /// (the paper) uses each image once, smaller values give overlapping windows and more
-    /// frequent output.
+    /// A grouping (detector) cycle runs every `stride` enhanced images over the last `images`
+    /// ones. `stride == images` is the paper's non-overlapping batches (output at 0.6 Hz with
+    /// 8 fps, n = 3, m = 4); the default 1 slides the window by one enhanced image (output at
+    /// 2.7 Hz): each link is confirmed in more cycles at the same cost.
     pub stride: usize,
     /// k: minimum detections of one template type within the neighbourhood for a link part to
     /// be valid (the paper: 4).
@@ -226,7 +232,7 @@ impl Default for GroupingConfig {
     fn default() -> Self {
         Self {
             images: 4,
-            stride: 4,
+            stride: 1,
             min_detections: 4,
             neighbourhood_radius_m: 0.06,
             angle_tolerance_rad: 35f64.to_radians(),
@@ -243,12 +249,16 @@ pub struct IdentifyConfig {
     pub distance_tolerance: f64,
     /// Largest angle between a part's template orientation and the link orientation, rad.
     pub angle_tolerance_rad: f64,
-    /// Two links closer than this fraction of the outer width are the same (the better one
-    /// is kept).
+    /// Two links of a chain are at least a pitch (4 d = 1.19 outer widths) apart: a link
+    /// closer than this fraction of the outer width to a better one is dropped.
     pub duplicate_fraction: f64,
-    /// Fewest parts of one combination (1..=3; singles need `allow_single_part` or
-    /// `allow_single_on_edge` too).
+    /// Fewest parts of a flat link (1..=6; singles need `allow_single_part` too).
     pub min_parts: usize,
+    /// A flat link with fewer parts than this must have them all on one side (the paper's
+    /// same-side combinations); from this many on, parts of both sides may combine.
+    pub min_parts_any_side: usize,
+    /// Fewest parts of a link on edge (1..=3; singles need `allow_single_on_edge` too).
+    pub min_parts_on_edge: usize,
     /// Accept a flat link made of a single part (a lone corner or straight side).
     pub allow_single_part: bool,
     /// Accept a link on edge made of a single part (its end or its middle: one part of a link
@@ -259,10 +269,12 @@ pub struct IdentifyConfig {
 impl Default for IdentifyConfig {
     fn default() -> Self {
         Self {
-            distance_tolerance: 0.12,
+            distance_tolerance: 0.09,
             angle_tolerance_rad: 20f64.to_radians(),
-            duplicate_fraction: 0.6,
+            duplicate_fraction: 0.95,
             min_parts: 3,
+            min_parts_any_side: 4,
+            min_parts_on_edge: 3,
             allow_single_part: false,
             allow_single_on_edge: false,
         }
@@ -428,7 +440,9 @@ impl DetectorConfig {
         );
         range("templates.orientations", self.templates.orientations, 1, 72);
         range("templates.context_links", self.templates.context_links, 0, 4);
-        range("identify.min_parts", self.identify.min_parts, 1, 3);
+        range("identify.min_parts", self.identify.min_parts, 1, 6);
+        range("identify.min_parts_on_edge", self.identify.min_parts_on_edge, 1, 3);
+        range("identify.min_parts_any_side", self.identify.min_parts_any_side, 1, 7);
         range(
             "matching.peaks_per_template",
             self.matching.peaks_per_template,
@@ -454,6 +468,7 @@ impl DetectorConfig {
             }
         };
         unit("matching.min_score", self.matching.min_score, -1.0, 1.0);
+        unit("matching.orientation_nms_d", self.matching.orientation_nms_d, 0.0, 5.0);
         unit(
             "matching.min_window_coverage",
             self.matching.min_window_coverage,

@@ -622,5 +622,33 @@ fn match_templates(enhanced: &Image, g: &mut Geometry, cfg: &DetectorConfig) -> 
             });
         }
     }
-    out
+    suppress_other_orientations(out, cfg.matching.orientation_nms_d * d)
+}
+
+/// Of the detections of one part type closer than `radius_m` to each other (the same part
+/// matched by templates of neighbouring orientations), keeps the best-scoring one.
+/// Deterministic: by score, then input order.
+pub fn suppress_other_orientations(
+    dets: Vec<TemplateDetection>,
+    radius_m: f64,
+) -> Vec<TemplateDetection> {
+    if radius_m <= 0.0 {
+        return dets;
+    }
+    let mut order: Vec<usize> = (0..dets.len()).collect();
+    order.sort_by(|&a, &b| dets[b].score.total_cmp(&dets[a].score).then(a.cmp(&b)));
+    let mut kept: Vec<usize> = Vec::new();
+    for i in order {
+        let d = &dets[i];
+        let clash = kept.iter().any(|&k| {
+            let o = &dets[k];
+            o.part == d.part
+                && (o.position_m[0] - d.position_m[0]).hypot(o.position_m[1] - d.position_m[1]) < radius_m
+        });
+        if !clash {
+            kept.push(i);
+        }
+    }
+    kept.sort_unstable();
+    kept.into_iter().map(|i| dets[i]).collect()
 }

@@ -12,7 +12,8 @@
 //!   orientations agree with the direction they line up in makes a link hypothesis (the
 //!   same-side pairs are the paper's sub-combinations; pairs across the link are allowed too);
 //!   the hypothesis is then verified by every part that lies where the dimensions put a part of
-//!   its type, and kept with at least `min_parts` parts. Hypotheses are ranked by their parts.
+//!   its type, and kept with at least `min_parts` parts, all on one side of the link unless
+//!   there are `min_parts_any_side` of them. Hypotheses are ranked by their parts.
 //! - *Orientation estimation*: orthogonal regression (total least squares) of the parts' anchor
 //!   positions when they lie on one line (one side: parallel to the link's long axis; the axis
 //!   of a link on edge); parts from both sides are fitted together by a rigid (Procrustes)
@@ -307,7 +308,10 @@ pub fn identify(
             h.dir,
         ));
     };
-    let min_parts = cfg.min_parts.clamp(1, 3);
+    let min_parts = |pose: LinkPose| match pose {
+        LinkPose::Flat => cfg.min_parts.clamp(1, 6),
+        LinkPose::OnEdge => cfg.min_parts_on_edge.clamp(1, 3),
+    };
     // Hypotheses from pairs of parts (among them the paper's same-side sub-combinations),
     // each verified by every part the known dimensions put in place.
     for i in 0..vs.len() {
@@ -321,7 +325,16 @@ pub fn identify(
                 continue;
             };
             let set = consistent(&h1, &vs, parts, link, cfg, pose);
-            if set.len() < min_parts.max(2) {
+            if set.len() < min_parts(pose).max(2) {
+                continue;
+            }
+            // Below `min_parts_any_side` parts, a flat link must be one side's combination
+            // (the paper's heuristic): cross-side sets that small are too often parts of
+            // neighbouring links.
+            if pose == LinkPose::Flat
+                && set.len() < cfg.min_parts_any_side
+                && set.iter().any(|v| v.part.side() != set[0].part.side())
+            {
                 continue;
             }
             if let Some(h2) = refine(&set, parts, link, h1.dir) {
@@ -332,7 +345,9 @@ pub fn identify(
     // Single parts, when allowed.
     for v in &vs {
         let on_edge = v.part.pose() == LinkPose::OnEdge;
-        if min_parts <= 1 && (cfg.allow_single_part || (on_edge && cfg.allow_single_on_edge)) {
+        if min_parts(v.part.pose()) <= 1
+            && (cfg.allow_single_part || (on_edge && cfg.allow_single_on_edge))
+        {
             let a = rot(v.dir, v.part.anchor_link_frame(link));
             let p = parts[v.index].position_m;
             let h = Hypothesis {

@@ -98,10 +98,17 @@ fn template_matching_statistics() {
             min_std: cfg.matching.min_window_std,
         };
         let peaks = m.match_all(&ds, mask, &opt);
-        let parts = meta["parts"].as_array().unwrap();
+        let only: Option<u64> = std::env::var("PERCDET_LINK").ok().and_then(|v| v.parse().ok());
+        let parts: Vec<serde_json::Value> = meta["parts"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|p| only.is_none_or(|l| p["link"].as_u64() == Some(l)))
+            .cloned()
+            .collect();
         for (t, ps) in set.templates.iter().zip(&peaks) {
             // True parts of this type whose orientation is nearest this template's.
-            for p in parts {
+            for p in &parts {
                 if p["part"].as_str() != Some(t.part.name()) {
                     continue;
                 }

@@ -315,6 +315,8 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
     let mut busy = std::time::Duration::ZERO;
     // Per part type: (grouped parts, of which on a true part of their type, sum of those errors).
     let mut part_stats: BTreeMap<&'static str, (usize, usize, f64)> = BTreeMap::new();
+    // (link id, part) -> (cycles with the link in view, cycles where the part was found).
+    let mut link_part_recall: BTreeMap<(usize, &'static str), (usize, usize)> = BTreeMap::new();
     let mut mean_flat = MeanPatch::new(120);
     let mut mean_edge = MeanPatch::new(120);
     let mut rejected = 0u64;
@@ -405,6 +407,26 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
                 .iter()
                 .flat_map(|l| true_parts(l, &pose, &det.config().link))
                 .collect();
+            // Per link in view: which of its true parts a grouped part of the same type found.
+            let in_view = renderer.links_in_footprint(&scene, &sonar);
+            for &li in &in_view {
+                let Some(l) = world.scene.links.get(li) else { continue };
+                let mut found = String::new();
+                for (t, q) in true_parts(l, &pose, &det.config().link) {
+                    let hit = cycle.parts.iter().any(|gp| {
+                        gp.part == t
+                            && (q[0] - gp.position_m[0]).hypot(q[1] - gp.position_m[1])
+                                < 0.5 * det.config().link.bar_diameter_m
+                    });
+                    found.push(if hit { '+' } else { '.' });
+                    let e = link_part_recall.entry((l.id, t.name())).or_insert((0usize, 0usize));
+                    e.0 += 1;
+                    if hit {
+                        e.1 += 1;
+                    }
+                }
+                tracing::debug!(frame = k, link = l.id + 1, found, "true parts found");
+            }
             for gp in &cycle.parts {
                 let best = truths
                     .iter()
@@ -586,6 +608,23 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
             .map(|(_, id)| (id + 1).to_string())
             .collect();
         if a.parts {
+            println!();
+            println!("true parts found after grouping (cycles with the link in view):");
+            let mut last = usize::MAX;
+            let mut line = String::new();
+            for ((id, name), (n, ok)) in &link_part_recall {
+                if *id != last {
+                    if !line.is_empty() {
+                        println!("{line}");
+                    }
+                    line = format!("  link {:>2}:", id + 1);
+                    last = *id;
+                }
+                line.push_str(&format!(" {name} {ok}/{n}"));
+            }
+            if !line.is_empty() {
+                println!("{line}");
+            }
             println!();
             println!("part                 grouped  on a true part (< d/2)  mean error (cm)");
             for (name, (n, ok, sum)) in &part_stats {
