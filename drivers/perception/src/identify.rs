@@ -522,17 +522,20 @@ mod tests {
 
     #[test]
     fn parts_from_both_sides_and_the_ends_make_one_link() {
-        // Lower corners and one straight side: no same-side triple, one link of 3 parts.
+        // Lower corners, a straight side and an upper corner: no same-side triple, one link of
+        // 4 parts; without the upper corner the 3 parts across the link are not enough.
         let centre = [2.2, 0.3];
         for phi in [0.05f64, -1.4, 2.9] {
-            let parts = vec![
+            let mut parts = vec![
                 part_of(PartType::CornerLowerLeft, centre, phi, [0.004, 0.0]),
                 part_of(PartType::CornerLowerRight, centre, phi, [0.0, -0.003]),
                 part_of(PartType::StraightRight, centre, phi, [-0.002, 0.002]),
             ];
+            assert!(identify(&parts, &link(), &IdentifyConfig::default()).is_empty());
+            parts.push(part_of(PartType::CornerUpperLeft, centre, phi, [0.0, 0.002]));
             let links = identify(&parts, &link(), &IdentifyConfig::default());
             assert_eq!(links.len(), 1, "{phi}: {links:?}");
-            assert_eq!(links[0].parts.len(), 3);
+            assert_eq!(links[0].parts.len(), 4);
             let e = (links[0].centre_m[0] - centre[0]).hypot(links[0].centre_m[1] - centre[1]);
             assert!(e < 0.01, "{phi}: {e}");
             let d = (links[0].orientation_rad - wrap_axial(phi)).abs();
