@@ -341,6 +341,7 @@ pub fn write_png(path: &std::path::Path, rows: usize, cols: usize, data: &[f32])
 }
 
 /// Writes rows r0..r1, cols c0..c1 of an image, each pixel repeated `zoom` times.
+#[allow(clippy::too_many_arguments)]
 pub fn write_png_crop(path: &std::path::Path, rows: usize, cols: usize, data: &[f32], r0: usize, r1: usize, c0: usize, c1: usize, zoom: usize) {
     let (r1, c1) = (r1.min(rows), c1.min(cols));
     let (h, w) = ((r1 - r0) * zoom, (c1 - c0) * zoom);
