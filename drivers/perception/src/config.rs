@@ -154,9 +154,6 @@ pub struct TemplateConfig {
     /// Also match the parts of links standing on edge (ends and middle), so that both links
     /// of the flat / on-edge alternation of a chain on the seabed are found.
     pub on_edge_parts: bool,
-    /// Add templates of the upper parts (upper corners, upper end) of the chain's last link,
-    /// rendered without the neighbours beyond it (followed from its other end).
-    pub chain_end_variants: bool,
 }
 
 impl Default for TemplateConfig {
@@ -171,7 +168,6 @@ impl Default for TemplateConfig {
             blur_m: 0.004,
             context_links: 2,
             on_edge_parts: true,
-            chain_end_variants: true,
         }
     }
 }
@@ -202,7 +198,7 @@ impl Default for MatchingConfig {
     fn default() -> Self {
         Self {
             min_score: 0.35,
-            peaks_per_template: 4,
+            peaks_per_template: 3,
             peak_separation_d: 2.0,
             orientation_nms_d: 0.5,
             min_window_coverage: 1.0,
@@ -256,10 +252,6 @@ pub struct IdentifyConfig {
     /// Two links of a chain are at least a pitch (4 d = 1.19 outer widths) apart: a link
     /// closer than this fraction of the outer width to a better one is dropped.
     pub duplicate_fraction: f64,
-    /// An identified link is kept when the mean NCC of the templates of all its parts (also
-    /// those not detected), at the places the link puts them in the newest image, reaches
-    /// this (-1..1). It is the link's reported score.
-    pub min_verification: f64,
     /// Fewest parts of a flat link (1..=6; singles need `allow_single_part` too).
     pub min_parts: usize,
     /// A flat link with fewer parts than this must have them all on one side (the paper's
@@ -279,8 +271,7 @@ impl Default for IdentifyConfig {
         Self {
             distance_tolerance: 0.09,
             angle_tolerance_rad: 20f64.to_radians(),
-            duplicate_fraction: 1.07,
-            min_verification: 0.2,
+            duplicate_fraction: 0.95,
             min_parts: 3,
             min_parts_any_side: 4,
             min_parts_on_edge: 3,
@@ -509,7 +500,6 @@ impl DetectorConfig {
             0.0,
             std::f64::consts::FRAC_PI_2,
         );
-        unit("identify.min_verification", self.identify.min_verification, -1.0, 1.0);
         unit(
             "identify.duplicate_fraction",
             self.identify.duplicate_fraction,

@@ -459,54 +459,6 @@ fn refine(score: &[f32], rows: usize, cols: usize, r: usize, c: usize) -> Peak {
     }
 }
 
-/// Zero-mean NCC of template `t` (`th x tw`) with the window of `image` (`rows x cols`) whose
-/// top-left pixel is `(r0, c0)`; `None` when the window leaves the image or the mask (`mask`
-/// below 1 somewhere in it) or is flat (standard deviation below `min_std`).
-#[allow(clippy::too_many_arguments)]
-pub fn ncc_at(
-    image: &[f32],
-    mask: &[f32],
-    rows: usize,
-    cols: usize,
-    t: &[f32],
-    th: usize,
-    tw: usize,
-    r0: i64,
-    c0: i64,
-    min_std: f64,
-) -> Option<f64> {
-    if r0 < 0 || c0 < 0 || r0 as usize + th > rows || c0 as usize + tw > cols {
-        return None;
-    }
-    if image.len() != rows * cols || mask.len() != rows * cols || t.len() != th * tw {
-        return None;
-    }
-    let (r0, c0) = (r0 as usize, c0 as usize);
-    let n = (th * tw) as f64;
-    let (mut si, mut si2, mut st, mut st2, mut sit) = (0.0, 0.0, 0.0, 0.0, 0.0);
-    for i in 0..th {
-        for j in 0..tw {
-            let k = (r0 + i) * cols + c0 + j;
-            if mask[k] < 0.999 {
-                return None;
-            }
-            let a = image[k] as f64;
-            let b = t[i * tw + j] as f64;
-            si += a;
-            si2 += a * a;
-            st += b;
-            st2 += b * b;
-            sit += a * b;
-        }
-    }
-    let vi = si2 - si * si / n;
-    let vt = st2 - st * st / n;
-    if vi <= min_std * min_std * n || vt <= 0.0 {
-        return None;
-    }
-    Some(((sit - si * st / n) / (vi * vt).sqrt()).clamp(-1.0, 1.0))
-}
-
 /// Direct (brute-force) zero-mean NCC over every valid window position (no mask), for tests and
 /// as the reference definition. Returns `(rows - th + 1) x (cols - tw + 1)` scores; flat
 /// windows score 0.
@@ -568,25 +520,6 @@ mod tests {
 
     fn random(rng: &mut ChaCha8Rng, n: usize, scale: f32) -> Vec<f32> {
         (0..n).map(|_| rng.gen::<f32>() * scale).collect()
-    }
-
-    #[test]
-    fn ncc_at_matches_the_direct_map() {
-        let mut rng = ChaCha8Rng::seed_from_u64(5);
-        let (rows, cols) = (20, 25);
-        let image = random(&mut rng, rows * cols, 100.0);
-        let t = random(&mut rng, 12, 1.0);
-        let direct = ncc_direct(&image, rows, cols, &t, 3, 4);
-        let mask = vec![1.0; rows * cols];
-        for (r, c) in [(0i64, 0i64), (5, 7), (17, 21)] {
-            let v = ncc_at(&image, &mask, rows, cols, &t, 3, 4, r, c, 0.0).unwrap();
-            assert!((v - direct[r as usize * 22 + c as usize]).abs() < 1e-9);
-        }
-        assert!(ncc_at(&image, &mask, rows, cols, &t, 3, 4, 18, 0, 0.0).is_none());
-        assert!(ncc_at(&image, &mask, rows, cols, &t, 3, 4, -1, 0, 0.0).is_none());
-        let mut m2 = mask.clone();
-        m2[6 * cols + 8] = 0.0;
-        assert!(ncc_at(&image, &m2, rows, cols, &t, 3, 4, 5, 7, 0.0).is_none());
     }
 
     #[test]

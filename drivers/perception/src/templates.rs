@@ -293,28 +293,6 @@ pub fn generate(link: &LinkDimensions, cfg: &TemplateConfig, resolution_m: f64) 
             }
         }
     }
-    // The last link of a chain (nothing beyond it): its upper parts look different.
-    if cfg.chain_end_variants && cfg.context_links > 0 {
-        let mut poses = vec![LinkPose::Flat];
-        if cfg.on_edge_parts {
-            poses.push(LinkPose::OnEdge);
-        }
-        for pose in poses {
-            let rendered: Vec<LinkImage> = phis
-                .iter()
-                .map(|&phi| render_link_in_chain(pose, phi, link, cfg, resolution_m, cfg.context_links, 0))
-                .collect();
-            let upper: &[PartType] = match pose {
-                LinkPose::Flat => &[PartType::CornerUpperLeft, PartType::CornerUpperRight],
-                LinkPose::OnEdge => &[PartType::EdgeUpperEnd],
-            };
-            for part in upper {
-                for (phi, img) in phis.iter().zip(&rendered) {
-                    templates.push(crop(img, *part, *phi, link, n));
-                }
-            }
-        }
-    }
     TemplateSet {
         resolution_m,
         link: *link,
@@ -415,16 +393,10 @@ impl Ring {
 }
 
 /// The rings of a chain around a link of `pose` centred at the origin with its long axis at
-/// `phi`: the link itself (first) and `below` / `above` neighbours towards -X / +X, one pitch
-/// (4 d) apart along the axis, alternately in the other pose (a chain on the seabed alternates
-/// flat and on edge).
-fn chain_rings(
-    pose: LinkPose,
-    phi: f64,
-    link: &LinkDimensions,
-    below: usize,
-    above: usize,
-) -> Vec<Ring> {
+/// `phi`: the link itself (first) and `context` neighbours on each side, one pitch (4 d) apart
+/// along the axis, alternately in the other pose (a chain on the seabed alternates flat and on
+/// edge).
+fn chain_rings(pose: LinkPose, phi: f64, link: &LinkDimensions, context: usize) -> Vec<Ring> {
     let (sp, cp) = phi.sin_cos();
     let ax = [cp, sp, 0.0];
     let across = [-sp, cp, 0.0];
@@ -446,14 +418,10 @@ fn chain_rings(
         LinkPose::OnEdge => LinkPose::Flat,
     };
     let pitch = 4.0 * link.bar_diameter_m;
-    for k in 1..=below.max(above) {
+    for k in 1..=context {
         let p = if k % 2 == 1 { other } else { pose };
-        if k <= below {
-            v.push(ring(p, -(k as f64) * pitch));
-        }
-        if k <= above {
-            v.push(ring(p, k as f64 * pitch));
-        }
+        v.push(ring(p, -(k as f64) * pitch));
+        v.push(ring(p, k as f64 * pitch));
     }
     v
 }
@@ -468,26 +436,12 @@ pub fn render_link(
     cfg: &TemplateConfig,
     res: f64,
 ) -> LinkImage {
-    render_link_in_chain(pose, phi_rad, link, cfg, res, cfg.context_links, cfg.context_links)
-}
-
-/// [`render_link`] with `below` / `above` chain neighbours towards -X / +X (0 above: the last
-/// link of a chain followed from its -X end).
-pub fn render_link_in_chain(
-    pose: LinkPose,
-    phi_rad: f64,
-    link: &LinkDimensions,
-    cfg: &TemplateConfig,
-    res: f64,
-    below: usize,
-    above: usize,
-) -> LinkImage {
     let d = link.bar_diameter_m;
     let rb = 0.5 * d;
     let s = link.half_straight_m();
     let c = link.centreline_radius_m();
     let h_part = rb; // the detector projects parts at the bar centre-line height of a flat link
-    let rings = chain_rings(pose, phi_rad, link, below, above);
+    let rings = chain_rings(pose, phi_rad, link, cfg.context_links);
     let top = link.outer_width_m + d; // nothing is higher
     let bound = 0.5 * link.outer_length_m + d;
     let g = cfg.grazing_rad;
@@ -696,7 +650,7 @@ mod tests {
     #[test]
     fn one_template_per_part_and_orientation_all_the_same_size() {
         let set = generate(&link(), &cfg(), 0.01);
-        assert_eq!(set.templates.len(), 12 * cfg().orientations);
+        assert_eq!(set.templates.len(), 9 * cfg().orientations);
         let n = window_px(&link(), &cfg(), 0.01);
         for t in &set.templates {
             assert_eq!((t.rows, t.cols), (n, n));

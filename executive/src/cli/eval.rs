@@ -54,11 +54,6 @@ pub struct DetectorArgs {
     /// Detector configuration (YAML, any subset of the fields); default: the paper's values.
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Drive parallel to the chain at this lateral offset, m (+ = to starboard of the chain's
-    /// direction): with an offset beyond the swath no link is in view and every detection
-    /// is false (rocks, ropes, seabed texture).
-    #[arg(long = "offset", default_value_t = 0.0, allow_negative_numbers = true)]
-    pub offset_m: f64,
     /// Print the result as JSON.
     #[arg(long)]
     pub json: bool,
@@ -241,9 +236,6 @@ fn mean_std(v: &[f64]) -> Option<(f64, f64)> {
 }
 
 fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
-    if !(a.offset_m.is_finite() && a.offset_m.abs() <= 50.0) {
-        bail!("--offset {}: must be within -50..=50 m", a.offset_m);
-    }
     if !(a.speed_m_s.is_finite() && (0.01..=2.0).contains(&a.speed_m_s)) {
         bail!("--speed {}: must be within 0.01..=2 m/s", a.speed_m_s);
     }
@@ -335,11 +327,8 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
     for k in 0..frames {
         let t = k as f64 / fps;
         let s = s0 + a.speed_m_s * t;
-        let (p0, t0) = path.at(s);
-        let (q0, t1) = path.at(s + lookahead);
-        // Lateral offset to starboard of the local direction (NED: right of (x, y) is (-y, x)).
-        let p = p0 + Vector2::new(-t0.y, t0.x) * a.offset_m;
-        let q = q0 + Vector2::new(-t1.y, t1.x) * a.offset_m;
+        let (p, _) = path.at(s);
+        let (q, _) = path.at(s + lookahead);
         let dir = q - p;
         let yaw = dir.y.atan2(dir.x);
         let z = world.seabed_z(p.x, p.y) - altitude;
@@ -496,7 +485,7 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
                 );
             if dist > 0.5 * link_len || best == usize::MAX {
                 false_detections += 1;
-                tracing::info!(frame = k, x = c.x, y = c.y, dist, parts = format!("{:09b}", d.parts), orientation_deg = d.orientation_sonar_rad.to_degrees(), "false detection");
+                tracing::info!(frame = k, x = c.x, y = c.y, dist, "false detection");
             } else {
                 stats[best].errors.push(dist);
                 let e = c - truth[best];
