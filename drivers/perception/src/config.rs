@@ -154,6 +154,9 @@ pub struct TemplateConfig {
     /// Also match the parts of links standing on edge (ends and middle), so that both links
     /// of the flat / on-edge alternation of a chain on the seabed are found.
     pub on_edge_parts: bool,
+    /// Add templates of the upper parts (upper corners, upper end) of the chain's last link,
+    /// rendered without the neighbours beyond it (followed from its other end).
+    pub chain_end_variants: bool,
 }
 
 impl Default for TemplateConfig {
@@ -168,6 +171,7 @@ impl Default for TemplateConfig {
             blur_m: 0.004,
             context_links: 2,
             on_edge_parts: true,
+            chain_end_variants: true,
         }
     }
 }
@@ -198,7 +202,7 @@ impl Default for MatchingConfig {
     fn default() -> Self {
         Self {
             min_score: 0.35,
-            peaks_per_template: 3,
+            peaks_per_template: 4,
             peak_separation_d: 2.0,
             orientation_nms_d: 0.5,
             min_window_coverage: 1.0,
@@ -252,6 +256,10 @@ pub struct IdentifyConfig {
     /// Two links of a chain are at least a pitch (4 d = 1.19 outer widths) apart: a link
     /// closer than this fraction of the outer width to a better one is dropped.
     pub duplicate_fraction: f64,
+    /// An identified link is kept when the mean NCC of the templates of all its parts (also
+    /// those not detected), at the places the link puts them in the newest image, reaches
+    /// this (-1..1). It is the link's reported score.
+    pub min_verification: f64,
     /// Fewest parts of a flat link (1..=6; singles need `allow_single_part` too).
     pub min_parts: usize,
     /// A flat link with fewer parts than this must have them all on one side (the paper's
@@ -271,7 +279,8 @@ impl Default for IdentifyConfig {
         Self {
             distance_tolerance: 0.09,
             angle_tolerance_rad: 20f64.to_radians(),
-            duplicate_fraction: 0.95,
+            duplicate_fraction: 1.07,
+            min_verification: 0.2,
             min_parts: 3,
             min_parts_any_side: 4,
             min_parts_on_edge: 3,
@@ -297,6 +306,44 @@ impl Default for ProjectionConfig {
         Self {
             part_height_m: None,
             default_altitude_m: 1.0,
+        }
+    }
+}
+
+/// The registration parameters the detector sets (the rest keep the
+/// [`crate::registration::RegistrationConfig`] defaults).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RegistrationSettings {
+    /// Largest disagreement of the image estimate with the translation predicted from the
+    /// navigation of the two frames, m; beyond it the prediction is used. Between frames
+    /// 1/8 s apart the navigation (DVL dead reckoning) is good to millimetres, while an image
+    /// estimate that locks on the sensor-fixed pattern (fan, gain) reports no motion at all.
+    pub max_deviation_m: f64,
+    /// Same for the rotation, rad.
+    pub max_deviation_rad: f64,
+    /// Final registration round at full resolution (slower, slightly more precise).
+    pub full_resolution: bool,
+}
+
+impl Default for RegistrationSettings {
+    fn default() -> Self {
+        Self {
+            max_deviation_m: 0.015,
+            max_deviation_rad: 1f64.to_radians(),
+            full_resolution: false,
+        }
+    }
+}
+
+impl RegistrationSettings {
+    /// The registration configuration these settings give.
+    pub fn to_registration_config(&self) -> crate::registration::RegistrationConfig {
+        crate::registration::RegistrationConfig {
+            max_deviation_m: self.max_deviation_m,
+            max_deviation_rad: self.max_deviation_rad,
+            full_resolution: self.full_resolution,
+            ..Default::default()
         }
     }
 }
@@ -329,6 +376,7 @@ impl Default for InputConfig {
 pub struct DetectorConfig {
     pub link: LinkDimensions,
     pub image: ImageConfig,
+    pub registration: RegistrationSettings,
     pub templates: TemplateConfig,
     pub matching: MatchingConfig,
     pub grouping: GroupingConfig,
@@ -386,11 +434,25 @@ impl DetectorConfig {
         pos("link.outer_width_m", self.link.outer_width_m);
         pos("templates.blur_m", self.templates.blur_m);
         pos("templates.echo_exponent", self.templates.echo_exponent);
-        pos("grouping.neighbourhood_radius_m", self.grouping.neighbourhood_radius_m);
+        pos(
+            "grouping.neighbourhood_radius_m",
+            self.grouping.neighbourhood_radius_m,
+        );
         pos("templates.window_d", self.templates.window_d);
+        pos(
+            "registration.max_deviation_m",
+            self.registration.max_deviation_m,
+        );
+        pos(
+            "registration.max_deviation_rad",
+            self.registration.max_deviation_rad,
+        );
         pos("templates.echo_db", self.templates.echo_db);
         pos("templates.shadow_db", self.templates.shadow_db);
-        pos("matching.peak_separation_d", self.matching.peak_separation_d);
+        pos(
+            "matching.peak_separation_d",
+            self.matching.peak_separation_d,
+        );
         pos(
             "projection.default_altitude_m",
             self.projection.default_altitude_m,
@@ -439,10 +501,25 @@ impl DetectorConfig {
             8,
         );
         range("templates.orientations", self.templates.orientations, 1, 72);
-        range("templates.context_links", self.templates.context_links, 0, 4);
+        range(
+            "templates.context_links",
+            self.templates.context_links,
+            0,
+            4,
+        );
         range("identify.min_parts", self.identify.min_parts, 1, 6);
-        range("identify.min_parts_on_edge", self.identify.min_parts_on_edge, 1, 3);
-        range("identify.min_parts_any_side", self.identify.min_parts_any_side, 1, 7);
+        range(
+            "identify.min_parts_on_edge",
+            self.identify.min_parts_on_edge,
+            1,
+            3,
+        );
+        range(
+            "identify.min_parts_any_side",
+            self.identify.min_parts_any_side,
+            1,
+            7,
+        );
         range(
             "matching.peaks_per_template",
             self.matching.peaks_per_template,
@@ -468,7 +545,12 @@ impl DetectorConfig {
             }
         };
         unit("matching.min_score", self.matching.min_score, -1.0, 1.0);
-        unit("matching.orientation_nms_d", self.matching.orientation_nms_d, 0.0, 5.0);
+        unit(
+            "matching.orientation_nms_d",
+            self.matching.orientation_nms_d,
+            0.0,
+            5.0,
+        );
         unit(
             "matching.min_window_coverage",
             self.matching.min_window_coverage,
@@ -499,6 +581,12 @@ impl DetectorConfig {
             self.identify.angle_tolerance_rad,
             0.0,
             std::f64::consts::FRAC_PI_2,
+        );
+        unit(
+            "identify.min_verification",
+            self.identify.min_verification,
+            -1.0,
+            1.0,
         );
         unit(
             "identify.duplicate_fraction",

@@ -28,14 +28,14 @@ use crate::config::DetectorConfig;
 use crate::enhance::{EnhanceError, Enhancer};
 use crate::grouping::{group, Accumulator, GroupedPart, GroupingParams, TemplateDetection};
 use crate::identify::{identify, IdentifiedLink};
-use crate::ncc::{MatchOptions, Matcher};
+use crate::ncc::{ncc_at, MatchOptions, Matcher};
 use crate::polar::{Image, PolarError, PolarToCartesian};
 use crate::projection::SonarPose;
 use crate::registration::{
     predict_motion, Motion2, MotionSource, PreparedFrame, Registrar, Registration,
     RegistrationConfig, RegistrationError,
 };
-use crate::templates::{self, is_odd_half_turn, wrap_axial, TemplateSet};
+use crate::templates::{self, is_odd_half_turn, wrap_axial, LinkPose, PartType, TemplateSet};
 use catena_bus::msg::{FlsFrameHeader, InvalidMessage, LinkDetection, MAX_DETECTIONS};
 use nalgebra::{Isometry2, Vector2};
 
@@ -62,10 +62,7 @@ pub enum FrameError {
     Empty { frame: u64, nonzero_fraction: f64 },
     /// Too many samples at full scale.
     #[error("FLS frame {frame}: saturated frame ({saturated_fraction:.3} of the samples at 255)")]
-    Saturated {
-        frame: u64,
-        saturated_fraction: f64,
-    },
+    Saturated { frame: u64, saturated_fraction: f64 },
     /// Enhancement could not run (internal size mismatch).
     #[error("FLS frame {frame}: enhancement: {source}")]
     Enhancement {
@@ -161,6 +158,8 @@ pub struct LinkDetector {
     acc: Accumulator,
     enhanced_since_cycle: usize,
     last_enhanced: Option<Image>,
+    /// The last enhanced image reduced to the matching grid (for the verification).
+    last_matching: Vec<f32>,
     stats: DetectorStats,
     times: StageTimes,
 }
@@ -175,10 +174,11 @@ impl std::fmt::Debug for LinkDetector {
 }
 
 impl LinkDetector {
-    /// A detector with `config` (validate it first: [`DetectorConfig::validate`]) and the
-    /// default registration parameters.
+    /// A detector with `config` (validate it first: [`DetectorConfig::validate`]); the
+    /// registration takes `config.registration`.
     pub fn new(config: DetectorConfig) -> Self {
-        Self::with_registration(config, RegistrationConfig::default())
+        let reg = config.registration.to_registration_config();
+        Self::with_registration(config, reg)
     }
 
     /// A detector with explicit registration parameters.
@@ -194,6 +194,7 @@ impl LinkDetector {
             have_enhanced: false,
             enhanced_since_cycle: 0,
             last_enhanced: None,
+            last_matching: Vec::new(),
             stats: DetectorStats::default(),
             times: StageTimes::default(),
         }
@@ -327,7 +328,11 @@ impl LinkDetector {
         if let Some((ph, _)) = &self.prev {
             let dt = header.header.stamp_ns as f64 * 1e-9 - ph.header.stamp_ns as f64 * 1e-9;
             if !(0.0..=self.cfg.input.max_frame_gap_s).contains(&dt) {
-                tracing::info!(frame, dt_s = dt, "gap in the FLS frames: detector state reset");
+                tracing::info!(
+                    frame,
+                    dt_s = dt,
+                    "gap in the FLS frames: detector state reset"
+                );
                 self.reset();
             }
         }
@@ -390,7 +395,8 @@ impl LinkDetector {
         let enhanced = enhanced.image;
         self.stats.enhanced_images += 1;
         out.enhanced = true;
-        let dets = match_templates(&enhanced, g, &self.cfg);
+        let (dets, matching) = match_templates(&enhanced, g, &self.cfg);
+        self.last_matching = matching;
         let t4 = std::time::Instant::now();
         self.times.matching_s += (t4 - t3).as_secs_f64();
         self.stats.template_detections += dets.len() as u64;
@@ -473,6 +479,78 @@ impl LinkDetector {
         })
     }
 
+    /// Verification of an identified link: the mean NCC, in the last matching image, of the
+    /// template of every part of its pose (all 6 of a flat link, all 3 of a link on edge) at
+    /// the place and orientation the link puts it — the parts that were not detected must
+    /// look right too. `None` when fewer than half of them fall inside the fan.
+    fn verify(&self, l: &IdentifiedLink, pose: &SonarPose, height: f64) -> Option<f64> {
+        let g = self.geometry.as_ref()?;
+        let grid = *g.p2c.grid();
+        let f = g.ds as f64;
+        let half = 0.5 * (f - 1.0);
+        let (rows, cols) = (grid.rows / g.ds, grid.cols / g.ds);
+        if self.last_matching.len() != rows * cols {
+            return None;
+        }
+        let kinds: &[PartType] = match l.parts.first()?.1.pose() {
+            LinkPose::Flat => &PartType::FLAT,
+            LinkPose::OnEdge => &PartType::ON_EDGE,
+        };
+        let z = pose.seabed_z_ned() - height;
+        let (sp, cp) = l.orientation_rad.sin_cos();
+        let mut sum = 0.0;
+        let mut n = 0usize;
+        for &part in kinds {
+            let a = part.anchor_link_frame(&self.cfg.link);
+            let p = [
+                l.centre_m[0] + a[0] * cp - a[1] * sp,
+                l.centre_m[1] + a[0] * sp + a[1] * cp,
+            ];
+            let w = pose.sonar_horizontal_to_world(p, z);
+            let im = pose.world_to_image(w);
+            let (r, c) = grid.sonar_to_pixel(im[0], im[1]);
+            let (r, c) = ((r - half) / f, (c - half) / f);
+            // Templates of this part at the orientation nearest the link's (all variants).
+            let best_dphi = g
+                .templates
+                .templates
+                .iter()
+                .filter(|t| t.part == part)
+                .map(|t| wrap_axial(t.orientation_rad - l.orientation_rad).abs())
+                .fold(f64::INFINITY, f64::min);
+            let score = g
+                .templates
+                .templates
+                .iter()
+                .filter(|t| {
+                    t.part == part
+                        && (wrap_axial(t.orientation_rad - l.orientation_rad).abs() - best_dphi)
+                            .abs()
+                            < 1e-9
+                })
+                .filter_map(|t| {
+                    ncc_at(
+                        &self.last_matching,
+                        &g.ds_mask,
+                        rows,
+                        cols,
+                        &t.data,
+                        t.rows,
+                        t.cols,
+                        (r - t.anchor_row).round() as i64,
+                        (c - t.anchor_col).round() as i64,
+                        self.cfg.matching.min_window_std,
+                    )
+                })
+                .fold(None, |m: Option<f64>, v| Some(m.map_or(v, |m| m.max(v))));
+            if let Some(s) = score {
+                sum += s;
+                n += 1;
+            }
+        }
+        (2 * n >= kinds.len()).then(|| sum / n as f64)
+    }
+
     /// Steps 6-8 on the accumulated detections, in the coordinates of frame `header`.
     fn cycle(&mut self, header: &FlsFrameHeader) -> CycleOutput {
         self.stats.cycles += 1;
@@ -499,7 +577,26 @@ impl LinkDetector {
             .iter()
             .filter_map(|p| project_part(p, &pose, height))
             .collect();
-        let mut links = identify(&seabed_parts, &self.cfg.link, &self.cfg.identify);
+        let mut links: Vec<IdentifiedLink> =
+            identify(&seabed_parts, &self.cfg.link, &self.cfg.identify)
+                .into_iter()
+                .filter_map(|mut l| {
+                    let v = self.verify(&l, &pose, height)?;
+                    tracing::debug!(
+                        frame = header.frame_index,
+                        x = l.centre_m[0],
+                        y = l.centre_m[1],
+                        parts = l.parts.len(),
+                        verification = v,
+                        "link hypothesis"
+                    );
+                    if v < self.cfg.identify.min_verification {
+                        return None;
+                    }
+                    l.score = v;
+                    Some(l)
+                })
+                .collect();
         links.sort_by(|a, b| {
             b.parts
                 .len()
@@ -549,7 +646,11 @@ fn project_part(p: &GroupedPart, pose: &SonarPose, height: f64) -> Option<Groupe
     let a = pose.image_to_seabed(p.position_m[0], p.position_m[1], height)?;
     let step = 0.05;
     let (s, c) = p.orientation_rad.sin_cos();
-    let b = pose.image_to_seabed(p.position_m[0] + step * c, p.position_m[1] + step * s, height)?;
+    let b = pose.image_to_seabed(
+        p.position_m[0] + step * c,
+        p.position_m[1] + step * s,
+        height,
+    )?;
     let dir = (b.sonar_m[1] - a.sonar_m[1]).atan2(b.sonar_m[0] - a.sonar_m[0]);
     // Keep the part's labelling: the projected direction stays within a quarter turn of the
     // original (the projection is nearly conformal), so the wrapped value is the right one.
@@ -592,7 +693,11 @@ fn downsample(src: &[f32], rows: usize, cols: usize, f: usize) -> Vec<f32> {
 }
 
 /// Pattern matching on one enhanced image: the strongest location(s) of every template.
-fn match_templates(enhanced: &Image, g: &mut Geometry, cfg: &DetectorConfig) -> Vec<TemplateDetection> {
+fn match_templates(
+    enhanced: &Image,
+    g: &mut Geometry,
+    cfg: &DetectorConfig,
+) -> (Vec<TemplateDetection>, Vec<f32>) {
     let grid = *g.p2c.grid();
     let img = downsample(&enhanced.data, grid.rows, grid.cols, g.ds);
     let d = cfg.link.bar_diameter_m;
@@ -622,7 +727,10 @@ fn match_templates(enhanced: &Image, g: &mut Geometry, cfg: &DetectorConfig) -> 
             });
         }
     }
-    suppress_other_orientations(out, cfg.matching.orientation_nms_d * d)
+    (
+        suppress_other_orientations(out, cfg.matching.orientation_nms_d * d),
+        img,
+    )
 }
 
 /// Of the detections of one part type closer than `radius_m` to each other (the same part
@@ -643,7 +751,8 @@ pub fn suppress_other_orientations(
         let clash = kept.iter().any(|&k| {
             let o = &dets[k];
             o.part == d.part
-                && (o.position_m[0] - d.position_m[0]).hypot(o.position_m[1] - d.position_m[1]) < radius_m
+                && (o.position_m[0] - d.position_m[0]).hypot(o.position_m[1] - d.position_m[1])
+                    < radius_m
         });
         if !clash {
             kept.push(i);

@@ -146,7 +146,8 @@ pub fn group(detections: &[TemplateDetection], p: &GroupingParams) -> Vec<Groupe
             let better = match best {
                 None => true,
                 Some(b) => {
-                    count[i] > count[b] || (count[i] == count[b] && detections[i].score > detections[b].score)
+                    count[i] > count[b]
+                        || (count[i] == count[b] && detections[i].score > detections[b].score)
                 }
             };
             if better {
@@ -389,7 +390,13 @@ mod tests {
             // The same fixed corner, seen 5 cm nearer in each new image.
             acc.push(
                 &step,
-                vec![det(PartType::StraightLeft, 0.0, 2.0 - 0.05 * i as f64, 0.0, 0.9)],
+                vec![det(
+                    PartType::StraightLeft,
+                    0.0,
+                    2.0 - 0.05 * i as f64,
+                    0.0,
+                    0.9,
+                )],
             );
         }
         assert!(acc.is_full());

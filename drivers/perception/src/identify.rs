@@ -172,7 +172,10 @@ fn pair_hypothesis(
     if a.index == b.index || a.part.pose() != b.part.pose() || a.part == b.part {
         return None;
     }
-    let (ma, mb) = (a.part.anchor_link_frame(link), b.part.anchor_link_frame(link));
+    let (ma, mb) = (
+        a.part.anchor_link_frame(link),
+        b.part.anchor_link_frame(link),
+    );
     let (pa, pb) = (parts[a.index].position_m, parts[b.index].position_m);
     let model = [mb[0] - ma[0], mb[1] - ma[1]];
     let seen = [pb[0] - pa[0], pb[1] - pa[1]];
@@ -256,7 +259,8 @@ fn refine(
     } else {
         fit_rotation(&model, &seen)?
     };
-    let with_pos: Vec<(PartType, [f64; 2])> = set.iter().zip(&seen).map(|(v, p)| (v.part, *p)).collect();
+    let with_pos: Vec<(PartType, [f64; 2])> =
+        set.iter().zip(&seen).map(|(v, p)| (v.part, *p)).collect();
     Some(Hypothesis {
         dir,
         centre: centre_from_parts(&with_pos, dir, link)?,
@@ -373,9 +377,9 @@ pub fn identify(
         if c.parts.iter().any(|p| used[p.0]) {
             continue;
         }
-        let near = accepted.iter().any(|a| {
-            (a.centre_m[0] - c.centre_m[0]).hypot(a.centre_m[1] - c.centre_m[1]) < dup
-        });
+        let near = accepted
+            .iter()
+            .any(|a| (a.centre_m[0] - c.centre_m[0]).hypot(a.centre_m[1] - c.centre_m[1]) < dup);
         if near {
             continue;
         }
@@ -407,7 +411,11 @@ mod tests {
         let w = wrap_axial(phi);
         let flipped = is_odd_half_turn(phi, w);
         GroupedPart {
-            part: if flipped { part.rotated_half_turn() } else { part },
+            part: if flipped {
+                part.rotated_half_turn()
+            } else {
+                part
+            },
             orientation_rad: w,
             position_m: pos,
             score: 0.7,
@@ -424,7 +432,10 @@ mod tests {
                     let t = i as f64 * 0.1;
                     // Small perpendicular zig-zag that ordinary regression of y on x would tilt.
                     let e = if i % 2 == 0 { 0.003 } else { -0.003 };
-                    [1.0 + t * a.cos() - e * a.sin(), 0.2 + t * a.sin() + e * a.cos()]
+                    [
+                        1.0 + t * a.cos() - e * a.sin(),
+                        0.2 + t * a.sin() + e * a.cos(),
+                    ]
                 })
                 .collect();
             let got = fit_orientation(&pts).unwrap();
@@ -466,7 +477,8 @@ mod tests {
             assert_eq!(links.len(), 1, "phi {phi}: {links:?}");
             let l = &links[0];
             assert_eq!(l.parts.len(), 3);
-            let e = ((l.centre_m[0] - centre[0]).powi(2) + (l.centre_m[1] - centre[1]).powi(2)).sqrt();
+            let e =
+                ((l.centre_m[0] - centre[0]).powi(2) + (l.centre_m[1] - centre[1]).powi(2)).sqrt();
             assert!(e < 0.01, "phi {phi}: centre error {e}");
             let d = (l.orientation_rad - wrap_axial(phi)).abs();
             assert!(d.min(PI - d) < 0.05, "phi {phi}: {}", l.orientation_rad);
@@ -496,7 +508,9 @@ mod tests {
                 | P::StraightLeft as u32
                 | P::CornerUpperLeft as u32
         );
-        let e = ((links[0].centre_m[0] - centre[0]).powi(2) + (links[0].centre_m[1] - centre[1]).powi(2)).sqrt();
+        let e = ((links[0].centre_m[0] - centre[0]).powi(2)
+            + (links[0].centre_m[1] - centre[1]).powi(2))
+        .sqrt();
         assert!(e < 0.01, "{e}");
     }
 
@@ -532,7 +546,12 @@ mod tests {
                 part_of(PartType::StraightRight, centre, phi, [-0.002, 0.002]),
             ];
             assert!(identify(&parts, &link(), &IdentifyConfig::default()).is_empty());
-            parts.push(part_of(PartType::CornerUpperLeft, centre, phi, [0.0, 0.002]));
+            parts.push(part_of(
+                PartType::CornerUpperLeft,
+                centre,
+                phi,
+                [0.0, 0.002],
+            ));
             let links = identify(&parts, &link(), &IdentifyConfig::default());
             assert_eq!(links.len(), 1, "{phi}: {links:?}");
             assert_eq!(links[0].parts.len(), 4);
@@ -557,7 +576,10 @@ mod tests {
         let links = identify(&parts, &link(), &IdentifyConfig::default());
         assert_eq!(links.len(), 1, "{links:?}");
         assert_eq!(links[0].parts.len(), 3);
-        assert!(links[0].parts.iter().all(|p| p.1.pose() == crate::templates::LinkPose::OnEdge));
+        assert!(links[0]
+            .parts
+            .iter()
+            .all(|p| p.1.pose() == crate::templates::LinkPose::OnEdge));
         let e = (links[0].centre_m[0] - centre[0]).hypot(links[0].centre_m[1] - centre[1]);
         assert!(e < 0.01, "{e}");
     }
@@ -566,10 +588,13 @@ mod tests {
     fn procrustes_recovers_a_rotation() {
         let model = [[0.0, 0.0], [1.0, 0.0], [0.0, 0.5], [0.3, -0.2]];
         for a in [-2.5f64, -0.3, 0.0, 1.0, 3.0] {
-            let seen: Vec<[f64; 2]> = model.iter().map(|m| {
-                let r = rot(a, *m);
-                [r[0] + 4.0, r[1] - 1.0]
-            }).collect();
+            let seen: Vec<[f64; 2]> = model
+                .iter()
+                .map(|m| {
+                    let r = rot(a, *m);
+                    [r[0] + 4.0, r[1] - 1.0]
+                })
+                .collect();
             let got = fit_rotation(&model, &seen).unwrap();
             assert!(full_turn_diff(got, a) < 1e-9, "{a} {got}");
         }

@@ -113,9 +113,17 @@ impl Fft2d {
 
     /// Forward transform of a real `rows x cols` array zero-padded to the grid, minus `offset`
     /// inside the array. Returns the transposed spectrum.
-    fn forward_real(&mut self, data: &[f32], rows: usize, cols: usize, offset: f32) -> Vec<Complex32> {
+    fn forward_real(
+        &mut self,
+        data: &[f32],
+        rows: usize,
+        cols: usize,
+        offset: f32,
+    ) -> Vec<Complex32> {
         let (pr, pc) = (self.prows, self.pcols);
-        self.tmp.iter_mut().for_each(|v| *v = Complex32::new(0.0, 0.0));
+        self.tmp
+            .iter_mut()
+            .for_each(|v| *v = Complex32::new(0.0, 0.0));
         for r in 0..rows {
             for c in 0..cols {
                 self.tmp[r * pc + c] = Complex32::new(data[r * cols + c] - offset, 0.0);
@@ -126,7 +134,8 @@ impl Fft2d {
             .process_with_scratch(&mut self.tmp[..rows * pc], &mut self.scratch);
         let mut out = vec![Complex32::new(0.0, 0.0); pr * pc];
         transpose(&self.tmp, &mut out, pr, pc);
-        self.col_fwd.process_with_scratch(&mut out, &mut self.scratch);
+        self.col_fwd
+            .process_with_scratch(&mut out, &mut self.scratch);
         out
     }
 
@@ -282,7 +291,13 @@ impl Matcher {
         let centred: Vec<f32> = image
             .iter()
             .zip(mask)
-            .map(|(&v, &m)| if m > 0.0 { (v as f64 - mean) as f32 } else { 0.0 })
+            .map(|(&v, &m)| {
+                if m > 0.0 {
+                    (v as f64 - mean) as f32
+                } else {
+                    0.0
+                }
+            })
             .collect();
         let s1 = integral(|i| centred[i] as f64, rows, cols);
         let s2 = integral(|i| (centred[i] as f64).powi(2), rows, cols);
@@ -459,16 +474,75 @@ fn refine(score: &[f32], rows: usize, cols: usize, r: usize, c: usize) -> Peak {
     }
 }
 
+/// Zero-mean NCC of template `t` (`th x tw`) with the window of `image` (`rows x cols`) whose
+/// top-left pixel is `(r0, c0)`; `None` when the window leaves the image or the mask (`mask`
+/// below 1 somewhere in it) or is flat (standard deviation below `min_std`).
+#[allow(clippy::too_many_arguments)]
+pub fn ncc_at(
+    image: &[f32],
+    mask: &[f32],
+    rows: usize,
+    cols: usize,
+    t: &[f32],
+    th: usize,
+    tw: usize,
+    r0: i64,
+    c0: i64,
+    min_std: f64,
+) -> Option<f64> {
+    if r0 < 0 || c0 < 0 || r0 as usize + th > rows || c0 as usize + tw > cols {
+        return None;
+    }
+    if image.len() != rows * cols || mask.len() != rows * cols || t.len() != th * tw {
+        return None;
+    }
+    let (r0, c0) = (r0 as usize, c0 as usize);
+    let n = (th * tw) as f64;
+    let (mut si, mut si2, mut st, mut st2, mut sit) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for i in 0..th {
+        for j in 0..tw {
+            let k = (r0 + i) * cols + c0 + j;
+            if mask[k] < 0.999 {
+                return None;
+            }
+            let a = image[k] as f64;
+            let b = t[i * tw + j] as f64;
+            si += a;
+            si2 += a * a;
+            st += b;
+            st2 += b * b;
+            sit += a * b;
+        }
+    }
+    let vi = si2 - si * si / n;
+    let vt = st2 - st * st / n;
+    if vi <= min_std * min_std * n || vt <= 0.0 {
+        return None;
+    }
+    Some(((sit - si * st / n) / (vi * vt).sqrt()).clamp(-1.0, 1.0))
+}
+
 /// Direct (brute-force) zero-mean NCC over every valid window position (no mask), for tests and
 /// as the reference definition. Returns `(rows - th + 1) x (cols - tw + 1)` scores; flat
 /// windows score 0.
-pub fn ncc_direct(image: &[f32], rows: usize, cols: usize, t: &[f32], th: usize, tw: usize) -> Vec<f64> {
+pub fn ncc_direct(
+    image: &[f32],
+    rows: usize,
+    cols: usize,
+    t: &[f32],
+    th: usize,
+    tw: usize,
+) -> Vec<f64> {
     if th > rows || tw > cols || image.len() != rows * cols || t.len() != th * tw {
         return Vec::new();
     }
     let n = (th * tw) as f64;
     let tm = t.iter().map(|&v| v as f64).sum::<f64>() / n;
-    let tn = t.iter().map(|&v| (v as f64 - tm).powi(2)).sum::<f64>().sqrt();
+    let tn = t
+        .iter()
+        .map(|&v| (v as f64 - tm).powi(2))
+        .sum::<f64>()
+        .sqrt();
     let (vr, vc) = (rows - th + 1, cols - tw + 1);
     let mut out = vec![0.0; vr * vc];
     for u in 0..vr {
@@ -523,6 +597,25 @@ mod tests {
     }
 
     #[test]
+    fn ncc_at_matches_the_direct_map() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let (rows, cols) = (20, 25);
+        let image = random(&mut rng, rows * cols, 100.0);
+        let t = random(&mut rng, 12, 1.0);
+        let direct = ncc_direct(&image, rows, cols, &t, 3, 4);
+        let mask = vec![1.0; rows * cols];
+        for (r, c) in [(0i64, 0i64), (5, 7), (17, 21)] {
+            let v = ncc_at(&image, &mask, rows, cols, &t, 3, 4, r, c, 0.0).unwrap();
+            assert!((v - direct[r as usize * 22 + c as usize]).abs() < 1e-9);
+        }
+        assert!(ncc_at(&image, &mask, rows, cols, &t, 3, 4, 18, 0, 0.0).is_none());
+        assert!(ncc_at(&image, &mask, rows, cols, &t, 3, 4, -1, 0, 0.0).is_none());
+        let mut m2 = mask.clone();
+        m2[6 * cols + 8] = 0.0;
+        assert!(ncc_at(&image, &m2, rows, cols, &t, 3, 4, 5, 7, 0.0).is_none());
+    }
+
+    #[test]
     fn fast_sizes() {
         assert_eq!(fast_size(1), 1);
         assert_eq!(fast_size(7), 8);
@@ -553,13 +646,16 @@ mod tests {
         for (t, p) in ts.iter().zip(&peaks) {
             let direct = ncc_direct(&image, rows, cols, &t.data, t.rows, t.cols);
             let vc = cols - t.cols + 1;
-            let (imax, smax) = direct
-                .iter()
-                .enumerate()
-                .fold((0, f64::MIN), |b, (i, &s)| if s > b.1 { (i, s) } else { b });
+            let (imax, smax) =
+                direct
+                    .iter()
+                    .enumerate()
+                    .fold((0, f64::MIN), |b, (i, &s)| if s > b.1 { (i, s) } else { b });
             assert_eq!(p.len(), 1);
             assert!((p[0].score - smax).abs() < 1e-4, "{} vs {smax}", p[0].score);
-            assert!((p[0].row.round() as usize, p[0].col.round() as usize) == (imax / vc, imax % vc));
+            assert!(
+                (p[0].row.round() as usize, p[0].col.round() as usize) == (imax / vc, imax % vc)
+            );
         }
     }
 
@@ -614,7 +710,8 @@ mod tests {
     fn several_peaks_are_separated_and_sub_pixel() {
         // A smooth blob twice in the image; the second copy is shifted by half a pixel.
         let (rows, cols) = (50, 90);
-        let blob = |r: f64, c: f64, r0: f64, c0: f64| (-((r - r0).powi(2) + (c - c0).powi(2)) / 8.0).exp();
+        let blob =
+            |r: f64, c: f64, r0: f64, c0: f64| (-((r - r0).powi(2) + (c - c0).powi(2)) / 8.0).exp();
         let image: Vec<f32> = (0..rows * cols)
             .map(|i| {
                 let (r, c) = ((i / cols) as f64, (i % cols) as f64);
@@ -635,8 +732,14 @@ mod tests {
         assert_eq!(p[0].len(), 2);
         let mut found: Vec<(f64, f64)> = p[0].iter().map(|q| (q.row + 5.0, q.col + 5.0)).collect();
         found.sort_by(|a, b| a.1.total_cmp(&b.1));
-        assert!((found[0].0 - 20.0).abs() < 0.1 && (found[0].1 - 20.0).abs() < 0.1, "{found:?}");
-        assert!((found[1].0 - 25.5).abs() < 0.15 && (found[1].1 - 60.0).abs() < 0.1, "{found:?}");
+        assert!(
+            (found[0].0 - 20.0).abs() < 0.1 && (found[0].1 - 20.0).abs() < 0.1,
+            "{found:?}"
+        );
+        assert!(
+            (found[1].0 - 25.5).abs() < 0.15 && (found[1].1 - 60.0).abs() < 0.1,
+            "{found:?}"
+        );
     }
 
     #[test]

@@ -52,8 +52,7 @@ pub fn config_from_params(params: &Params) -> Result<DetectorConfig, NodeError> 
         if text.trim().is_empty() {
             serde_yaml::Value::Mapping(Default::default())
         } else {
-            serde_yaml::from_str(&text)
-                .map_err(|e| ConfigError::Parse(format!("{path}: {e}")))?
+            serde_yaml::from_str(&text).map_err(|e| ConfigError::Parse(format!("{path}: {e}")))?
         }
     };
     for (key, value) in params.iter() {
@@ -121,7 +120,11 @@ pub fn run_node(cfg: &NodeConfig, params: &Params) -> Result<(), NodeError> {
     let config = config_from_params(params)?;
     let pipeline = params.get_u64("pipeline_steps", 4)?.min(1000);
     let fallback_altitude = params.get_f64("altitude_m", config.projection.default_altitude_m)?;
-    tracing::info!(pipeline_steps = pipeline, "perception: detector config\n{}", config.to_yaml());
+    tracing::info!(
+        pipeline_steps = pipeline,
+        "perception: detector config\n{}",
+        config.to_yaml()
+    );
 
     let mut node = BusNode::open(cfg)?;
     let mut fls = node.fls_subscriber()?;
@@ -175,7 +178,14 @@ pub fn run_node(cfg: &NodeConfig, params: &Params) -> Result<(), NodeError> {
                 job_tx.send(job).map_err(|_| NodeError::Worker)?;
                 due.push_back(step.index + pipeline);
             }
-            publish_due(&step, &mut due, &done_rx, &mut links, &mut node, &mut rejected_logged)?;
+            publish_due(
+                &step,
+                &mut due,
+                &done_rx,
+                &mut links,
+                &mut node,
+                &mut rejected_logged,
+            )?;
             node.step_done(&step)?;
         }
         Ok(())
@@ -201,7 +211,11 @@ fn publish_due(
             Ok(Some((header, dets))) => {
                 let msg = detections_message(&header, &dets);
                 links.publish(step, &msg)?;
-                tracing::debug!(frame = done.frame_index, links = msg.count, "link detections");
+                tracing::debug!(
+                    frame = done.frame_index,
+                    links = msg.count,
+                    "link detections"
+                );
             }
             Ok(None) => {}
             Err(e) => {

@@ -189,7 +189,10 @@ mod tests {
                 let img = p.world_to_image(w);
                 let back = p.image_to_seabed(img[0], img[1], height).unwrap();
                 for k in 0..3 {
-                    assert!((back.world_ned_m[k] - w[k]).abs() < 1e-9, "{k}: {back:?} vs {w:?}");
+                    assert!(
+                        (back.world_ned_m[k] - w[k]).abs() < 1e-9,
+                        "{k}: {back:?} vs {w:?}"
+                    );
                 }
                 assert!((back.sonar_m[0] - fx).abs() < 1e-9 && (back.sonar_m[1] - fy).abs() < 1e-9);
                 // Elevation inside a 14 deg aperture for these points.

@@ -250,7 +250,9 @@ pub struct TemplateSet {
 /// pointing away from the sonar, is among them for even K).
 pub fn orientations(k: usize) -> Vec<f64> {
     let k = k.max(1);
-    (0..k).map(|i| -FRAC_PI_2 + PI * i as f64 / k as f64).collect()
+    (0..k)
+        .map(|i| -FRAC_PI_2 + PI * i as f64 / k as f64)
+        .collect()
 }
 
 /// Wraps an axial angle into [-pi/2, pi/2).
@@ -293,6 +295,30 @@ pub fn generate(link: &LinkDimensions, cfg: &TemplateConfig, resolution_m: f64) 
             }
         }
     }
+    // The last link of a chain (nothing beyond it): its upper parts look different.
+    if cfg.chain_end_variants && cfg.context_links > 0 {
+        let mut poses = vec![LinkPose::Flat];
+        if cfg.on_edge_parts {
+            poses.push(LinkPose::OnEdge);
+        }
+        for pose in poses {
+            let rendered: Vec<LinkImage> = phis
+                .iter()
+                .map(|&phi| {
+                    render_link_in_chain(pose, phi, link, cfg, resolution_m, cfg.context_links, 0)
+                })
+                .collect();
+            let upper: &[PartType] = match pose {
+                LinkPose::Flat => &[PartType::CornerUpperLeft, PartType::CornerUpperRight],
+                LinkPose::OnEdge => &[PartType::EdgeUpperEnd],
+            };
+            for part in upper {
+                for (phi, img) in phis.iter().zip(&rendered) {
+                    templates.push(crop(img, *part, *phi, link, n));
+                }
+            }
+        }
+    }
     TemplateSet {
         resolution_m,
         link: *link,
@@ -319,7 +345,10 @@ fn crop(img: &LinkImage, part: PartType, phi: f64, link: &LinkDimensions, n: usi
     let to_px = |v: [f64; 2]| {
         let x = v[0] * cp - v[1] * sp;
         let y = v[0] * sp + v[1] * cp;
-        (img.centre_row - x / img.resolution_m, img.centre_col + y / img.resolution_m)
+        (
+            img.centre_row - x / img.resolution_m,
+            img.centre_col + y / img.resolution_m,
+        )
     };
     let (wr, wc) = to_px(part.window_centre_link_frame(link));
     let r0 = (wr - 0.5 * (n as f64 - 1.0)).round() as i64;
@@ -366,7 +395,11 @@ struct Ring {
 
 impl Ring {
     fn to_link(&self, p: [f64; 3]) -> [f64; 3] {
-        let d = [p[0] - self.centre[0], p[1] - self.centre[1], p[2] - self.centre[2]];
+        let d = [
+            p[0] - self.centre[0],
+            p[1] - self.centre[1],
+            p[2] - self.centre[2],
+        ];
         let dot = |a: [f64; 3]| a[0] * d[0] + a[1] * d[1] + a[2] * d[2];
         [dot(self.axes[0]), dot(self.axes[1]), dot(self.axes[2])]
     }
@@ -393,10 +426,16 @@ impl Ring {
 }
 
 /// The rings of a chain around a link of `pose` centred at the origin with its long axis at
-/// `phi`: the link itself (first) and `context` neighbours on each side, one pitch (4 d) apart
-/// along the axis, alternately in the other pose (a chain on the seabed alternates flat and on
-/// edge).
-fn chain_rings(pose: LinkPose, phi: f64, link: &LinkDimensions, context: usize) -> Vec<Ring> {
+/// `phi`: the link itself (first) and `below` / `above` neighbours towards -X / +X, one pitch
+/// (4 d) apart along the axis, alternately in the other pose (a chain on the seabed alternates
+/// flat and on edge).
+fn chain_rings(
+    pose: LinkPose,
+    phi: f64,
+    link: &LinkDimensions,
+    below: usize,
+    above: usize,
+) -> Vec<Ring> {
     let (sp, cp) = phi.sin_cos();
     let ax = [cp, sp, 0.0];
     let across = [-sp, cp, 0.0];
@@ -418,10 +457,14 @@ fn chain_rings(pose: LinkPose, phi: f64, link: &LinkDimensions, context: usize) 
         LinkPose::OnEdge => LinkPose::Flat,
     };
     let pitch = 4.0 * link.bar_diameter_m;
-    for k in 1..=context {
+    for k in 1..=below.max(above) {
         let p = if k % 2 == 1 { other } else { pose };
-        v.push(ring(p, -(k as f64) * pitch));
-        v.push(ring(p, k as f64 * pitch));
+        if k <= below {
+            v.push(ring(p, -(k as f64) * pitch));
+        }
+        if k <= above {
+            v.push(ring(p, k as f64 * pitch));
+        }
     }
     v
 }
@@ -436,12 +479,34 @@ pub fn render_link(
     cfg: &TemplateConfig,
     res: f64,
 ) -> LinkImage {
+    render_link_in_chain(
+        pose,
+        phi_rad,
+        link,
+        cfg,
+        res,
+        cfg.context_links,
+        cfg.context_links,
+    )
+}
+
+/// [`render_link`] with `below` / `above` chain neighbours towards -X / +X (0 above: the last
+/// link of a chain followed from its -X end).
+pub fn render_link_in_chain(
+    pose: LinkPose,
+    phi_rad: f64,
+    link: &LinkDimensions,
+    cfg: &TemplateConfig,
+    res: f64,
+    below: usize,
+    above: usize,
+) -> LinkImage {
     let d = link.bar_diameter_m;
     let rb = 0.5 * d;
     let s = link.half_straight_m();
     let c = link.centreline_radius_m();
     let h_part = rb; // the detector projects parts at the bar centre-line height of a flat link
-    let rings = chain_rings(pose, phi_rad, link, cfg.context_links);
+    let rings = chain_rings(pose, phi_rad, link, below, above);
     let top = link.outer_width_m + d; // nothing is higher
     let bound = 0.5 * link.outer_length_m + d;
     let g = cfg.grazing_rad;
@@ -650,7 +715,7 @@ mod tests {
     #[test]
     fn one_template_per_part_and_orientation_all_the_same_size() {
         let set = generate(&link(), &cfg(), 0.01);
-        assert_eq!(set.templates.len(), 9 * cfg().orientations);
+        assert_eq!(set.templates.len(), 12 * cfg().orientations);
         let n = window_px(&link(), &cfg(), 0.01);
         for t in &set.templates {
             assert_eq!((t.rows, t.cols), (n, n));
@@ -662,7 +727,12 @@ mod tests {
             // Every template has structure (echo and seabed).
             let max = t.data.iter().cloned().fold(f32::MIN, f32::max);
             let min = t.data.iter().cloned().fold(f32::MAX, f32::min);
-            assert!(max - min > 10.0, "{:?} {}: {min}..{max}", t.part, t.orientation_rad);
+            assert!(
+                max - min > 10.0,
+                "{:?} {}: {min}..{max}",
+                t.part,
+                t.orientation_rad
+            );
         }
     }
 
@@ -685,7 +755,11 @@ mod tests {
         let res = 0.005;
         let img = render_link(LinkPose::Flat, 0.0, &link(), &alone(), res);
         let l = link();
-        let (s, c, d) = (l.half_straight_m(), l.centreline_radius_m(), l.bar_diameter_m);
+        let (s, c, d) = (
+            l.half_straight_m(),
+            l.centreline_radius_m(),
+            l.bar_diameter_m,
+        );
         // The near arc faces the sonar: the brightest part, at the echo peak, in front of the
         // bar's axis (the surface facing the sonar is d/2 nearer).
         let near = (0..20)
@@ -728,7 +802,11 @@ mod tests {
     fn anchors_of_one_side_are_collinear_and_inside_their_windows() {
         let l = link();
         let set = generate(&l, &alone(), 0.01);
-        for t in set.templates.iter().filter(|t| t.part.pose() == LinkPose::Flat) {
+        for t in set
+            .templates
+            .iter()
+            .filter(|t| t.part.pose() == LinkPose::Flat)
+        {
             // The anchor lies on the bar: the template is bright within a bar radius of it.
             let r = t.anchor_row.round() as i64;
             let c = t.anchor_col.round() as i64;
@@ -744,7 +822,12 @@ mod tests {
             }
             // Bars running along the beam echo about as much as the seabed; bars hidden in the
             // ring's own shadow are dimmer; none is as dark as a shadow.
-            assert!(best > -6.0, "{:?} at {:.0} deg: {best}", t.part, t.orientation_rad.to_degrees());
+            assert!(
+                best > -6.0,
+                "{:?} at {:.0} deg: {best}",
+                t.part,
+                t.orientation_rad.to_degrees()
+            );
         }
         let a = PartType::CornerLowerLeft.anchor_link_frame(&l);
         let b = PartType::StraightLeft.anchor_link_frame(&l);
@@ -757,7 +840,11 @@ mod tests {
         let res = 0.005;
         let l = link();
         let img = render_link(LinkPose::OnEdge, 0.0, &l, &alone(), res);
-        let (s, c, d) = (l.half_straight_m(), l.centreline_radius_m(), l.bar_diameter_m);
+        let (s, c, d) = (
+            l.half_straight_m(),
+            l.centreline_radius_m(),
+            l.bar_diameter_m,
+        );
         let max_near = |x0: f64| {
             (0..20)
                 .map(|k| at(&img, 0.0, x0 - k as f64 * 0.05 * d, 0.0))
@@ -809,7 +896,13 @@ mod tests {
         let res = 0.01;
         let n = window_px(&l, &cfg(), res);
         let phi = 0.3;
-        let a = crop(&render_link(LinkPose::Flat, phi, &l, &cfg(), res), PartType::CornerLowerLeft, phi, &l, n);
+        let a = crop(
+            &render_link(LinkPose::Flat, phi, &l, &cfg(), res),
+            PartType::CornerLowerLeft,
+            phi,
+            &l,
+            n,
+        );
         let b = crop(
             &render_link(LinkPose::Flat, phi + PI, &l, &cfg(), res),
             PartType::CornerUpperRight,
@@ -853,10 +946,26 @@ mod look {
     fn write_rendered_links() {
         let l = LinkDimensions::studless(0.13);
         std::fs::create_dir_all("/tmp/percdet").unwrap();
-        for (pose, deg) in [(LinkPose::Flat, 0.0f64), (LinkPose::Flat, 45.0), (LinkPose::Flat, -90.0), (LinkPose::OnEdge, 0.0), (LinkPose::OnEdge, -45.0)] {
-            let img = render_link(pose, deg.to_radians(), &l, &TemplateConfig::default(), 0.005);
+        for (pose, deg) in [
+            (LinkPose::Flat, 0.0f64),
+            (LinkPose::Flat, 45.0),
+            (LinkPose::Flat, -90.0),
+            (LinkPose::OnEdge, 0.0),
+            (LinkPose::OnEdge, -45.0),
+        ] {
+            let img = render_link(
+                pose,
+                deg.to_radians(),
+                &l,
+                &TemplateConfig::default(),
+                0.005,
+            );
             let (lo, hi) = (-20f32, 20f32);
-            let px: Vec<u8> = img.data.iter().map(|&v| (255.0 * ((v - lo) / (hi - lo)).clamp(0.0, 1.0)) as u8).collect();
+            let px: Vec<u8> = img
+                .data
+                .iter()
+                .map(|&v| (255.0 * ((v - lo) / (hi - lo)).clamp(0.0, 1.0)) as u8)
+                .collect();
             let f = std::fs::File::create(format!("/tmp/percdet/link_{pose:?}_{deg}.png")).unwrap();
             let mut e = png::Encoder::new(f, img.cols as u32, img.rows as u32);
             e.set_color(png::ColorType::Grayscale);

@@ -21,7 +21,15 @@ struct Run {
 }
 
 /// Drives north along x at `speed` from `x0` to `x1` (vehicle origin), at y = `y`, yaw `yaw`.
-fn drive(scene: &Scene, speed: f64, x0: f64, x1: f64, y: f64, yaw: f64, seed: u64) -> (Run, LinkDetector) {
+fn drive(
+    scene: &Scene,
+    speed: f64,
+    x0: f64,
+    x1: f64,
+    y: f64,
+    yaw: f64,
+    seed: u64,
+) -> (Run, LinkDetector) {
     let fls = Fls::default();
     let mut det = LinkDetector::new(DetectorConfig::default());
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -57,7 +65,12 @@ fn nearest(scene: &Scene, p: [f64; 3]) -> (usize, f64) {
         .links
         .iter()
         .enumerate()
-        .map(|(i, l)| (i, ((l.centre.x - p[0]).powi(2) + (l.centre.y - p[1]).powi(2)).sqrt()))
+        .map(|(i, l)| {
+            (
+                i,
+                ((l.centre.x - p[0]).powi(2) + (l.centre.y - p[1]).powi(2)).sqrt(),
+            )
+        })
         .fold((usize::MAX, f64::MAX), |b, x| if x.1 < b.1 { x } else { b })
 }
 
@@ -85,14 +98,41 @@ fn dump_synthetic_images() {
         if k == 0 {
             let p2c = det.polar_map().unwrap();
             let im = p2c.to_image(&samples).unwrap();
-            common::write_png(std::path::Path::new("/tmp/percdet/frame0.png"), im.rows, im.cols, &im.data);
+            common::write_png(
+                std::path::Path::new("/tmp/percdet/frame0.png"),
+                im.rows,
+                im.cols,
+                &im.data,
+            );
         }
         if out.enhanced {
             let e = det.last_enhanced().unwrap();
-            common::write_png(std::path::Path::new(&format!("/tmp/percdet/enh{k}.png")), e.rows, e.cols, &e.data);
-            common::write_png_crop(std::path::Path::new(&format!("/tmp/percdet/enh{k}_crop.png")), e.rows, e.cols, &e.data, 180, 507, 100, 260, 2);
+            common::write_png(
+                std::path::Path::new(&format!("/tmp/percdet/enh{k}.png")),
+                e.rows,
+                e.cols,
+                &e.data,
+            );
+            common::write_png_crop(
+                std::path::Path::new(&format!("/tmp/percdet/enh{k}_crop.png")),
+                e.rows,
+                e.cols,
+                &e.data,
+                180,
+                507,
+                100,
+                260,
+                2,
+            );
             for d in &out.template_detections {
-                eprintln!("{k} {:?} {:.0} ({:.3},{:.3}) {:.2}", d.part, d.orientation_rad.to_degrees(), d.position_m[0], d.position_m[1], d.score);
+                eprintln!(
+                    "{k} {:?} {:.0} ({:.3},{:.3}) {:.2}",
+                    d.part,
+                    d.orientation_rad.to_degrees(),
+                    d.position_m[0],
+                    d.position_m[1],
+                    d.score
+                );
             }
         }
         if let Some(c) = out.cycle {
@@ -100,7 +140,10 @@ fn dump_synthetic_images() {
         }
     }
     for (i, l) in scene.links.iter().enumerate() {
-        eprintln!("link {i}: {:.3} {:.3} {:.3}", l.centre.x, l.centre.y, l.centre.z);
+        eprintln!(
+            "link {i}: {:.3} {:.3} {:.3}",
+            l.centre.x, l.centre.y, l.centre.z
+        );
     }
 }
 
@@ -139,7 +182,12 @@ fn no_chain_no_links() {
     let mut scene = straight_chain(0, D, [2.0, 0.0], 0.0, SEABED_Z);
     scene.links.clear();
     let (run, det) = drive(&scene, 0.2, 0.5, 2.0, 0.0, 0.3, 3);
-    assert!(run.cycles >= 2, "{} cycles in {} frames", run.cycles, run.frames);
+    assert!(
+        run.cycles >= 2,
+        "{} cycles in {} frames",
+        run.cycles,
+        run.frames
+    );
     assert!(run.detections.is_empty(), "{:?}", run.detections);
     assert_eq!(det.stats().frames_rejected, 0);
 }
@@ -159,15 +207,24 @@ fn bad_frames_are_reported_and_skipped() {
     det.process_frame(&h, &good).unwrap();
     let before = det.stats();
     // Wrong payload size.
-    let e = det.process_frame(&fls.header(1, 0.125, &pose, ALTITUDE), &good[..100]).unwrap_err();
-    assert!(matches!(e, FrameError::InvalidHeader { frame: 1, .. }), "{e}");
+    let e = det
+        .process_frame(&fls.header(1, 0.125, &pose, ALTITUDE), &good[..100])
+        .unwrap_err();
+    assert!(
+        matches!(e, FrameError::InvalidHeader { frame: 1, .. }),
+        "{e}"
+    );
     // All zeros.
     let zeros = vec![0u8; good.len()];
-    let e = det.process_frame(&fls.header(2, 0.25, &pose, ALTITUDE), &zeros).unwrap_err();
+    let e = det
+        .process_frame(&fls.header(2, 0.25, &pose, ALTITUDE), &zeros)
+        .unwrap_err();
     assert!(matches!(e, FrameError::Empty { .. }), "{e}");
     // Saturated.
     let sat = vec![255u8; good.len()];
-    let e = det.process_frame(&fls.header(3, 0.375, &pose, ALTITUDE), &sat).unwrap_err();
+    let e = det
+        .process_frame(&fls.header(3, 0.375, &pose, ALTITUDE), &sat)
+        .unwrap_err();
     assert!(matches!(e, FrameError::Saturated { .. }), "{e}");
     // NaN navigation.
     let mut hn = fls.header(4, 0.5, &pose, ALTITUDE);
@@ -187,7 +244,8 @@ fn bad_frames_are_reported_and_skipped() {
     // The detector goes on: two more good frames complete an enhanced image.
     for k in 7..9u64 {
         let t = k as f64 * 0.125;
-        det.process_frame(&fls.header(k, t, &pose, ALTITUDE), &good).unwrap();
+        det.process_frame(&fls.header(k, t, &pose, ALTITUDE), &good)
+            .unwrap();
     }
     assert_eq!(det.stats().enhanced_images, before.enhanced_images + 1);
 }

@@ -76,11 +76,14 @@ fn template_matching_statistics() {
     let d = cfg.link.bar_diameter_m;
     let step = std::f64::consts::PI / cfg.templates.orientations as f64;
     for jf in &files {
-        let meta: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(jf).unwrap()).unwrap();
+        let meta: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(jf).unwrap()).unwrap();
         let rows = meta["rows"].as_u64().unwrap() as usize;
         let cols = meta["cols"].as_u64().unwrap() as usize;
         let res = meta["resolution_m"].as_f64().unwrap();
-        let Some(img) = read_f32(&jf.with_extension("f32")) else { continue };
+        let Some(img) = read_f32(&jf.with_extension("f32")) else {
+            continue;
+        };
         if matcher.is_none() {
             let set = templates::generate(&cfg.link, &cfg.templates, res * f as f64);
             let (r2, c2) = (rows / f, cols / f);
@@ -88,17 +91,29 @@ fn template_matching_statistics() {
             let mask = downsample(&mask_full, rows, cols, f);
             matcher = Some((m, set, r2, c2, mask));
         }
-        let Some((m, set, _r2, _c2, mask)) = matcher.as_mut() else { continue };
+        let Some((m, set, _r2, _c2, mask)) = matcher.as_mut() else {
+            continue;
+        };
         let ds = downsample(&img, rows, cols, f);
         let opt = MatchOptions {
-            peaks: 16,
-            separation_px: 1.5 * d / (res * f as f64),
+            peaks: if std::env::var("PERCDET_DETECTOR_PEAKS").is_ok() {
+                cfg.matching.peaks_per_template
+            } else {
+                16
+            },
+            separation_px: if std::env::var("PERCDET_DETECTOR_PEAKS").is_ok() {
+                cfg.matching.peak_separation_d * d / (res * f as f64)
+            } else {
+                1.5 * d / (res * f as f64)
+            },
             min_score: -1.0,
             min_coverage: cfg.matching.min_window_coverage,
             min_std: cfg.matching.min_window_std,
         };
         let peaks = m.match_all(&ds, mask, &opt);
-        let only: Option<u64> = std::env::var("PERCDET_LINK").ok().and_then(|v| v.parse().ok());
+        let only: Option<u64> = std::env::var("PERCDET_LINK")
+            .ok()
+            .and_then(|v| v.parse().ok());
         let parts: Vec<serde_json::Value> = meta["parts"]
             .as_array()
             .unwrap()
@@ -123,14 +138,23 @@ fn template_matching_statistics() {
                 let tr = r2 - t.anchor_row;
                 let tc = c2 - t.anchor_col;
                 let (mr, mc) = (ds.len() / (cols / f), cols / f);
-                if tr < 0.0 || tc < 0.0 || tr + t.rows as f64 > mr as f64 || tc + t.cols as f64 > mc as f64 {
+                if tr < 0.0
+                    || tc < 0.0
+                    || tr + t.rows as f64 > mr as f64
+                    || tc + t.cols as f64 > mc as f64
+                {
                     continue;
                 }
-                let ti = set.templates.iter().position(|x| std::ptr::eq(x, t)).unwrap_or(0);
+                let ti = set
+                    .templates
+                    .iter()
+                    .position(|x| std::ptr::eq(x, t))
+                    .unwrap_or(0);
                 if ti % cfg.templates.orientations == mean_k {
-                    let e = means
-                        .entry(t.part.name())
-                        .or_insert((vec![0.0; t.rows * t.cols], 0, ti));
+                    let e =
+                        means
+                            .entry(t.part.name())
+                            .or_insert((vec![0.0; t.rows * t.cols], 0, ti));
                     let (r0, c0) = (tr.round() as usize, tc.round() as usize);
                     for i in 0..t.rows {
                         for j in 0..t.cols {
@@ -143,7 +167,9 @@ fn template_matching_statistics() {
                 st.truths += 1;
                 let tol = 0.5 * d / (res * f as f64);
                 let rank = ps.iter().position(|q| {
-                    ((q.row + t.anchor_row - r2).powi(2) + (q.col + t.anchor_col - c2).powi(2)).sqrt() < tol
+                    ((q.row + t.anchor_row - r2).powi(2) + (q.col + t.anchor_col - c2).powi(2))
+                        .sqrt()
+                        < tol
                 });
                 if let Some(k) = rank {
                     if k < 1 {
@@ -184,7 +210,9 @@ fn template_matching_statistics() {
             let stretch = |v: &[f64]| -> Vec<u8> {
                 let lo = v.iter().cloned().fold(f64::MAX, f64::min);
                 let hi = v.iter().cloned().fold(f64::MIN, f64::max);
-                v.iter().map(|x| (255.0 * (x - lo) / (hi - lo).max(1e-9)) as u8).collect()
+                v.iter()
+                    .map(|x| (255.0 * (x - lo) / (hi - lo).max(1e-9)) as u8)
+                    .collect()
             };
             let a = stretch(&sum.iter().map(|x| x / *n as f64).collect::<Vec<_>>());
             let b = stretch(&t.data.iter().map(|&x| x as f64).collect::<Vec<_>>());
@@ -204,7 +232,10 @@ fn template_matching_statistics() {
             enc.set_color(png::ColorType::Grayscale);
             enc.set_depth(png::BitDepth::Eight);
             enc.write_header().unwrap().write_image_data(&px).unwrap();
-            eprintln!("{path}: mean of {n} patches at {:.0} deg | template", t.orientation_rad.to_degrees());
+            eprintln!(
+                "{path}: mean of {n} patches at {:.0} deg | template",
+                t.orientation_rad.to_degrees()
+            );
         }
     }
 }
@@ -216,7 +247,20 @@ fn print_anchors() {
     let set = templates::generate(&cfg.link, &cfg.templates, 0.01);
     for t in &set.templates {
         if t.orientation_rad.abs() < 1e-9 {
-            eprintln!("{:20} {}x{} anchor ({:.2}, {:.2})", t.part.name(), t.rows, t.cols, t.anchor_row, t.anchor_col);
+            eprintln!(
+                "{:20} {}x{} anchor ({:.2}, {:.2})",
+                t.part.name(),
+                t.rows,
+                t.cols,
+                t.anchor_row,
+                t.anchor_col
+            );
         }
     }
+}
+
+#[test]
+#[ignore = "development aid: prints the default configuration"]
+fn print_default_config() {
+    println!("{}", DetectorConfig::default().to_yaml());
 }

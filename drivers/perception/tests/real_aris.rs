@@ -36,7 +36,10 @@ fn header(f: &catena_aris::ArisFrame, index: u64, t_s: f64) -> FlsFrameHeader {
 
 #[test]
 fn no_link_in_the_real_recording() {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data/aris/sample.aris");
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../../shared/data/aris/sample.aris"
+    );
     let mut file = catena_aris::ArisFile::open(path)
         .unwrap_or_else(|e| panic!("real-data fixture {path} is required: {e}"));
     let frames: Vec<catena_aris::ArisFrame> = file
@@ -75,6 +78,12 @@ fn no_link_in_the_real_recording() {
     let s = det.stats();
     assert_eq!(s.frames_rejected, 0);
     assert!(cycles >= 2, "{cycles} cycles");
-    assert!(s.template_detections > 0, "the templates never matched anything: {s:?}");
-    assert_eq!(links, 0, "{links} links detected in a recording without a chain ({parts} parts, {s:?})");
+    assert!(
+        s.template_detections > 0,
+        "the templates never matched anything: {s:?}"
+    );
+    assert_eq!(
+        links, 0,
+        "{links} links detected in a recording without a chain ({parts} parts, {s:?})"
+    );
 }

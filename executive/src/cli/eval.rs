@@ -54,6 +54,11 @@ pub struct DetectorArgs {
     /// Detector configuration (YAML, any subset of the fields); default: the paper's values.
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Drive parallel to the chain at this lateral offset, m (+ = to starboard of the chain's
+    /// direction): with an offset beyond the swath no link is in view and every detection
+    /// is false (rocks, ropes, seabed texture).
+    #[arg(long = "offset", default_value_t = 0.0, allow_negative_numbers = true)]
+    pub offset_m: f64,
     /// Print the result as JSON.
     #[arg(long)]
     pub json: bool,
@@ -82,10 +87,21 @@ struct MeanPatch {
 impl MeanPatch {
     fn new(half: usize) -> Self {
         let side = 2 * half + 1;
-        MeanPatch { half, sum: vec![0.0; side * side], count: vec![0.0; side * side], n: 0 }
+        MeanPatch {
+            half,
+            sum: vec![0.0; side * side],
+            count: vec![0.0; side * side],
+            n: 0,
+        }
     }
 
-    fn add(&mut self, img: &catena_perception::polar::Image, mask: &catena_perception::polar::Image, r0: f64, c0: f64) {
+    fn add(
+        &mut self,
+        img: &catena_perception::polar::Image,
+        mask: &catena_perception::polar::Image,
+        r0: f64,
+        c0: f64,
+    ) {
         let side = 2 * self.half + 1;
         if r0 < 0.0 || c0 < 0.0 || r0 >= img.rows as f64 || c0 >= img.cols as f64 {
             return;
@@ -113,7 +129,13 @@ impl MeanPatch {
             .sum
             .iter()
             .zip(&self.count)
-            .map(|(v, n)| if *n > 0.0 { (v / n).clamp(0.0, 255.0) as u8 } else { 0 })
+            .map(|(v, n)| {
+                if *n > 0.0 {
+                    (v / n).clamp(0.0, 255.0) as u8
+                } else {
+                    0
+                }
+            })
             .collect();
         write_gray_png(path, side, side, &px)
     }
@@ -236,6 +258,9 @@ fn mean_std(v: &[f64]) -> Option<(f64, f64)> {
 }
 
 fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
+    if !(a.offset_m.is_finite() && a.offset_m.abs() <= 50.0) {
+        bail!("--offset {}: must be within -50..=50 m", a.offset_m);
+    }
     if !(a.speed_m_s.is_finite() && (0.01..=2.0).contains(&a.speed_m_s)) {
         bail!("--speed {}: must be within 0.01..=2 m/s", a.speed_m_s);
     }
@@ -313,6 +338,8 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
     let mut rng = rng_stream(seed, FLS_STREAM);
     let mut det = LinkDetector::new(config);
     let mut busy = std::time::Duration::ZERO;
+    let mut prev_header: Option<FlsFrameHeader> = None;
+    let mut reg_errors: Vec<f64> = Vec::new();
     // Per part type: (grouped parts, of which on a true part of their type, sum of those errors).
     let mut part_stats: BTreeMap<&'static str, (usize, usize, f64)> = BTreeMap::new();
     // (link id, part) -> (cycles with the link in view, cycles where the part was found).
@@ -327,8 +354,11 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
     for k in 0..frames {
         let t = k as f64 / fps;
         let s = s0 + a.speed_m_s * t;
-        let (p, _) = path.at(s);
-        let (q, _) = path.at(s + lookahead);
+        let (p0, t0) = path.at(s);
+        let (q0, t1) = path.at(s + lookahead);
+        // Lateral offset to starboard of the local direction (NED: right of (x, y) is (-y, x)).
+        let p = p0 + Vector2::new(-t0.y, t0.x) * a.offset_m;
+        let q = q0 + Vector2::new(-t1.y, t1.x) * a.offset_m;
         let dir = q - p;
         let yaw = dir.y.atan2(dir.x);
         let z = world.seabed_z(p.x, p.y) - altitude;
@@ -356,7 +386,8 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
         header.nav_altitude_valid = 1;
         let t0 = Instant::now();
         let out = det.process_frame(&header, &image.samples);
-        busy += t0.elapsed();
+        let elapsed = t0.elapsed();
+        busy += elapsed;
         let out = match out {
             Ok(o) => o,
             Err(e) => {
@@ -373,8 +404,17 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
                     mounting: header.mounting,
                     altitude_m: altitude,
                 };
-                dump_raw(dir, k, img, map, &pose, &world, &det.config().link, det.config().part_height_m())
-                    .with_context(|| format!("writing the raw dump of frame {k}"))?;
+                dump_raw(
+                    dir,
+                    k,
+                    img,
+                    map,
+                    &pose,
+                    &world,
+                    &det.config().link,
+                    det.config().part_height_m(),
+                )
+                .with_context(|| format!("writing the raw dump of frame {k}"))?;
             }
         }
         if out.enhanced && a.mean_link.is_some() {
@@ -393,6 +433,17 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
                 }
             }
         }
+        // Registration against the true motion (the navigation here is the truth).
+        if let (Some(reg), Some(prev)) = (out.registration, prev_header.as_ref()) {
+            if let Some(t) = catena_perception::registration::predict_motion(prev, &header) {
+                let e = (reg.motion.dx_m - t.dx_m).hypot(reg.motion.dy_m - t.dy_m);
+                reg_errors.push(e);
+                if e > 0.01 {
+                    tracing::debug!(frame = k, error_m = e, source = ?reg.source, "registration error");
+                }
+            }
+        }
+        prev_header = Some(header);
         let Some(cycle) = out.cycle else { continue };
         if a.parts {
             let pose = SonarPose {
@@ -410,7 +461,9 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
             // Per link in view: which of its true parts a grouped part of the same type found.
             let in_view = renderer.links_in_footprint(&scene, &sonar);
             for &li in &in_view {
-                let Some(l) = world.scene.links.get(li) else { continue };
+                let Some(l) = world.scene.links.get(li) else {
+                    continue;
+                };
                 let mut found = String::new();
                 for (t, q) in true_parts(l, &pose, &det.config().link) {
                     let hit = cycle.parts.iter().any(|gp| {
@@ -419,7 +472,9 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
                                 < 0.5 * det.config().link.bar_diameter_m
                     });
                     found.push(if hit { '+' } else { '.' });
-                    let e = link_part_recall.entry((l.id, t.name())).or_insert((0usize, 0usize));
+                    let e = link_part_recall
+                        .entry((l.id, t.name()))
+                        .or_insert((0usize, 0usize));
                     e.0 += 1;
                     if hit {
                         e.1 += 1;
@@ -485,7 +540,15 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
                 );
             if dist > 0.5 * link_len || best == usize::MAX {
                 false_detections += 1;
-                tracing::info!(frame = k, x = c.x, y = c.y, dist, "false detection");
+                tracing::info!(
+                    frame = k,
+                    x = c.x,
+                    y = c.y,
+                    dist,
+                    parts = format!("{:09b}", d.parts),
+                    orientation_deg = d.orientation_sonar_rad.to_degrees(),
+                    "false detection"
+                );
             } else {
                 stats[best].errors.push(dist);
                 let e = c - truth[best];
@@ -522,7 +585,10 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
         std::fs::create_dir_all(dir)?;
         mean_flat.write(&dir.join("mean_flat.png"))?;
         mean_edge.write(&dir.join("mean_on_edge.png"))?;
-        eprintln!("mean link patches: {} flat, {} on edge", mean_flat.n, mean_edge.n);
+        eprintln!(
+            "mean link patches: {} flat, {} on edge",
+            mean_flat.n, mean_edge.n
+        );
     }
     let ms_per_frame = busy.as_secs_f64() * 1e3 / frames_run as f64;
     let links_in_view = stats.iter().filter(|s| s.in_view).count();
@@ -563,6 +629,19 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
             ds.cycles,
             rejected
         );
+        println!(
+            "  registration: {} from the images, {} from the navigation prediction, {} unavailable",
+            ds.registrations_image, ds.registrations_predicted, ds.registrations_unavailable
+        );
+        if let Some((m, sd)) = mean_std(&reg_errors) {
+            let max = reg_errors.iter().cloned().fold(0.0, f64::max);
+            println!(
+                "  registration translation error vs the true motion: {:.1} ± {:.1} mm (max {:.1} mm)",
+                1e3 * m,
+                1e3 * sd,
+                1e3 * max
+            );
+        }
         let st = det.stage_times();
         let per = |x: f64| 1e3 * x / frames_run as f64;
         println!(
@@ -728,7 +807,12 @@ fn dump_raw(
     catena_sim::truth::write_atomic(&dir.join(format!("enh_{k:05}.f32")), &bytes)?;
     let mask = dir.join("mask.f32");
     if !mask.exists() {
-        let m: Vec<u8> = map.mask().data.iter().flat_map(|v| v.to_le_bytes()).collect();
+        let m: Vec<u8> = map
+            .mask()
+            .data
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
         catena_sim::truth::write_atomic(&mask, &m)?;
     }
     let grid = map.grid();
@@ -738,11 +822,18 @@ fn dump_raw(
     let mut parts = Vec::new();
     for l in &world.scene.links {
         for (t, q) in true_parts(l, pose, dims) {
-            let w = Vector3::new(o.x + q[0] * hx[0] + q[1] * hy[0], o.y + q[0] * hx[1] + q[1] * hy[1], z);
+            let w = Vector3::new(
+                o.x + q[0] * hx[0] + q[1] * hy[0],
+                o.y + q[0] * hx[1] + q[1] * hy[1],
+                z,
+            );
             let im = pose.world_to_image([w.x, w.y, w.z]);
             let (row, col) = grid.sonar_to_pixel(im[0], im[1]);
             let axis = l.rotation * Vector3::x();
-            let a = [axis.x * hx[0] + axis.y * hx[1], axis.x * hy[0] + axis.y * hy[1]];
+            let a = [
+                axis.x * hx[0] + axis.y * hx[1],
+                axis.x * hy[0] + axis.y * hy[1],
+            ];
             parts.push(serde_json::json!({
                 "link": l.id, "part": t.name(), "row": row, "col": col,
                 "orientation_rad": wrap_axial(a[1].atan2(a[0])),
@@ -753,7 +844,10 @@ fn dump_raw(
         "rows": img.rows, "cols": img.cols, "resolution_m": grid.resolution_m,
         "x_top_m": grid.x_top_m, "y_left_m": grid.y_left_m, "parts": parts,
     });
-    catena_sim::truth::write_atomic(&dir.join(format!("enh_{k:05}.json")), serde_json::to_string(&meta)?.as_bytes())?;
+    catena_sim::truth::write_atomic(
+        &dir.join(format!("enh_{k:05}.json")),
+        serde_json::to_string(&meta)?.as_bytes(),
+    )?;
     Ok(())
 }
 

@@ -86,7 +86,13 @@ pub fn straight_chain(n: usize, d: f64, start: [f64; 2], heading: f64, seabed_z:
 }
 
 /// Ray (origin o, unit dir u) vs capsule (a, b, radius r): nearest t > 0 and the outward normal.
-fn ray_capsule(o: &Vector3<f64>, u: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3<f64>, r: f64) -> Option<(f64, Vector3<f64>)> {
+fn ray_capsule(
+    o: &Vector3<f64>,
+    u: &Vector3<f64>,
+    a: &Vector3<f64>,
+    b: &Vector3<f64>,
+    r: f64,
+) -> Option<(f64, Vector3<f64>)> {
     // Cylinder part.
     let ba = b - a;
     let oa = o - a;
@@ -128,7 +134,12 @@ fn ray_capsule(o: &Vector3<f64>, u: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3
 
 impl Scene {
     /// First link hit along the ray.
-    fn hit_link(&self, o: &Vector3<f64>, u: &Vector3<f64>, max_t: f64) -> Option<(f64, Vector3<f64>)> {
+    fn hit_link(
+        &self,
+        o: &Vector3<f64>,
+        u: &Vector3<f64>,
+        max_t: f64,
+    ) -> Option<(f64, Vector3<f64>)> {
         let mut best: Option<(f64, Vector3<f64>)> = None;
         for l in &self.links {
             // Bounding sphere.
@@ -215,11 +226,17 @@ impl Fls {
     pub fn sonar_pose(&self, p: &Pose) -> Isometry3<f64> {
         let body = Isometry3::from_parts(
             Translation3::new(p.position[0], p.position[1], p.position[2]),
-            UnitQuaternion::from_rotation_matrix(&Rotation3::from_euler_angles(p.rpy[0], p.rpy[1], p.rpy[2])),
+            UnitQuaternion::from_rotation_matrix(&Rotation3::from_euler_angles(
+                p.rpy[0], p.rpy[1], p.rpy[2],
+            )),
         );
         let m = self.mounting;
         let mount = Isometry3::from_parts(
-            Translation3::new(m.position_body_m[0], m.position_body_m[1], m.position_body_m[2]),
+            Translation3::new(
+                m.position_body_m[0],
+                m.position_body_m[1],
+                m.position_body_m[2],
+            ),
             UnitQuaternion::from_rotation_matrix(&Rotation3::from_euler_angles(
                 m.orientation_rad[0],
                 -m.orientation_rad[1],
@@ -252,12 +269,20 @@ impl Fls {
                 if let Some((t, n)) = scene.hit_link(&o, &u, self.range_end_m) {
                     if t >= self.range_start_m {
                         // Only count it when the seabed is not nearer.
-                        let t_sea = if u.z > 1e-9 { (scene.seabed_z - o.z) / u.z } else { f64::MAX };
+                        let t_sea = if u.z > 1e-9 {
+                            (scene.seabed_z - o.z) / u.z
+                        } else {
+                            f64::MAX
+                        };
                         if t < t_sea {
                             let facing = (-n.dot(&u)).max(0.0);
                             let i = ((t - self.range_start_m) / dr) as usize;
                             if i < ns {
-                                energy[i * nb + b] += scene.link_reflectivity * facing * pattern(el) * (2.0 * max_el / n_el as f64) * 40.0;
+                                energy[i * nb + b] += scene.link_reflectivity
+                                    * facing
+                                    * pattern(el)
+                                    * (2.0 * max_el / n_el as f64)
+                                    * 40.0;
                             }
                         }
                     }
@@ -288,7 +313,8 @@ impl Fls {
                 }
                 let p = o + u * r;
                 let facing = u.z.max(0.0); // normal is up (-z)
-                energy[i * nb + b] += scene.seabed_reflectivity * scene.texture(p.x, p.y) * facing * pattern(el);
+                energy[i * nb + b] +=
+                    scene.seabed_reflectivity * scene.texture(p.x, p.y) * facing * pattern(el);
             }
         }
         energy
@@ -330,8 +356,13 @@ impl Fls {
 /// Writes a grey image as PNG (for looking at test images by hand), scaled to its maximum.
 pub fn write_png(path: &std::path::Path, rows: usize, cols: usize, data: &[f32]) {
     let max = data.iter().cloned().fold(1e-6f32, f32::max);
-    let bytes: Vec<u8> = data.iter().map(|&v| (255.0 * (v / max).clamp(0.0, 1.0)) as u8).collect();
-    let Ok(file) = std::fs::File::create(path) else { return };
+    let bytes: Vec<u8> = data
+        .iter()
+        .map(|&v| (255.0 * (v / max).clamp(0.0, 1.0)) as u8)
+        .collect();
+    let Ok(file) = std::fs::File::create(path) else {
+        return;
+    };
     let mut enc = png::Encoder::new(std::io::BufWriter::new(file), cols as u32, rows as u32);
     enc.set_color(png::ColorType::Grayscale);
     enc.set_depth(png::BitDepth::Eight);
@@ -342,7 +373,17 @@ pub fn write_png(path: &std::path::Path, rows: usize, cols: usize, data: &[f32])
 
 /// Writes rows r0..r1, cols c0..c1 of an image, each pixel repeated `zoom` times.
 #[allow(clippy::too_many_arguments)]
-pub fn write_png_crop(path: &std::path::Path, rows: usize, cols: usize, data: &[f32], r0: usize, r1: usize, c0: usize, c1: usize, zoom: usize) {
+pub fn write_png_crop(
+    path: &std::path::Path,
+    rows: usize,
+    cols: usize,
+    data: &[f32],
+    r0: usize,
+    r1: usize,
+    c0: usize,
+    c1: usize,
+    zoom: usize,
+) {
     let (r1, c1) = (r1.min(rows), c1.min(cols));
     let (h, w) = ((r1 - r0) * zoom, (c1 - c0) * zoom);
     let mut out = vec![0f32; h * w];
