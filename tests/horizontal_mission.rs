@@ -102,13 +102,24 @@ fn assert_followed(r: &Value) {
 fn the_main_job_runs_end_to_end_and_the_same_seed_gives_the_same_report() {
     let _g = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let (ok_a, a, dir_a) = run_mission("main-a", &["--seed", "1"]);
-    assert_eq!(ok_a, a["outcome"] == "success", "exit status follows the outcome");
+    assert_eq!(
+        ok_a,
+        a["outcome"] == "success",
+        "exit status follows the outcome"
+    );
     for file in ["report.json", "log.mcap", "track.png", "truth.json"] {
         assert!(dir_a.join(file).is_file(), "{file} written");
     }
     // The survey finds the chain and the planner's waypoints lie on true links.
     assert!(u(&a, "links_detected") >= 1, "{}", summary(&a));
-    assert!(!a["waypoints"].as_array().map(|w| w.is_empty()).unwrap_or(true), "{}", summary(&a));
+    assert!(
+        !a["waypoints"]
+            .as_array()
+            .map(|w| w.is_empty())
+            .unwrap_or(true),
+        "{}",
+        summary(&a)
+    );
     assert_eq!(u(&a, "false_waypoints"), 0, "{}", summary(&a));
     assert!(f(&a, "sim_time_s") > 0.0 && f(&a, "wall_time_s") > 0.0);
 
@@ -131,13 +142,23 @@ fn a_chain_outside_the_survey_ends_with_chain_not_found() {
     // A small survey box keeps the test short; the chain of this world lies beyond it.
     let (ok, r, dir) = run_mission(
         "outside",
-        &["--world", "harbor-horizontal-outside", "--set", "area=[[0, 0], [8, 4]]"],
+        &[
+            "--world",
+            "harbor-horizontal-outside",
+            "--set",
+            "area=[[0, 0], [8, 4]]",
+        ],
     );
     assert!(!ok, "a failed mission exits non-zero");
     assert_eq!(r["outcome"], "failure", "{}", summary(&r));
     assert_eq!(r["reason"], "chain_not_found", "{}", summary(&r));
     assert_eq!(u(&r, "links_detected"), 0, "{}", summary(&r));
-    assert_eq!(u(&r, "detections"), 0, "no false detections on the bare seabed: {}", summary(&r));
+    assert_eq!(
+        u(&r, "detections"),
+        0,
+        "no false detections on the bare seabed: {}",
+        summary(&r)
+    );
     let _ = std::fs::remove_dir_all(dir);
 }
 

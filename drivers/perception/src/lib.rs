@@ -14,10 +14,10 @@
 //! Configuration: [`DetectorConfig`] (paper defaults, YAML).
 
 // PERC-REG modules (polar -> Cartesian, FFT, registration, enhancement).
+pub mod enhance;
 pub mod fft;
 pub mod polar;
 pub mod registration;
-pub mod enhance;
 
 // PERC-DET modules.
 pub mod config;
