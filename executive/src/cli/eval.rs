@@ -59,6 +59,36 @@ pub struct DetectorArgs {
     /// is false (rocks, ropes, seabed texture).
     #[arg(long = "offset", default_value_t = 0.0, allow_negative_numbers = true)]
     pub offset_m: f64,
+    /// Cross the chain instead of following it: the straight course makes this angle (deg)
+    /// with the chain's direction at `--cross-link` and passes through that link's centre
+    /// (90 = the chain crosses the sonar's view broadside; 0 = along it).
+    #[arg(long = "heading-deg", allow_negative_numbers = true)]
+    pub heading_deg: Option<f64>,
+    /// Crossing: the link the course passes through (world id, from 0); default: the middle one.
+    #[arg(long = "cross-link")]
+    pub cross_link: Option<usize>,
+    /// Crossing: distance (m, along the course) of the vehicle before that link at the start;
+    /// default: FLS mounting + range end + half a link (the link enters at the far edge).
+    #[arg(long = "start-m", allow_negative_numbers = true)]
+    pub start_m: Option<f64>,
+    /// Crossing: distance (m) before the link where the vehicle stops (negative: past it).
+    #[arg(long = "stop-m", default_value_t = 0.0, allow_negative_numbers = true)]
+    pub stop_m: f64,
+    /// Crossing: seconds the vehicle stays at the stop point (rotating with `--sweep-deg`).
+    /// `--start-m D --stop-m D --dwell-s T` = stationary at D m for T s.
+    #[arg(long = "dwell-s", default_value_t = 0.0)]
+    pub dwell_s: f64,
+    /// Yaw sweep about the course, amplitude in degrees (0 = none): the heading goes
+    /// course -> +A -> -A -> course ... at `--sweep-rate-deg-s`, holding at each extreme
+    /// `--sweep-hold-s` seconds (the turn-around in place of the mission).
+    #[arg(long = "sweep-deg", default_value_t = 0.0)]
+    pub sweep_deg: f64,
+    /// Yaw rate of the sweep, deg/s.
+    #[arg(long = "sweep-rate-deg-s", default_value_t = 10.0)]
+    pub sweep_rate_deg_s: f64,
+    /// Hold at each extreme of the sweep, s.
+    #[arg(long = "sweep-hold-s", default_value_t = 0.0)]
+    pub sweep_hold_s: f64,
     /// Print the result as JSON.
     #[arg(long)]
     pub json: bool,
@@ -245,6 +275,12 @@ impl Path2 {
 struct LinkStats {
     in_view: bool,
     errors: Vec<f64>,
+    /// Verification scores of its detections.
+    scores: Vec<f64>,
+    /// Detector cycles whose newest frame had the link in the footprint, and of those the
+    /// cycles that detected it (the closed loop needs detections while a link is in view).
+    cycles_in_view: usize,
+    cycles_detected: usize,
 }
 
 fn mean_std(v: &[f64]) -> Option<(f64, f64)> {
@@ -255,6 +291,48 @@ fn mean_std(v: &[f64]) -> Option<(f64, f64)> {
     let m = v.iter().sum::<f64>() / n;
     let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / n;
     Some((m, var.sqrt()))
+}
+
+/// Yaw offset (rad) of the sweep at time `t_s`: 0 -> +A -> (hold) -> -A -> (hold) -> 0, repeated.
+fn sweep_offset_rad(t_s: f64, amplitude_rad: f64, rate_rad_s: f64, hold_s: f64) -> f64 {
+    if amplitude_rad <= 0.0 || rate_rad_s <= 0.0 {
+        return 0.0;
+    }
+    let ramp = amplitude_rad / rate_rad_s;
+    let period = 4.0 * ramp + 2.0 * hold_s;
+    let u = t_s.rem_euclid(period);
+    if u < ramp {
+        u * rate_rad_s
+    } else if u < ramp + hold_s {
+        amplitude_rad
+    } else if u < 3.0 * ramp + hold_s {
+        amplitude_rad - (u - ramp - hold_s) * rate_rad_s
+    } else if u < 3.0 * ramp + 2.0 * hold_s {
+        -amplitude_rad
+    } else {
+        -amplitude_rad + (u - 3.0 * ramp - 2.0 * hold_s) * rate_rad_s
+    }
+}
+
+/// A straight course through one link's centre at an angle to the chain (eval `--heading-deg`).
+struct Crossing {
+    centre: Vector2<f64>,
+    /// Unit course direction (NED x, y).
+    dir: Vector2<f64>,
+    start_m: f64,
+    stop_m: f64,
+    speed_m_s: f64,
+}
+
+impl Crossing {
+    /// Vehicle position and course at time `t_s`.
+    fn at(&self, t_s: f64) -> (Vector2<f64>, f64) {
+        let before = (self.start_m - self.speed_m_s * t_s).max(self.stop_m);
+        (
+            self.centre - self.dir * before,
+            self.dir.y.atan2(self.dir.x),
+        )
+    }
 }
 
 fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
@@ -320,7 +398,64 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
         }
     }
     let s1 = path.length() + 0.5 * link_len - mount_x;
-    let duration = (s1 - s0) / a.speed_m_s;
+    for (name, v) in [
+        ("--sweep-deg", a.sweep_deg),
+        ("--sweep-hold-s", a.sweep_hold_s),
+        ("--dwell-s", a.dwell_s),
+    ] {
+        if !(v.is_finite() && (0.0..=3600.0).contains(&v)) {
+            bail!("{name} {v}: must be within 0..=3600");
+        }
+    }
+    if !(a.sweep_rate_deg_s.is_finite() && a.sweep_rate_deg_s > 0.0) {
+        bail!(
+            "--sweep-rate-deg-s {}: must be positive",
+            a.sweep_rate_deg_s
+        );
+    }
+    let crossing = match a.heading_deg {
+        None => {
+            if a.cross_link.is_some() || a.start_m.is_some() || a.stop_m != 0.0 || a.dwell_s > 0.0 {
+                bail!("--cross-link, --start-m, --stop-m and --dwell-s need --heading-deg");
+            }
+            None
+        }
+        Some(h) => {
+            if !h.is_finite() {
+                bail!("--heading-deg {h}: must be finite");
+            }
+            let n = world.scene.links.len();
+            let i = a.cross_link.unwrap_or(n / 2);
+            if i >= n {
+                bail!("--cross-link {i}: the chain has links 0..{}", n - 1);
+            }
+            let c = |j: usize| {
+                let l = &world.scene.links[j];
+                Vector2::new(l.center_ned_m.x, l.center_ned_m.y)
+            };
+            let chain_dir = (c((i + 1).min(n - 1)) - c(i.saturating_sub(1))).normalize();
+            let chain_yaw = chain_dir.y.atan2(chain_dir.x);
+            let course = chain_yaw + h.to_radians();
+            let start_m = a.start_m.unwrap_or(lead);
+            if !(start_m.is_finite() && a.stop_m.is_finite() && start_m >= a.stop_m) {
+                bail!(
+                    "--start-m {start_m} must be at least --stop-m {} (both finite)",
+                    a.stop_m
+                );
+            }
+            Some(Crossing {
+                centre: c(i),
+                dir: Vector2::new(course.cos(), course.sin()),
+                start_m,
+                stop_m: a.stop_m,
+                speed_m_s: a.speed_m_s,
+            })
+        }
+    };
+    let duration = match &crossing {
+        None => (s1 - s0) / a.speed_m_s,
+        Some(x) => (x.start_m - x.stop_m) / a.speed_m_s + a.dwell_s,
+    };
     let frames = (duration * fps).floor() as u64;
     if frames == 0 {
         bail!("the pass is empty (path {s0:.2}..{s1:.2} m)");
@@ -334,6 +469,7 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
         .collect();
     let mut stats = vec![LinkStats::default(); truth.len()];
     let mut false_detections = 0usize;
+    let mut false_scores: Vec<f64> = Vec::new();
     // The simulator's FLS noise stream of this seed.
     let mut rng = rng_stream(seed, FLS_STREAM);
     let mut det = LinkDetector::new(config);
@@ -344,6 +480,8 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
     let mut part_stats: BTreeMap<&'static str, (usize, usize, f64)> = BTreeMap::new();
     // (link id, part) -> (cycles with the link in view, cycles where the part was found).
     let mut link_part_recall: BTreeMap<(usize, &'static str), (usize, usize)> = BTreeMap::new();
+    // The same per enhanced image for the template detections (before grouping).
+    let mut raw_recall: BTreeMap<(usize, &'static str), (usize, usize)> = BTreeMap::new();
     let mut mean_flat = MeanPatch::new(120);
     let mut mean_edge = MeanPatch::new(120);
     let mut rejected = 0u64;
@@ -353,14 +491,31 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
     let lookahead = 1.0;
     for k in 0..frames {
         let t = k as f64 / fps;
-        let s = s0 + a.speed_m_s * t;
-        let (p0, t0) = path.at(s);
-        let (q0, t1) = path.at(s + lookahead);
-        // Lateral offset to starboard of the local direction (NED: right of (x, y) is (-y, x)).
-        let p = p0 + Vector2::new(-t0.y, t0.x) * a.offset_m;
-        let q = q0 + Vector2::new(-t1.y, t1.x) * a.offset_m;
-        let dir = q - p;
-        let yaw = dir.y.atan2(dir.x);
+        let (p, course) = match &crossing {
+            None => {
+                let s = s0 + a.speed_m_s * t;
+                let (p0, t0) = path.at(s);
+                let (q0, t1) = path.at(s + lookahead);
+                // Lateral offset to starboard of the local direction (NED: right of (x, y) is
+                // (-y, x)).
+                let p = p0 + Vector2::new(-t0.y, t0.x) * a.offset_m;
+                let q = q0 + Vector2::new(-t1.y, t1.x) * a.offset_m;
+                let dir = q - p;
+                (p, dir.y.atan2(dir.x))
+            }
+            Some(x) => {
+                let (p, c) = x.at(t);
+                // The offset moves the whole course to starboard.
+                (p + Vector2::new(-x.dir.y, x.dir.x) * a.offset_m, c)
+            }
+        };
+        let yaw = course
+            + sweep_offset_rad(
+                t,
+                a.sweep_deg.to_radians(),
+                a.sweep_rate_deg_s.to_radians(),
+                a.sweep_hold_s,
+            );
         let z = world.seabed_z(p.x, p.y) - altitude;
         let rpy = [0.0, 0.0, yaw];
         let vehicle = Isometry3::from_parts(
@@ -370,7 +525,8 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
         let sonar = fls_cfg.sonar_pose_world(&vehicle);
         let scene = world.scene_at(t);
         let image = renderer.render(&scene, &sonar, t, &mut rng);
-        for i in renderer.links_in_footprint(&scene, &sonar) {
+        let footprint = renderer.links_in_footprint(&scene, &sonar);
+        for &i in &footprint {
             if let Some(st) = stats.get_mut(i) {
                 st.in_view = true;
             }
@@ -444,6 +600,42 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
             }
         }
         prev_header = Some(header);
+        if a.parts && out.enhanced {
+            // Template matching alone: is each true part of a link in view among this enhanced
+            // image's template detections (same type, fan plane, within d/2)?
+            let pose = SonarPose {
+                position_ned_m: header.nav_position_ned_m,
+                orientation_rad: header.nav_orientation_rad,
+                mounting: header.mounting,
+                altitude_m: altitude,
+            };
+            let (hx, hy) = pose.horizontal_axes();
+            let o = pose.sonar_origin_ned();
+            let zp = pose.seabed_z_ned() - det.config().part_height_m();
+            let d = det.config().link.bar_diameter_m;
+            for &li in &footprint {
+                let Some(l) = world.scene.links.get(li) else {
+                    continue;
+                };
+                for (t, q) in true_parts(l, &pose, &det.config().link) {
+                    let w = [
+                        o.x + q[0] * hx[0] + q[1] * hy[0],
+                        o.y + q[0] * hx[1] + q[1] * hy[1],
+                        zp,
+                    ];
+                    let im = pose.world_to_image(w);
+                    let hit = out.template_detections.iter().any(|td| {
+                        td.part == t
+                            && (td.position_m[0] - im[0]).hypot(td.position_m[1] - im[1]) < 0.5 * d
+                    });
+                    let e = raw_recall.entry((l.id, t.name())).or_insert((0, 0));
+                    e.0 += 1;
+                    if hit {
+                        e.1 += 1;
+                    }
+                }
+            }
+        }
         let Some(cycle) = out.cycle else { continue };
         if a.parts {
             let pose = SonarPose {
@@ -528,6 +720,7 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
             }
         }
         let mut marks = Vec::new();
+        let mut detected_now = vec![false; truth.len()];
         for d in &cycle.detections {
             let c = Vector2::new(d.center_world_ned_m[0], d.center_world_ned_m[1]);
             let (best, dist) = truth
@@ -540,6 +733,7 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
                 );
             if dist > 0.5 * link_len || best == usize::MAX {
                 false_detections += 1;
+                false_scores.push(d.score);
                 tracing::info!(
                     frame = k,
                     x = c.x,
@@ -551,6 +745,8 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
                 );
             } else {
                 stats[best].errors.push(dist);
+                stats[best].scores.push(d.score);
+                detected_now[best] = true;
                 let e = c - truth[best];
                 tracing::debug!(
                     frame = k,
@@ -563,6 +759,14 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
                 );
             }
             marks.push(d.center_sonar_m);
+        }
+        for &i in &footprint {
+            if let Some(st) = stats.get_mut(i) {
+                st.cycles_in_view += 1;
+                if detected_now[i] {
+                    st.cycles_detected += 1;
+                }
+            }
         }
         if let Some(dir) = &a.dump {
             if let (Some(img), Some(map)) = (det.last_enhanced(), det.polar_map()) {
@@ -593,6 +797,9 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
     let ms_per_frame = busy.as_secs_f64() * 1e3 / frames_run as f64;
     let links_in_view = stats.iter().filter(|s| s.in_view).count();
     let links_detected = stats.iter().filter(|s| !s.errors.is_empty()).count();
+    let cycles_in_view: usize = stats.iter().map(|s| s.cycles_in_view).sum();
+    let cycles_detected: usize = stats.iter().map(|s| s.cycles_detected).sum();
+    let cycle_recall = (cycles_in_view > 0).then(|| cycles_detected as f64 / cycles_in_view as f64);
     if a.json {
         let links: Vec<serde_json::Value> = stats
             .iter()
@@ -604,12 +811,17 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
                     "detections": s.errors.len(),
                     "mean_error_m": ms.map(|m| m.0),
                     "std_error_m": ms.map(|m| m.1),
+                    "min_score": s.scores.iter().copied().reduce(f64::min),
+                    "cycles_in_view": s.cycles_in_view,
+                    "cycles_detected": s.cycles_detected,
                 })
             })
             .collect();
         let v = serde_json::json!({
             "links": links,
             "false_detections": false_detections,
+            "false_max_score": false_scores.iter().copied().reduce(f64::max),
+            "cycle_recall": cycle_recall,
             "links_in_view": links_in_view,
             "links_detected": links_detected,
             "frames": frames_run,
@@ -653,17 +865,25 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
             per(st.grouping_identification_s)
         );
         println!();
-        println!("link  in view  detections  mean error (cm)");
+        println!("link  in view  detections  cycles detected/in view  min score  mean error (cm)");
         for (s, id) in stats.iter().zip(&ids) {
             let err = match mean_std(&s.errors) {
                 Some((m, sd)) => format!("{:.1} ± {:.1}", 100.0 * m, 100.0 * sd),
                 None => "–".to_string(),
             };
+            let min_score = s
+                .scores
+                .iter()
+                .copied()
+                .reduce(f64::min)
+                .map_or("–".to_string(), |v| format!("{v:.2}"));
             println!(
-                "{:>4}  {:>7}  {:>10}  {}",
+                "{:>4}  {:>7}  {:>10}  {:>23}  {:>9}  {}",
                 id + 1,
                 if s.in_view { "yes" } else { "no" },
                 s.errors.len(),
+                format!("{}/{}", s.cycles_detected, s.cycles_in_view),
+                min_score,
                 err
             );
         }
@@ -687,6 +907,11 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
             .map(|(_, id)| (id + 1).to_string())
             .collect();
         if a.parts {
+            println!();
+            println!(
+                "true parts among the template detections (enhanced images with the link in view):"
+            );
+            print_recall(&raw_recall);
             println!();
             println!("true parts found after grouping (cycles with the link in view):");
             let mut last = usize::MAX;
@@ -718,7 +943,20 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
             }
         }
         println!();
-        println!("false detections (farther than half a link from every link): {false_detections}");
+        println!(
+            "false detections (farther than half a link from every link): {false_detections}{}",
+            false_scores
+                .iter()
+                .copied()
+                .reduce(f64::max)
+                .map_or(String::new(), |v| format!(" (max score {v:.2})"))
+        );
+        if let Some(r) = cycle_recall {
+            println!(
+                "cycle recall (cycles detecting a link in the footprint): {cycles_detected}/{cycles_in_view} = {:.0} %",
+                100.0 * r
+            );
+        }
         println!(
             "links in view {links_in_view}, detected {links_detected}, never detected: {}",
             if never.is_empty() {
@@ -729,6 +967,25 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
         );
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// Prints per-link part recall lines (`link L: part found/in view ...`).
+fn print_recall(r: &BTreeMap<(usize, &'static str), (usize, usize)>) {
+    let mut last = usize::MAX;
+    let mut line = String::new();
+    for ((id, name), (n, ok)) in r {
+        if *id != last {
+            if !line.is_empty() {
+                println!("{line}");
+            }
+            line = format!("  link {:>2}:", id + 1);
+            last = *id;
+        }
+        line.push_str(&format!(" {name} {ok}/{n}"));
+    }
+    if !line.is_empty() {
+        println!("{line}");
+    }
 }
 
 /// Writes the enhanced image with detections (white crosses) and true link centres (grey
