@@ -297,6 +297,47 @@ fn two_lockstep_runs_with_one_seed_record_identical_logs() {
     assert!(logs[0].len() > 100_000);
     assert!(logs[0] == logs[1], "same seed, different logs");
     assert!(logs[0] != logs[2], "another seed, same log");
+
+    // `catena log dump` prints exactly the log's messages of the asked topics, in order.
+    let log = dir.join("r0").join("log.mcap");
+    let all = messages(&log);
+    let topic = &all.first().expect("messages").0;
+    let o = catena()
+        .args(["log", "dump", "--topic", topic.as_str()])
+        .arg(&log)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let dumped: Vec<serde_json::Value> = String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let expected: Vec<&(String, u64, serde_json::Value)> =
+        all.iter().filter(|m| &m.0 == topic).collect();
+    assert_eq!(dumped.len(), expected.len(), "topic {topic}");
+    for (d, e) in dumped.iter().zip(&expected) {
+        assert_eq!(d["topic"], serde_json::json!(topic));
+        assert_eq!(d["msg"], e.2);
+        assert!((d["t_s"].as_f64().unwrap() - e.1 as f64 * 1e-9).abs() < 1e-9);
+    }
+    // A prefix pattern and a time window narrow it down; a bad window is an error.
+    let o = catena()
+        .args(["log", "dump", "-t", "*", "--from-s", "1.0", "--to-s", "1.5"])
+        .arg(&log)
+        .output()
+        .unwrap();
+    let n = String::from_utf8_lossy(&o.stdout).lines().count();
+    let in_window = all
+        .iter()
+        .filter(|m| (1.0..=1.5).contains(&(m.1 as f64 * 1e-9)))
+        .count();
+    assert_eq!(n, in_window);
+    let o = catena()
+        .args(["log", "dump", "-t", "*", "--from-s", "2", "--to-s", "1"])
+        .arg(&log)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
 }
 
 #[test]

@@ -2,7 +2,7 @@
 //! the last waypoint is reached and no link is in view).
 //!
 //! When the recent link detections agree on the chain's direction, it also looks along the
-//! chain both ways. Always succeeds once the look-around is over, writing `new_links`: true as soon as the
+//! chain both ways, except back towards the waypoints already visited. Always succeeds once the look-around is over, writing `new_links`: true as soon as the
 //! planner holds a waypoint not yet visited (it then stops turning early), false when the
 //! whole sweep found nothing. Fails `nav_unavailable` if there is no navigation estimate.
 
@@ -11,6 +11,13 @@ use std::f64::consts::PI;
 use catena_engine::{Halt, Leaf, LeafCtx, LeafKind, LeafResult, PortSpec, PortType, Status};
 
 use crate::vehicle::{MotionRequest, Shared, StopOnHalt, RECENT_WINDOW_S};
+
+/// A sweep heading this close to the chain's axis counts as looking along it, rad (5 deg).
+const AXIS_COVERED_RAD: f64 = 0.087;
+
+/// An axis heading within this of the direction of the visited waypoints looks back, rad
+/// (60 deg).
+const BACK_RAD: f64 = 1.05;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Stage {
@@ -121,9 +128,33 @@ impl Leaf for TurnAround {
             // Beyond the paper: when the detected links agree on the chain's direction, look
             // along it both ways too (after a survey crossing, the chain lies abeam, outside
             // a +-45 deg sweep).
+            // A sweep heading within AXIS_COVERED_RAD of the axis already looks along it
+            // (the ARIS window is +-15 deg wide; the links lie up to ~0.3 m off the line).
+            // The way back along the chain (towards the visited waypoints) is skipped: links
+            // seen there are the ones already followed.
+            let back = link.waypoints().and_then(|w| {
+                let p = nav.position_ned_m;
+                let (mut x, mut y) = (0.0, 0.0);
+                for v in w.as_slice().iter().filter(|v| v.visited == 1) {
+                    let (dx, dy) = (v.position_ned_m[0] - p[0], v.position_ned_m[1] - p[1]);
+                    let d = dx.hypot(dy);
+                    if d > 0.5 {
+                        x += dx / d;
+                        y += dy / d;
+                    }
+                }
+                (x.hypot(y) > 0.0).then(|| y.atan2(x))
+            });
             if let Some(axis) = link.chain_axis_rad(RECENT_WINDOW_S) {
                 for h in [wrap(axis), wrap(axis + PI)] {
-                    if self.headings_rad.iter().all(|&k| wrap(k - h).abs() > 0.35) {
+                    if back.is_some_and(|b| wrap(h - b).abs() < BACK_RAD) {
+                        continue;
+                    }
+                    if self
+                        .headings_rad
+                        .iter()
+                        .all(|&k| wrap(k - h).abs() > AXIS_COVERED_RAD)
+                    {
                         self.headings_rad.push(h);
                     }
                 }

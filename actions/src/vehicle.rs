@@ -21,6 +21,13 @@ use catena_bus::msg::{
 /// How long detections are remembered for [`VehicleLink::recent_links`], s.
 pub const RECENT_WINDOW_S: f64 = 30.0;
 
+/// Link orientations within this of each other agree on the chain's axis, rad (15 deg).
+pub const AXIS_AGREEMENT_RAD: f64 = 0.26;
+/// The agreeing group must hold at least this share of the detections considered.
+pub const AXIS_MAJORITY: f64 = 0.6;
+/// At most this many (the newest) detections are considered for the axis.
+const AXIS_MAX_SAMPLES: usize = 200;
+
 /// Position request of one tick.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum MotionRequest {
@@ -171,21 +178,51 @@ impl VehicleLink {
     }
 
     /// Direction of the chain's axis (rad, modulo pi, NED yaw convention) from the orientations
-    /// of the links detected in the last `window_s`, when at least two agree (mean resultant
-    /// length of the doubled angles >= 0.8, i.e. within about +-20 deg).
+    /// of the links detected in the last `window_s`: the largest group of detections that agree
+    /// within [`AXIS_AGREEMENT_RAD`] (a robust mode, so that a few false detections across the
+    /// chain do not hide it), when it holds at least two detections and
+    /// [`AXIS_MAJORITY`] of them; the circular mean of that group.
     pub fn chain_axis_rad(&self, window_s: f64) -> Option<f64> {
+        self.chain_axis_near_rad(window_s, None)
+    }
+
+    /// As [`Self::chain_axis_rad`], from the detections within `near.1` m (horizontally) of
+    /// the point `near.0` (NED m) only, when given: the local direction of a chain that bends.
+    pub fn chain_axis_near_rad(&self, window_s: f64, near: Option<([f64; 3], f64)>) -> Option<f64> {
         let now = self.now_s;
-        let (mut c, mut s, mut n) = (0.0, 0.0, 0usize);
-        for (_, _, o) in self
+        // Doubled angles make orientations modulo pi into directions modulo 2 pi. The newest
+        // AXIS_MAX_SAMPLES only: the mode search is quadratic.
+        let doubled: Vec<(f64, f64)> = self
             .recent_links
             .iter()
-            .filter(|(t, _, _)| now - t <= window_s)
-        {
-            c += (2.0 * o).cos();
-            s += (2.0 * o).sin();
-            n += 1;
+            .rev()
+            .filter(|(t, p, _)| {
+                now - t <= window_s && near.is_none_or(|(q, r)| horizontal_distance(*p, q) <= r)
+            })
+            .take(AXIS_MAX_SAMPLES)
+            .map(|(_, _, o)| ((2.0 * o).cos(), (2.0 * o).sin()))
+            .collect();
+        let n = doubled.len();
+        if n < 2 {
+            return None;
         }
-        if n < 2 || ((c * c + s * s).sqrt() / n as f64) < 0.8 {
+        let agree = (2.0 * AXIS_AGREEMENT_RAD).cos();
+        let mut best = (0usize, 0.0, 0.0);
+        for &(ci, si) in &doubled {
+            let (mut k, mut c, mut s) = (0usize, 0.0, 0.0);
+            for &(cj, sj) in &doubled {
+                if ci * cj + si * sj >= agree {
+                    k += 1;
+                    c += cj;
+                    s += sj;
+                }
+            }
+            if k > best.0 {
+                best = (k, c, s);
+            }
+        }
+        let (k, c, s) = best;
+        if k < 2 || (k as f64) < AXIS_MAJORITY * n as f64 {
             return None;
         }
         Some(0.5 * s.atan2(c))

@@ -5,7 +5,7 @@ use std::cell::RefCell;
 use std::path::Path;
 use std::rc::Rc;
 
-use catena_actions::vehicle::{Shared, VehicleLink};
+use catena_actions::vehicle::{MotionRequest, Shared, VehicleLink};
 use catena_bus::msg::{
     ControlMode, ControllerStatus, LinkDetections, NavState, Waypoint, Waypoints, YawMode,
 };
@@ -271,4 +271,91 @@ fn turn_around_also_looks_along_the_detected_chain_axis() {
         vec![-45, 45, 70, -110, 0],
         "left, right, along the chain both ways, back"
     );
+}
+
+fn detections_with_orientations(points: &[([f64; 2], f64)]) -> LinkDetections {
+    let mut d = LinkDetections {
+        count: points.len() as u32,
+        ..Default::default()
+    };
+    for (i, (p, o)) in points.iter().enumerate() {
+        d.detections[i].center_world_ned_m = [p[0], p[1], 15.0];
+        d.detections[i].orientation_world_rad = *o;
+    }
+    d
+}
+
+#[test]
+fn chain_axis_survives_a_few_crosswise_false_detections() {
+    let link: Shared = Rc::new(RefCell::new(VehicleLink::new()));
+    let axis = 70f64.to_radians();
+    let mut l = link.borrow_mut();
+    l.set_time(1.0);
+    // Five links along the axis (+-3 deg), two false detections across it.
+    let mut pts: Vec<([f64; 2], f64)> = (0..5)
+        .map(|i| {
+            (
+                [i as f64 * 0.2, i as f64 * 0.5],
+                axis + (i as f64 - 2.0) * 0.025,
+            )
+        })
+        .collect();
+    pts.push(([1.0, 1.2], -15f64.to_radians()));
+    pts.push(([1.1, 1.2], -14f64.to_radians()));
+    l.on_detections(&detections_with_orientations(&pts));
+    let got = l.chain_axis_rad(30.0).expect("an axis");
+    assert!((got - axis).abs() < 0.02, "{} deg", got.to_degrees());
+    // Near the false pair only: they agree with each other but not with a majority there.
+    let near = l.chain_axis_near_rad(30.0, Some(([1.05, 1.2, 15.0], 0.3)));
+    assert!(
+        near.map(|a| (a.to_degrees() + 14.5).abs() < 1.0)
+            .unwrap_or(false),
+        "{near:?}"
+    );
+    // Half and half: no majority, no axis.
+    l.set_time(100.0);
+    l.on_detections(&detections_with_orientations(&[
+        ([0.0, 0.0], 0.0),
+        ([0.0, 0.5], 0.0),
+        ([0.0, 1.0], 1.5),
+        ([0.0, 1.5], 1.5),
+        ([0.0, 2.0], 0.8),
+    ]));
+    assert_eq!(l.chain_axis_rad(30.0), None);
+}
+
+#[test]
+fn centre_last_link_looks_ahead_along_the_chain_when_the_link_is_near() {
+    let (mut t, link) = tree("mission: t\nmain:\n  CenterLastLinkInView: { lookahead_m: 2.0 }\n");
+    let axis = 70f64.to_radians();
+    let farthest = [1.0, 0.2, 15.0];
+    {
+        let mut l = link.borrow_mut();
+        l.set_time(1.0);
+        l.on_nav(&nav(0.0, 0.0, 0.0));
+        l.on_detections(&detections_with_orientations(&[
+            ([1.0, 0.2], axis),
+            ([0.9, -0.3], axis + 0.02),
+        ]));
+        let mut w = waypoints(&[[0.9, -0.3], [1.0, 0.2]], 0);
+        w.farthest_ned_m = farthest;
+        w.has_farthest = 1;
+        l.on_waypoints(&w);
+    }
+    assert_eq!(t.tick(1.0).status, Status::Running);
+    // FollowLinkWaypoints' half of the dual controller, in the same tick.
+    link.borrow_mut().request_motion(MotionRequest::Waypoint {
+        target_ned_m: [0.9, -0.3, 15.0],
+        altitude_m: Some(1.0),
+        speed_m_s: 0.1,
+        tolerance_m: 0.3,
+    });
+    let goal = link.borrow_mut().take_outbox().goal.expect("a goal");
+    assert_eq!(goal.yaw_mode, YawMode::LookAt as u8);
+    let p = goal.look_at_ned_m;
+    let r = (p[0].powi(2) + p[1].powi(2)).sqrt();
+    assert!((r - 2.0).abs() < 1e-6, "look-at {p:?} at {r} m");
+    // On the chain's line through the farthest link, beyond it (away from the vehicle).
+    let (dx, dy) = (p[0] - farthest[0], p[1] - farthest[1]);
+    assert!((dy.atan2(dx) - axis).abs() < 0.02, "{p:?}");
 }

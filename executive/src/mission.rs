@@ -177,7 +177,7 @@ impl MissionHook for TreeHook {
         for m in self.truth.take(step) {
             self.collector.on_truth(&m, following);
         }
-        if step.index % self.tick_every != 0 {
+        if !step.index.is_multiple_of(self.tick_every) {
             return Ok(ControlFlow::Continue(()));
         }
 

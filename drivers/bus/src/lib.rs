@@ -30,4 +30,7 @@ pub use msg::{Header, InvalidMessage, Validate};
 pub use node::{BusNode, ClockSource, NodeConfig, Step, StepWait};
 pub use params::{ParamError, Params};
 pub use pubsub::{FlsFrame, FlsPublisher, FlsSubscriber, Message, Publisher, Subscriber};
-pub use record::{read_log_info, LogInfo, RecordError, Recorder, RecorderOptions, TopicInfo};
+pub use record::{
+    read_log_info, read_log_messages, LogInfo, LoggedMessage, RecordError, Recorder,
+    RecorderOptions, TopicInfo,
+};

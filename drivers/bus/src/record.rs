@@ -621,69 +621,28 @@ pub struct LogInfo {
 /// before using it. A truncated file yields everything up to its last complete chunk and a
 /// `problem`; only a file that is not MCAP at all is an error.
 pub fn read_log_info(path: &Path) -> Result<LogInfo, RecordError> {
-    let io_err = |e: std::io::Error| RecordError::Io {
-        path: path.to_path_buf(),
-        error: e,
-    };
-    let mut file = File::open(path).map_err(io_err)?;
-    let file_bytes = file.metadata().map_err(io_err)?.len();
-    let mut reader = LinearReader::new_with_options(
-        LinearReaderOptions::default()
-            .with_prevalidate_chunk_crcs(true)
-            .with_record_length_limit(1 << 30),
-    );
     let mut schemas: BTreeMap<u16, String> = BTreeMap::new();
     let mut channels: BTreeMap<u16, (String, u16, String)> = BTreeMap::new();
     let mut stats: BTreeMap<u16, (u64, u64, u64)> = BTreeMap::new();
     let mut metadata = BTreeMap::new();
-    let mut problem = None;
-    let mut records = 0u64;
-    while let Some(event) = reader.next_event() {
-        match event {
-            Ok(LinearReadEvent::ReadRequest(n)) => {
-                let buf = reader.insert(n);
-                let got = file.read(buf).map_err(io_err)?;
-                reader.notify_read(got);
-            }
-            Ok(LinearReadEvent::Record { opcode, data }) => {
-                records += 1;
-                match mcap::parse_record(opcode, data) {
-                    Ok(mcap::records::Record::Schema { header, .. }) => {
-                        schemas.insert(header.id, header.name);
-                    }
-                    Ok(mcap::records::Record::Channel(c)) => {
-                        channels.insert(c.id, (c.topic, c.schema_id, c.message_encoding));
-                    }
-                    Ok(mcap::records::Record::Message { header, .. }) => {
-                        let e = stats.entry(header.channel_id).or_insert((0, u64::MAX, 0));
-                        e.0 += 1;
-                        e.1 = e.1.min(header.log_time);
-                        e.2 = e.2.max(header.log_time);
-                    }
-                    Ok(mcap::records::Record::Metadata(m)) => {
-                        metadata.insert(m.name, m.metadata);
-                    }
-                    Ok(_) => {}
-                    Err(e) => {
-                        problem = Some(format!("bad record after {records} records: {e}"));
-                        break;
-                    }
-                }
-            }
-            Err(e) => {
-                if records == 0 {
-                    return Err(mcap_err(path, e));
-                }
-                problem = Some(match e {
-                    mcap::McapError::UnexpectedEof => format!(
-                        "file ends early ({file_bytes} bytes): read up to its last complete chunk"
-                    ),
-                    e => format!("{e}: read up to the last complete chunk before it"),
-                });
-                break;
-            }
+    let (file_bytes, problem) = read_records(path, |record| match record {
+        mcap::records::Record::Schema { header, .. } => {
+            schemas.insert(header.id, header.name);
         }
-    }
+        mcap::records::Record::Channel(c) => {
+            channels.insert(c.id, (c.topic, c.schema_id, c.message_encoding));
+        }
+        mcap::records::Record::Message { header, .. } => {
+            let e = stats.entry(header.channel_id).or_insert((0, u64::MAX, 0));
+            e.0 += 1;
+            e.1 = e.1.min(header.log_time);
+            e.2 = e.2.max(header.log_time);
+        }
+        mcap::records::Record::Metadata(m) => {
+            metadata.insert(m.name, m.metadata);
+        }
+        _ => {}
+    })?;
     let mut topics: Vec<TopicInfo> = channels
         .iter()
         .map(|(id, (topic, schema_id, enc))| {
@@ -712,4 +671,104 @@ pub fn read_log_info(path: &Path) -> Result<LogInfo, RecordError> {
         metadata,
         topics,
     })
+}
+
+/// One logged message, as [`read_log_messages`] hands it over.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoggedMessage<'a> {
+    pub topic: &'a str,
+    pub schema: &'a str,
+    pub message_encoding: &'a str,
+    /// Bus time of the message, ns.
+    pub log_time_ns: u64,
+    pub data: &'a [u8],
+}
+
+/// Streams the messages of `path` whose topic `want` accepts to `f`, in file order, validating
+/// each chunk's CRC first. Returns the reason reading stopped early for a truncated file
+/// (everything up to its last complete chunk was delivered); only a file that is not MCAP at
+/// all is an error.
+pub fn read_log_messages(
+    path: &Path,
+    mut want: impl FnMut(&str) -> bool,
+    mut f: impl FnMut(LoggedMessage<'_>),
+) -> Result<Option<String>, RecordError> {
+    let mut schemas: BTreeMap<u16, String> = BTreeMap::new();
+    // channel id -> (topic, schema name, encoding), for the wanted channels only.
+    let mut channels: BTreeMap<u16, (String, String, String)> = BTreeMap::new();
+    let (_, problem) = read_records(path, |record| match record {
+        mcap::records::Record::Schema { header, .. } => {
+            schemas.insert(header.id, header.name);
+        }
+        mcap::records::Record::Channel(c) if want(&c.topic) => {
+            let schema = schemas.get(&c.schema_id).cloned().unwrap_or_default();
+            channels.insert(c.id, (c.topic, schema, c.message_encoding));
+        }
+        mcap::records::Record::Message { header, data } => {
+            if let Some((topic, schema, enc)) = channels.get(&header.channel_id) {
+                f(LoggedMessage {
+                    topic,
+                    schema,
+                    message_encoding: enc,
+                    log_time_ns: header.log_time,
+                    data: &data,
+                });
+            }
+        }
+        _ => {}
+    })?;
+    Ok(problem)
+}
+
+/// Reads every record of `path` (chunks decompressed, CRCs checked first) into `f`. Returns
+/// the file size and, for a file cut short, why reading stopped.
+fn read_records(
+    path: &Path,
+    mut f: impl FnMut(mcap::records::Record<'_>),
+) -> Result<(u64, Option<String>), RecordError> {
+    let io_err = |e: std::io::Error| RecordError::Io {
+        path: path.to_path_buf(),
+        error: e,
+    };
+    let mut file = File::open(path).map_err(io_err)?;
+    let file_bytes = file.metadata().map_err(io_err)?.len();
+    let mut reader = LinearReader::new_with_options(
+        LinearReaderOptions::default()
+            .with_prevalidate_chunk_crcs(true)
+            .with_record_length_limit(1 << 30),
+    );
+    let mut problem = None;
+    let mut records = 0u64;
+    while let Some(event) = reader.next_event() {
+        match event {
+            Ok(LinearReadEvent::ReadRequest(n)) => {
+                let buf = reader.insert(n);
+                let got = file.read(buf).map_err(io_err)?;
+                reader.notify_read(got);
+            }
+            Ok(LinearReadEvent::Record { opcode, data }) => {
+                records += 1;
+                match mcap::parse_record(opcode, data) {
+                    Ok(r) => f(r),
+                    Err(e) => {
+                        problem = Some(format!("bad record after {records} records: {e}"));
+                        break;
+                    }
+                }
+            }
+            Err(e) => {
+                if records == 0 {
+                    return Err(mcap_err(path, e));
+                }
+                problem = Some(match e {
+                    mcap::McapError::UnexpectedEof => format!(
+                        "file ends early ({file_bytes} bytes): read up to its last complete chunk"
+                    ),
+                    e => format!("{e}: read up to the last complete chunk before it"),
+                });
+                break;
+            }
+        }
+    }
+    Ok((file_bytes, problem))
 }

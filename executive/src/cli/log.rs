@@ -13,11 +13,33 @@ pub enum LogCommand {
         /// The log, e.g. runs/<run>/log.mcap (or the run directory).
         path: PathBuf,
     },
+    /// Messages of some topics as JSON lines: {"t_s": bus time, "topic": .., "msg": ..}.
+    /// A log cut short is read up to its last complete chunk (said on stderr).
+    Dump {
+        /// The log, e.g. runs/<run>/log.mcap (or the run directory).
+        path: PathBuf,
+        /// Topic to print (repeat for several); a trailing `*` matches a prefix, e.g.
+        /// `sensors/*`. Required: the FLS images alone are hundreds of MB.
+        #[arg(long = "topic", short = 't', required = true)]
+        topics: Vec<String>,
+        /// Only messages at or after this bus time, s.
+        #[arg(long, default_value_t = 0.0)]
+        from_s: f64,
+        /// Only messages at or before this bus time, s.
+        #[arg(long, default_value_t = f64::INFINITY)]
+        to_s: f64,
+    },
 }
 
 pub fn run(c: LogCommand) -> anyhow::Result<ExitCode> {
     match c {
         LogCommand::Info { path } => info(path),
+        LogCommand::Dump {
+            path,
+            topics,
+            from_s,
+            to_s,
+        } => dump(path, &topics, from_s, to_s),
     }
 }
 
@@ -25,12 +47,77 @@ fn fmt_time(ns: u64) -> String {
     format!("{:.3} s", ns as f64 * 1e-9)
 }
 
-fn info(path: PathBuf) -> anyhow::Result<ExitCode> {
-    let path = if path.is_dir() {
+fn log_path(path: PathBuf) -> PathBuf {
+    if path.is_dir() {
         path.join("log.mcap")
     } else {
         path
-    };
+    }
+}
+
+/// True when `topic` is one of `patterns` (a trailing `*` matches a prefix).
+fn topic_matches(patterns: &[String], topic: &str) -> bool {
+    patterns.iter().any(|p| match p.strip_suffix('*') {
+        Some(prefix) => topic.starts_with(prefix),
+        None => p == topic,
+    })
+}
+
+fn dump(path: PathBuf, topics: &[String], from_s: f64, to_s: f64) -> anyhow::Result<ExitCode> {
+    use std::io::Write;
+    if from_s.is_nan() || to_s.is_nan() || from_s > to_s {
+        anyhow::bail!("--from-s {from_s} must not be after --to-s {to_s}");
+    }
+    let path = log_path(path);
+    let stdout = std::io::stdout();
+    let mut out = std::io::BufWriter::new(stdout.lock());
+    let mut write_error = None;
+    let mut printed = 0u64;
+    let problem = catena_bus::read_log_messages(
+        &path,
+        |t| topic_matches(topics, t),
+        |m| {
+            let t_s = m.log_time_ns as f64 * 1e-9;
+            if write_error.is_some() || t_s < from_s || t_s > to_s {
+                return;
+            }
+            let msg = if m.message_encoding == "json" {
+                serde_json::from_slice::<serde_json::Value>(m.data).unwrap_or_else(
+                    |e| serde_json::json!({ "undecodable": e.to_string(), "bytes": m.data.len() }),
+                )
+            } else {
+                serde_json::json!({ "encoding": m.message_encoding, "bytes": m.data.len() })
+            };
+            let line = serde_json::json!({ "t_s": t_s, "topic": m.topic, "msg": msg });
+            if let Err(e) = writeln!(out, "{line}") {
+                write_error = Some(e);
+            }
+            printed += 1;
+        },
+    )?;
+    if let Some(e) = write_error {
+        // A closed pipe (`| head`) is a normal way to stop reading.
+        if e.kind() != std::io::ErrorKind::BrokenPipe {
+            return Err(e.into());
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
+    out.flush().ok();
+    if let Some(p) = problem {
+        eprintln!("{}: truncated: {p}", path.display());
+    }
+    if printed == 0 {
+        eprintln!(
+            "{}: no message on {} (see `catena log info`)",
+            path.display(),
+            topics.join(", ")
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn info(path: PathBuf) -> anyhow::Result<ExitCode> {
+    let path = log_path(path);
     let info = read_log_info(&path)?;
     println!(
         "file:      {} ({} bytes)",

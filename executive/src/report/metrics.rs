@@ -25,6 +25,30 @@ pub struct TrackSample {
     pub following: bool,
 }
 
+/// One link detection as the vehicle placed it, with the navigation error of that moment.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Detection {
+    /// Where the detector put the link: NED m, through the navigation estimate at ping time.
+    pub position_ned_m: [f64; 3],
+    /// Navigation estimate minus true vehicle position at that ping, NED m (`None` when the
+    /// truth of that frame was not seen).
+    pub nav_error_ned_m: Option<[f64; 3]>,
+}
+
+impl Detection {
+    /// The detection with the navigation error taken out: the detector's and the planner's own
+    /// error, as if the vehicle had known where it was.
+    fn nav_corrected(&self) -> Option<[f64; 3]> {
+        self.nav_error_ned_m.map(|e| {
+            [
+                self.position_ned_m[0] - e[0],
+                self.position_ned_m[1] - e[1],
+                self.position_ned_m[2] - e[2],
+            ]
+        })
+    }
+}
+
 /// Per-link detection figures.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct LinkFigures {
@@ -33,6 +57,11 @@ pub struct LinkFigures {
     /// Mean horizontal distance of the detections assigned to this link from its true centre,
     /// m; `None` when it was never detected.
     pub mean_error_m: Option<f64>,
+    /// With each detection's navigation error taken out (the detector's own error; each
+    /// detection then assigned to the link nearest its corrected position): how many, and
+    /// their mean distance from this link's centre, m.
+    pub detections_nav_corrected: usize,
+    pub mean_error_nav_corrected_m: Option<f64>,
 }
 
 /// A planner waypoint with its error.
@@ -43,6 +72,9 @@ pub struct WaypointFigures {
     pub z: f64,
     /// Horizontal distance to the nearest true link centre, m.
     pub error_m: f64,
+    /// The same after taking out the mean navigation error of the detections within half a
+    /// link of the waypoint (the clustering's own error); `None` without such detections.
+    pub error_nav_corrected_m: Option<f64>,
 }
 
 /// Everything in `report.json` that is computed (the run's identity and outcome are added by
@@ -51,6 +83,8 @@ pub struct WaypointFigures {
 pub struct Figures {
     pub links_total: usize,
     pub links_detected: usize,
+    /// Links with at least one detection once the navigation error is taken out.
+    pub links_detected_nav_corrected: usize,
     pub links_visited: usize,
     pub detections: usize,
     /// Detections farther than half a link from every true link.
@@ -60,7 +94,13 @@ pub struct Figures {
     /// Waypoints farther than half a link from every true link.
     pub false_waypoints: usize,
     pub mean_waypoint_error_m: Option<f64>,
-    /// Distance of the true vehicle track from the true chain centre-line while following, m.
+    pub mean_waypoint_error_nav_corrected_m: Option<f64>,
+    /// Horizontal navigation error (estimate minus truth) at the pings of the detections, m:
+    /// the part of the waypoint errors that the detector and planner cannot see.
+    pub nav_error_at_detections_mean_m: Option<f64>,
+    pub nav_error_at_detections_max_m: Option<f64>,
+    /// Distance of the true vehicle track from the true chain centre-line while following
+    /// (from [`TrackSample::following`]: the first waypoint reached to the end), m.
     pub cross_track_rms_m: Option<f64>,
     pub cross_track_max_m: Option<f64>,
 }
@@ -109,31 +149,46 @@ pub fn compute(
     links: &[TrueLink],
     chain_line: &[[f64; 3]],
     track: &[TrackSample],
-    detections_ned_m: &[[f64; 3]],
+    detections: &[Detection],
     waypoints_ned_m: &[[f64; 3]],
     visit_tolerance_m: f64,
 ) -> Figures {
-    let mut per_link: Vec<(usize, f64)> = vec![(0, 0.0); links.len()];
+    // Per link: (detections, sum of errors, corrected detections, sum of corrected errors).
+    let mut per_link: Vec<(usize, f64, usize, f64)> = vec![(0, 0.0, 0, 0.0); links.len()];
     let mut false_detections = 0;
-    for &d in detections_ned_m {
-        match nearest(links, d) {
+    for d in detections {
+        match nearest(links, d.position_ned_m) {
             Some((i, e)) if e <= links[i].length_m / 2.0 => {
                 per_link[i].0 += 1;
                 per_link[i].1 += e;
             }
             _ => false_detections += 1,
         }
+        // Corrected, a detection may belong to another link: drift along the chain moves
+        // detections towards the neighbouring link.
+        if let Some((i, e)) = d.nav_corrected().and_then(|c| nearest(links, c)) {
+            if e <= links[i].length_m / 2.0 {
+                per_link[i].2 += 1;
+                per_link[i].3 += e;
+            }
+        }
     }
     let per_link_figures: Vec<LinkFigures> = links
         .iter()
         .zip(&per_link)
-        .map(|(l, &(n, sum))| LinkFigures {
+        .map(|(l, &(n, sum, nc, sum_c))| LinkFigures {
             id: l.id,
             detections: n,
             mean_error_m: (n > 0).then(|| sum / n as f64),
+            detections_nav_corrected: nc,
+            mean_error_nav_corrected_m: (nc > 0).then(|| sum_c / nc as f64),
         })
         .collect();
-    let links_detected = per_link.iter().filter(|(n, _)| *n > 0).count();
+    let nav_errors: Vec<f64> = detections
+        .iter()
+        .filter_map(|d| d.nav_error_ned_m.map(|e| e[0].hypot(e[1])))
+        .collect();
+    let links_detected = per_link.iter().filter(|l| l.0 > 0).count();
 
     let links_visited = links
         .iter()
@@ -152,11 +207,33 @@ pub fn compute(
             if i == usize::MAX || e > links[i].length_m / 2.0 {
                 false_waypoints += 1;
             }
+            // The navigation error of the detections that make up this waypoint.
+            let half = links.first().map(|l| l.length_m / 2.0).unwrap_or(0.0);
+            let (mut n, mut sum) = (0usize, [0.0; 3]);
+            for d in detections {
+                if let Some(ne) = d.nav_error_ned_m {
+                    if dist2(d.position_ned_m, w) <= half {
+                        n += 1;
+                        (0..3).for_each(|k| sum[k] += ne[k]);
+                    }
+                }
+            }
+            let error_nav_corrected_m = (n > 0)
+                .then(|| {
+                    let c = [
+                        w[0] - sum[0] / n as f64,
+                        w[1] - sum[1] / n as f64,
+                        w[2] - sum[2] / n as f64,
+                    ];
+                    nearest(links, c).map(|(_, e)| e)
+                })
+                .flatten();
             WaypointFigures {
                 x: w[0],
                 y: w[1],
                 z: w[2],
                 error_m: e,
+                error_nav_corrected_m,
             }
         })
         .collect();
@@ -165,8 +242,12 @@ pub fn compute(
         .filter(|w| w.error_m.is_finite())
         .map(|w| w.error_m)
         .collect();
-    let mean_waypoint_error_m =
-        (!true_wp.is_empty()).then(|| true_wp.iter().sum::<f64>() / true_wp.len() as f64);
+    let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
+    let mean_waypoint_error_m = mean(&true_wp);
+    let corrected_wp: Vec<f64> = waypoints
+        .iter()
+        .filter_map(|w| w.error_nav_corrected_m)
+        .collect();
 
     let cross: Vec<f64> = track
         .iter()
@@ -180,13 +261,17 @@ pub fn compute(
     Figures {
         links_total: links.len(),
         links_detected,
+        links_detected_nav_corrected: per_link.iter().filter(|l| l.2 > 0).count(),
         links_visited,
-        detections: detections_ned_m.len(),
+        detections: detections.len(),
         false_detections,
         per_link: per_link_figures,
         waypoints,
         false_waypoints,
         mean_waypoint_error_m,
+        mean_waypoint_error_nav_corrected_m: mean(&corrected_wp),
+        nav_error_at_detections_mean_m: mean(&nav_errors),
+        nav_error_at_detections_max_m: nav_errors.iter().copied().max_by(f64::total_cmp),
         cross_track_rms_m,
         cross_track_max_m,
     }
@@ -209,12 +294,19 @@ mod tests {
     #[test]
     fn detections_are_assigned_within_half_a_link_and_others_are_false() {
         let links = chain(3);
-        let dets = [
+        let nav_error = Some([0.03, 0.0, 0.0]);
+        let dets: Vec<Detection> = [
             [0.03, 0.0, 15.0],
             [0.0, 0.05, 15.0],
             [1.0, 0.02, 15.0],
             [5.0, 5.0, 15.0],
-        ];
+        ]
+        .into_iter()
+        .map(|p| Detection {
+            position_ned_m: p,
+            nav_error_ned_m: nav_error,
+        })
+        .collect();
         let f = compute(&links, &[], &[], &dets, &[], 0.3);
         assert_eq!(f.detections, 4);
         assert_eq!(f.false_detections, 1);
@@ -222,6 +314,10 @@ mod tests {
         assert_eq!(f.per_link[0].detections, 2);
         assert!((f.per_link[0].mean_error_m.unwrap() - 0.04).abs() < 1e-12);
         assert_eq!(f.per_link[1].mean_error_m, None);
+        // Corrected: (0, 0) and (-0.03, 0.05) from link 0.
+        let c = (0.0 + 0.03f64.hypot(0.05)) / 2.0;
+        assert!((f.per_link[0].mean_error_nav_corrected_m.unwrap() - c).abs() < 1e-12);
+        assert!((f.nav_error_at_detections_mean_m.unwrap() - 0.03).abs() < 1e-12);
     }
 
     #[test]
@@ -236,10 +332,17 @@ mod tests {
             })
             .collect();
         let wps = [[0.0, 0.02, 15.0], [0.5, -0.04, 15.0], [3.0, 0.0, 15.0]];
-        let f = compute(&links, &line, &track, &[], &wps, 0.3);
+        // Two detections behind the first waypoint, placed 0.1 m east by the navigation.
+        let dets = [[0.0, 0.1, 15.0], [0.0, 0.14, 15.0]].map(|p| Detection {
+            position_ned_m: p,
+            nav_error_ned_m: Some([0.0, 0.1, 0.0]),
+        });
+        let f = compute(&links, &line, &track, &dets, &wps, 0.3);
         assert_eq!(f.links_visited, 2); // the track ends at 0.6 m: link 2 at 1.0 m is not reached
         assert_eq!(f.false_waypoints, 1);
         assert!((f.waypoints[0].error_m - 0.02).abs() < 1e-12);
+        assert!((f.waypoints[0].error_nav_corrected_m.unwrap() - 0.08).abs() < 1e-12);
+        assert_eq!(f.waypoints[2].error_nav_corrected_m, None);
         assert!((f.cross_track_rms_m.unwrap() - 0.1).abs() < 1e-12);
         assert!((f.cross_track_max_m.unwrap() - 0.1).abs() < 1e-12);
     }

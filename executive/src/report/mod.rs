@@ -7,6 +7,7 @@
 pub mod canvas;
 pub mod metrics;
 
+use std::collections::BTreeMap;
 use std::path::Path;
 
 use anyhow::Context;
@@ -16,7 +17,7 @@ use catena_sim::world::World;
 use serde::Serialize;
 
 use canvas::Canvas;
-use metrics::{Figures, TrackSample, TrueLink};
+use metrics::{Detection, Figures, TrackSample, TrueLink};
 
 /// Collects what the report needs while the mission runs.
 pub struct Collector {
@@ -25,7 +26,13 @@ pub struct Collector {
     truth: GroundTruth,
     track: Vec<TrackSample>,
     nav_track: Vec<[f64; 3]>,
-    detections: Vec<[f64; 3]>,
+    detections: Vec<Detection>,
+    /// True vehicle position at each FLS frame (index -> NED m), to tell the navigation error
+    /// behind each detection.
+    frame_truth: BTreeMap<u64, [f64; 3]>,
+    /// Bus time at which the planner first reported a waypoint visited: the vehicle is on the
+    /// chain, and the cross-track figures start.
+    on_chain_since_s: Option<f64>,
     last_waypoints: Option<Waypoints>,
     failure_message: Option<String>,
     visit_tolerance_m: f64,
@@ -42,6 +49,9 @@ pub struct Report {
     pub seed: u64,
     #[serde(flatten)]
     pub figures: Figures,
+    /// Bus time of the first waypoint reached, s: cross-track figures are over the following
+    /// phases from then on (the approach from the survey to the chain is not following it).
+    pub cross_track_from_s: Option<f64>,
     pub sim_time_s: f64,
     pub wall_time_s: f64,
     pub speedup: f64,
@@ -59,15 +69,23 @@ impl Collector {
             track: Vec::new(),
             nav_track: Vec::new(),
             detections: Vec::new(),
+            frame_truth: BTreeMap::new(),
+            on_chain_since_s: None,
             last_waypoints: None,
             failure_message: None,
             visit_tolerance_m,
         })
     }
 
+    /// `following`: the mission is in a chain-following phase.
     pub fn on_truth(&mut self, t: &SimTruth, following: bool) {
+        // The first truth message that reports a frame is the one of the step it was rendered in.
+        self.frame_truth
+            .entry(t.fls_frame_index)
+            .or_insert(t.position_ned_m);
         // One sample per 0.1 s of simulated time is plenty for the figures and the plot.
         let time_s = t.header.stamp_s();
+        let following = following && self.on_chain_since_s.is_some_and(|s| time_s >= s);
         if let Some(last) = self.track.last() {
             if time_s - last.time_s < 0.1 {
                 return;
@@ -81,8 +99,16 @@ impl Collector {
     }
 
     pub fn on_detections(&mut self, d: &LinkDetections) {
+        let truth = self.frame_truth.get(&d.frame_index);
+        let nav_error_ned_m = truth.map(|t| {
+            let n = d.nav_position_ned_m;
+            [n[0] - t[0], n[1] - t[1], n[2] - t[2]]
+        });
         for l in d.as_slice() {
-            self.detections.push(l.center_world_ned_m);
+            self.detections.push(Detection {
+                position_ned_m: l.center_world_ned_m,
+                nav_error_ned_m,
+            });
         }
         if d.count > 0 || self.nav_track.is_empty() {
             self.nav_track.push(d.nav_position_ned_m);
@@ -90,6 +116,9 @@ impl Collector {
     }
 
     pub fn on_waypoints(&mut self, w: &Waypoints) {
+        if self.on_chain_since_s.is_none() && w.as_slice().iter().any(|p| p.visited == 1) {
+            self.on_chain_since_s = Some(w.header.stamp_s());
+        }
         self.last_waypoints = Some(*w);
     }
 
@@ -155,6 +184,7 @@ impl Collector {
             world: self.world_name.clone(),
             seed: self.seed,
             figures: self.figures(),
+            cross_track_from_s: self.on_chain_since_s,
             sim_time_s,
             wall_time_s,
             speedup: if wall_time_s > 0.0 {
@@ -245,7 +275,8 @@ impl Collector {
             .collect();
         c.polyline(&track, canvas::BLUE, 2.0);
         for d in &self.detections {
-            c.disc(d[0], d[1], 2.0, canvas::GREEN);
+            let p = d.position_ned_m;
+            c.disc(p[0], p[1], 2.0, canvas::GREEN);
         }
         for w in self.waypoints_ned() {
             c.disc(w[0], w[1], 4.0, canvas::RED);
