@@ -272,6 +272,24 @@ pub struct IdentifyConfig {
     /// Accept a link on edge made of a single part (its end or its middle: one part of a link
     /// on edge fixes it, the middle even without the orientation).
     pub allow_single_on_edge: bool,
+    /// Chain context: a link with too few parts for the rules above (a flat link with two
+    /// parts, a link on edge with two parts or only its middle) is accepted when the link next
+    /// to it in the chain — the other pose, one pitch (inner length) away along its axis, same
+    /// orientation — shows parts where the dimensions put them, together at least 3 parts.
+    /// Seen across or obliquely, or from a fixed place, a link rarely shows 3 parts of one
+    /// side, but the interlaced ends of neighbouring links are the brightest echoes.
+    pub chain_context: bool,
+    /// Tolerance on the neighbour's centre (one pitch away), as a fraction of the outer width
+    /// (chains are slack: the pitch varies by the play of the links).
+    pub chain_pitch_tolerance: f64,
+    /// Fewest parts of the link itself for the chain context (2..=6).
+    pub chain_min_parts: usize,
+    /// Fewest parts of the neighbour for the chain context (1..=6).
+    pub chain_min_neighbour_parts: usize,
+    /// Largest angle between the link's and its neighbour's orientations, rad.
+    pub chain_angle_tolerance_rad: f64,
+    /// Verification (mean NCC, see `min_verification`) a chain-supported link must reach.
+    pub chain_min_verification: f64,
 }
 
 impl Default for IdentifyConfig {
@@ -286,6 +304,12 @@ impl Default for IdentifyConfig {
             min_parts_on_edge: 3,
             allow_single_part: false,
             allow_single_on_edge: false,
+            chain_context: true,
+            chain_pitch_tolerance: 0.25,
+            chain_min_parts: 2,
+            chain_min_neighbour_parts: 2,
+            chain_angle_tolerance_rad: 10f64.to_radians(),
+            chain_min_verification: 0.55,
         }
     }
 }
@@ -448,6 +472,14 @@ impl DetectorConfig {
             self.registration.max_deviation_rad,
         );
         pos("templates.echo_db", self.templates.echo_db);
+        pos(
+            "identify.chain_pitch_tolerance",
+            self.identify.chain_pitch_tolerance,
+        );
+        pos(
+            "identify.chain_angle_tolerance_rad",
+            self.identify.chain_angle_tolerance_rad,
+        );
         pos("templates.shadow_db", self.templates.shadow_db);
         pos(
             "matching.peak_separation_d",
@@ -467,6 +499,9 @@ impl DetectorConfig {
             if !(h.is_finite() && h >= 0.0) {
                 p.push(format!("projection.part_height_m: must be >= 0, got {h}"));
             }
+        }
+        if !self.identify.chain_min_verification.is_finite() {
+            p.push("identify.chain_min_verification: must be finite".to_string());
         }
         let l = &self.link;
         if l.outer_width_m.is_finite() && l.bar_diameter_m.is_finite() {
@@ -508,6 +543,18 @@ impl DetectorConfig {
             4,
         );
         range("identify.min_parts", self.identify.min_parts, 1, 6);
+        range(
+            "identify.chain_min_parts",
+            self.identify.chain_min_parts,
+            2,
+            6,
+        );
+        range(
+            "identify.chain_min_neighbour_parts",
+            self.identify.chain_min_neighbour_parts,
+            1,
+            6,
+        );
         range(
             "identify.min_parts_on_edge",
             self.identify.min_parts_on_edge,

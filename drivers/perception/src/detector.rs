@@ -593,6 +593,9 @@ impl LinkDetector {
                     if v < self.cfg.identify.min_verification {
                         return None;
                     }
+                    if l.chain_supported && v < self.cfg.identify.chain_min_verification {
+                        return None;
+                    }
                     l.score = v;
                     Some(l)
                 })

@@ -43,6 +43,9 @@ pub struct IdentifiedLink {
     pub score: f64,
     /// Sum of the parts' template detections.
     pub support: usize,
+    /// Accepted through its chain neighbour (too few parts alone, see
+    /// `IdentifyConfig::chain_context`).
+    pub chain_supported: bool,
 }
 
 impl IdentifiedLink {
@@ -267,6 +270,63 @@ fn refine(
     })
 }
 
+/// The chain neighbour of hypothesis `h` (a link of `pose`): the link of the other pose one
+/// pitch (inner length) away along the axis on either side, with the same orientation. Returns
+/// the number of its parts found where the dimensions put them (the better side) and that side
+/// (+1: towards +X of `h`, -1: towards -X); `None` when neither side shows a part.
+fn chain_neighbour(
+    h: &Hypothesis,
+    pose: crate::templates::LinkPose,
+    vs: &[View],
+    parts: &[GroupedPart],
+    link: &LinkDimensions,
+    cfg: &IdentifyConfig,
+) -> Option<(usize, f64)> {
+    use crate::templates::LinkPose;
+    let other = match pose {
+        LinkPose::Flat => LinkPose::OnEdge,
+        LinkPose::OnEdge => LinkPose::Flat,
+    };
+    let pitch = link.outer_length_m - 2.0 * link.bar_diameter_m;
+    let loose = IdentifyConfig {
+        distance_tolerance: cfg.chain_pitch_tolerance.max(cfg.distance_tolerance),
+        ..*cfg
+    };
+    let (s, c) = h.dir.sin_cos();
+    let mut best: Option<(usize, f64)> = None;
+    for sign in [1.0, -1.0] {
+        let guess = Hypothesis {
+            dir: h.dir,
+            centre: [
+                h.centre[0] + sign * pitch * c,
+                h.centre[1] + sign * pitch * s,
+            ],
+        };
+        let set = consistent(&guess, vs, parts, link, &loose, other);
+        let Some(refined) = refine(&set, parts, link, h.dir) else {
+            continue;
+        };
+        // The neighbour's own parts must agree with each other at the normal tolerance, and
+        // its centre must still be about a pitch away.
+        let refined = Hypothesis {
+            dir: if set.len() < 2 { h.dir } else { refined.dir },
+            centre: refined.centre,
+        };
+        let set = consistent(&refined, vs, parts, link, cfg, other);
+        let gap = (refined.centre[0] - h.centre[0]).hypot(refined.centre[1] - h.centre[1]);
+        if set.is_empty()
+            || (gap - pitch).abs() > loose.distance_tolerance * link.outer_width_m
+            || full_turn_diff(refined.dir, h.dir) > cfg.chain_angle_tolerance_rad
+        {
+            continue;
+        }
+        if best.as_ref().is_none_or(|(n, _)| set.len() > *n) {
+            best = Some((set.len(), sign));
+        }
+    }
+    best
+}
+
 /// Identifies links among `parts` (see the module documentation). Deterministic: candidates
 /// are ranked by number of parts, then support, then score, then input order; each part is
 /// used by at most one link, and a candidate whose centre falls within
@@ -279,8 +339,13 @@ pub fn identify(
     use crate::templates::LinkPose;
     let vs = views(parts);
     let mut cands: Vec<(IdentifiedLink, f64)> = Vec::new();
+    // Sets with too few parts for a link alone: (views, refined hypothesis).
+    let mut weak_sets: Vec<(Vec<View>, Hypothesis)> = Vec::new();
     let mut seen_sets: std::collections::BTreeSet<Vec<(usize, PartType)>> = Default::default();
-    let mut add = |set: Vec<View>, h: Hypothesis, cands: &mut Vec<(IdentifiedLink, f64)>| {
+    let mut add = |set: Vec<View>,
+                   h: Hypothesis,
+                   chain_supported: bool,
+                   cands: &mut Vec<(IdentifiedLink, f64)>| {
         let canonical = wrap_axial(h.dir);
         let flipped = is_odd_half_turn(h.dir, canonical);
         let labelled: Vec<(usize, PartType)> = set
@@ -308,6 +373,7 @@ pub fn identify(
                 parts: labelled,
                 score,
                 support,
+                chain_supported,
             },
             h.dir,
         ));
@@ -329,21 +395,50 @@ pub fn identify(
                 continue;
             };
             let set = consistent(&h1, &vs, parts, link, cfg, pose);
-            if set.len() < min_parts(pose).max(2) {
+            if set.len() < 2 {
                 continue;
             }
             // Below `min_parts_any_side` parts, a flat link must be one side's combination
             // (the paper's heuristic): cross-side sets that small are too often parts of
             // neighbouring links.
-            if pose == LinkPose::Flat
-                && set.len() < cfg.min_parts_any_side
-                && set.iter().any(|v| v.part.side() != set[0].part.side())
+            let weak = set.len() < min_parts(pose)
+                || (pose == LinkPose::Flat
+                    && set.len() < cfg.min_parts_any_side
+                    && set.iter().any(|v| v.part.side() != set[0].part.side()));
+            if let Some(h2) = refine(&set, parts, link, h1.dir) {
+                if weak {
+                    weak_sets.push((set, h2));
+                } else {
+                    add(set, h2, false, &mut cands);
+                }
+            }
+        }
+    }
+    // Chain context: the weak sets with a chain neighbour.
+    if cfg.chain_context {
+        for (set, h) in std::mem::take(&mut weak_sets) {
+            if set.len() < cfg.chain_min_parts {
+                continue;
+            }
+            let pose = set[0].part.pose();
+            let Some((n, sign)) = chain_neighbour(&h, pose, &vs, parts, link, cfg) else {
+                continue;
+            };
+            if n < cfg.chain_min_neighbour_parts {
+                continue;
+            }
+            // A link on edge interlaces its end with the neighbour's end on that side, where a
+            // flat link's end arc looks like the end of a link on edge: that end is no evidence
+            // of its own, so the set must reach the end away from the neighbour (or the middle
+            // and the far end).
+            if pose == LinkPose::OnEdge
+                && !set
+                    .iter()
+                    .any(|v| sign * v.part.anchor_link_frame(link)[0] < -1e-9)
             {
                 continue;
             }
-            if let Some(h2) = refine(&set, parts, link, h1.dir) {
-                add(set, h2, &mut cands);
-            }
+            add(set, h, true, &mut cands);
         }
     }
     // Single parts, when allowed.
@@ -358,7 +453,7 @@ pub fn identify(
                 dir: v.dir,
                 centre: [p[0] - a[0], p[1] - a[1]],
             };
-            add(vec![*v], h, &mut cands);
+            add(vec![*v], h, false, &mut cands);
         }
     }
     cands.sort_by(|(a, da), (b, db)| {
@@ -628,5 +723,55 @@ mod tests {
         assert_eq!(one.len(), 1);
         let e = ((one[0].centre_m[0] - centre[0]).powi(2) + one[0].centre_m[1].powi(2)).sqrt();
         assert!(e < 1e-9);
+    }
+
+    #[test]
+    fn chain_context_accepts_two_part_links_next_to_each_other() {
+        // A chain seen across: of the flat link only the two corners of the end that holds
+        // the link on edge, of the link on edge its middle and its far end.
+        let l = link();
+        let pitch = l.outer_length_m - 2.0 * l.bar_diameter_m;
+        let phi: f64 = 1.3;
+        let flat = [2.5, -0.4];
+        let edge = [flat[0] + pitch * phi.cos(), flat[1] + pitch * phi.sin()];
+        let noise = [0.004, -0.003];
+        let mut parts = vec![
+            part_of(PartType::CornerUpperLeft, flat, phi, noise),
+            part_of(PartType::CornerUpperRight, flat, phi, [0.0; 2]),
+            part_of(PartType::EdgeMiddle, edge, phi, [-0.003, 0.0]),
+            part_of(PartType::EdgeUpperEnd, edge, phi, noise),
+        ];
+        let on = identify(&parts, &l, &IdentifyConfig::default());
+        assert_eq!(on.len(), 2, "{on:?}");
+        for (got, want) in [(&on[0], flat), (&on[1], edge)] {
+            let e = (got.centre_m[0] - want[0]).hypot(got.centre_m[1] - want[1]);
+            assert!(got.chain_supported && e < 0.02, "{got:?} vs {want:?}");
+            let d = wrap_axial(got.orientation_rad - wrap_axial(phi)).abs();
+            assert!(d < 0.05, "orientation {}", got.orientation_rad);
+        }
+        let off = IdentifyConfig {
+            chain_context: false,
+            ..Default::default()
+        };
+        assert!(identify(&parts, &l, &off).is_empty());
+        // The link on edge showing only the end inside its neighbour (and its middle) is no
+        // link of its own: a flat link's end arc looks like that end.
+        parts[3] = part_of(PartType::EdgeLowerEnd, edge, phi, noise);
+        let one = identify(&parts, &l, &IdentifyConfig::default());
+        assert!(one
+            .iter()
+            .all(|k| { (k.centre_m[0] - edge[0]).hypot(k.centre_m[1] - edge[1]) > 0.2 }));
+        // A neighbour a link length away instead of a pitch is no chain.
+        let far = [
+            flat[0] + 1.5 * pitch * phi.cos(),
+            flat[1] + 1.5 * pitch * phi.sin(),
+        ];
+        let parts = vec![
+            part_of(PartType::CornerUpperLeft, flat, phi, noise),
+            part_of(PartType::CornerUpperRight, flat, phi, [0.0; 2]),
+            part_of(PartType::EdgeMiddle, far, phi, [0.0; 2]),
+            part_of(PartType::EdgeUpperEnd, far, phi, noise),
+        ];
+        assert!(identify(&parts, &l, &IdentifyConfig::default()).is_empty());
     }
 }
