@@ -4,7 +4,8 @@ description: >
   Survey a box with a lawnmower pattern at constant altitude while the FLS detector runs. On the
   first link, detect links, compute waypoints, centre the farthest link in the sonar view and
   follow the waypoints, all at once. At the last waypoint with no new link in view, turn around
-  (45 deg left and right); go on if that finds links, finish when it finds none.
+  (45 deg left and right); go on if that finds links. When it finds none, go back to where the
+  following began and look the other way along the chain; finish when that finds none either.
 
 blackboard:
   phase: start
@@ -34,30 +35,57 @@ main:
           altitude_m: "{altitude_m}"
           speed_m_s: "{survey_speed_m_s}"
       - SetBlackboard: { key: phase, value: follow }
-      - RetryUntilSuccessful:
-          name: follow-to-the-end
-          num_attempts: 100
+      - FollowToTheEnd: {}
+      # Beyond the paper: the survey may have crossed the chain anywhere along it, and the
+      # following went one way from there. Go back to where it began and look the other way
+      # (TurnAround does not look back along the links already visited).
+      - SetBlackboard: { key: phase, value: back-to-start }
+      - GoToChainStart:
+          altitude_m: "{altitude_m}"
+          speed_m_s: "{survey_speed_m_s}"
+          tolerance_m: "{arrival_tolerance_m}"
+      - SetBlackboard: { key: phase, value: turn-around }
+      - TurnAround:
+          angle_deg: "{turn_angle_deg}"
+          altitude_m: "{altitude_m}"
+          new_links: "{new_links}"
+      - Precondition:
+          if: "{new_links}"
+          else: success
           child:
             Sequence:
-              name: follow-stage
               children:
-                - FollowChain: {}
-                # Links still ahead: not the end yet (this failure only restarts the stage).
-                - Inverter:
-                    child: { LinksInView: { window_s: 3.0 } }
-                - SetBlackboard: { key: phase, value: turn-around }
-                - TurnAround:
-                    angle_deg: "{turn_angle_deg}"
-                    altitude_m: "{altitude_m}"
-                    new_links: "{new_links}"
                 - SetBlackboard: { key: phase, value: follow }
-                # Nothing new after the look-around: the chain ends here. A new waypoint makes
-                # this fail, which restarts the stage and follows it.
-                - AtLastWaypoint
+                - FollowToTheEnd: {}
       - SetBlackboard: { key: phase, value: done }
       - Hold: { duration_s: 2.0 }
 
 subtrees:
+  # Follow the chain to its end: the four concurrent actions, then a turn-around at the last
+  # waypoint with no link in view; again while turn-arounds find new links.
+  FollowToTheEnd:
+    main:
+      RetryUntilSuccessful:
+        name: follow-to-the-end
+        num_attempts: 100
+        child:
+          Sequence:
+            name: follow-stage
+            children:
+              - FollowChain: {}
+              # Links still ahead: not the end yet (this failure only restarts the stage).
+              - Inverter:
+                  child: { LinksInView: { window_s: 3.0 } }
+              - SetBlackboard: { key: phase, value: turn-around }
+              - TurnAround:
+                  angle_deg: "{turn_angle_deg}"
+                  altitude_m: "{altitude_m}"
+                  new_links: "{new_links}"
+              - SetBlackboard: { key: phase, value: follow }
+              # Nothing new after the look-around: the chain ends here. A new waypoint makes
+              # this fail, which restarts the stage and follows it.
+              - AtLastWaypoint
+
   # The four concurrent actions of Fig. 5; succeeds when the last waypoint is reached.
   FollowChain:
     ports:

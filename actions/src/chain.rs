@@ -16,6 +16,7 @@ pub fn register(registry: &mut Registry, link: &Shared) -> Result<(), RegistryEr
     registry.register(crate::links_in_view::kind(link.clone()))?;
     registry.register(crate::at_last_waypoint::kind(link.clone()))?;
     registry.register(crate::go_to::kind(link.clone()))?;
+    registry.register(crate::go_to_chain_start::kind(link.clone()))?;
     registry.register(crate::hold::kind(link.clone()))?;
     registry.register(crate::wait_for_navigation::kind(link.clone()))?;
     Ok(())

@@ -26,6 +26,7 @@ mod compute_waypoints;
 mod detect_links;
 mod follow_link_waypoints;
 mod go_to;
+mod go_to_chain_start;
 mod hold;
 mod lawnmower_search;
 mod links_in_view;

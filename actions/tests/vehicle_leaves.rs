@@ -359,3 +359,47 @@ fn centre_last_link_looks_ahead_along_the_chain_when_the_link_is_near() {
     let (dx, dy) = (p[0] - farthest[0], p[1] - farthest[1]);
     assert!((dy.atan2(dx) - axis).abs() < 0.02, "{p:?}");
 }
+
+#[test]
+fn turn_around_does_not_look_back_along_the_visited_links() {
+    let (mut t, link) =
+        tree("mission: t\nmain:\n  TurnAround: { angle_deg: 45.0, dwell_s: 0.5 }\n");
+    let axis = 70f64.to_radians();
+    let (c, s) = (axis.cos(), axis.sin());
+    // The links followed so far lie behind the vehicle, along the axis' back direction.
+    let behind: Vec<[f64; 2]> = (1..=3)
+        .map(|k| [-c * 0.52 * k as f64, -s * 0.52 * k as f64])
+        .collect();
+    let d = detections_with_orientations(&[(behind[0], axis), (behind[1], axis + 0.03)]);
+    {
+        let mut l = link.borrow_mut();
+        l.set_time(1.0);
+        l.on_detections(&d);
+        l.on_nav(&nav(0.0, 0.0, 0.0));
+        l.on_controller_status(&still());
+        l.on_waypoints(&waypoints(&behind, 3));
+    }
+    let mut headings = Vec::new();
+    let mut time = 1.0;
+    for _ in 0..60 {
+        time += 0.5;
+        link.borrow_mut().set_time(time);
+        if t.tick(time).status != Status::Running {
+            break;
+        }
+        let goal = link.borrow_mut().take_outbox().goal.unwrap();
+        if goal.mode == ControlMode::Pose as u8 && headings.last() != Some(&goal.pose[3]) {
+            headings.push(goal.pose[3]);
+            link.borrow_mut().on_nav(&nav(0.0, 0.0, goal.pose[3]));
+        }
+    }
+    let deg: Vec<i64> = headings
+        .iter()
+        .map(|h| h.to_degrees().round() as i64)
+        .collect();
+    assert_eq!(
+        deg,
+        vec![-45, 45, 71, 0],
+        "left, right, ahead along the chain, back"
+    );
+}

@@ -12,7 +12,9 @@ mocks:
   LinksInView: [success, failure]
   TurnAround: [success]
   AtLastWaypoint: [success]
+  GoToChainStart: [success]
   Hold: [success]
 expect:
   status: success
-  ticked: { LinksInView: 2, TurnAround: 1, FollowLinkWaypoints: 4 }
+  # One turn-around at the end, one back where the following began.
+  ticked: { LinksInView: 2, TurnAround: 2, FollowLinkWaypoints: 4, GoToChainStart: 1 }

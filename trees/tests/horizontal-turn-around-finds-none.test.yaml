@@ -1,5 +1,7 @@
-# The first turn-around finds no new link: the chain ends there and the mission succeeds.
-# While following, the concurrent actions are halted when the last waypoint is reached.
+# The first turn-around finds no new link: the chain ends there. Back where the following began
+# (each TurnAround node runs its own script: 3 ticks each),
+# the look the other way finds nothing either, and the mission succeeds. While following, the
+# concurrent actions are halted when the last waypoint is reached.
 tree: ../horizontal.yaml
 tick_s: 0.1
 ticks: 200
@@ -13,9 +15,10 @@ mocks:
   LinksInView: [failure]
   TurnAround: [running, running, success]
   AtLastWaypoint: [success]
+  GoToChainStart: [running, running, success]
   Hold: [success]
 expect:
   status: success
-  ticked: { TurnAround: 3, AtLastWaypoint: 1, FollowLinkWaypoints: 4 }
+  ticked: { TurnAround: 6, AtLastWaypoint: 1, FollowLinkWaypoints: 4, GoToChainStart: 3 }
   halted: { DetectLinks: 1, ComputeWaypoints: 1, CenterLastLinkInView: 1 }
   blackboard: { phase: done }
