@@ -540,12 +540,48 @@ pub fn render_link_in_chain(
     // Is the ray from the sonar to p blocked by a ring? March towards the sonar until above
     // every ring.
     let step = 0.25 * res.min(0.1 * d);
+    // Clearance of a point from every ring (a lower bound of the distance to the nearest bar
+    // surface: the tube's exact distance near a ring, the bounding sphere's farther away).
+    let clearance = |q: [f64; 3]| -> f64 {
+        rings
+            .iter()
+            .map(|r| {
+                let (dx, dy, dz) = (q[0] - r.centre[0], q[1] - r.centre[1], q[2] - r.centre[2]);
+                let far = (dx * dx + dy * dy + dz * dz).sqrt() - bound;
+                if far > 0.0 {
+                    return far;
+                }
+                let l = r.to_link(q);
+                // stadium_distance with a plain square root (hypot is slow; this only decides
+                // how far to skip, with a margin).
+                let ax = l[0].abs();
+                let dp = if ax <= s {
+                    (l[1].abs() - c).abs()
+                } else {
+                    let ex = ax - s;
+                    ((ex * ex + l[1] * l[1]).sqrt() - c).abs()
+                };
+                (dp * dp + l[2] * l[2]).sqrt() - rb
+            })
+            .fold(f64::INFINITY, f64::min)
+    };
+    // The march skips the samples that the clearance proves outside every ring: the same
+    // samples are tested as in a plain march (the same result), several times cheaper.
     let blocked = |p: [f64; 3], skip: f64| -> bool {
         let mut t = skip;
         loop {
             let q = [p[0] - u[0] * t, p[1], p[2] - u[2] * t];
             if q[2] >= top {
                 return false;
+            }
+            let jump = ((clearance(q) - 1e-6) / step).min(1e6);
+            if jump >= 1.0 {
+                // The ray is a unit vector: the next `jump` samples stay clear of every ring
+                // (`as` truncates: the floor of a positive number).
+                for _ in 0..jump as usize {
+                    t += step;
+                }
+                continue;
             }
             if inside(q) {
                 return true;
