@@ -4,7 +4,7 @@ description: >
   Survey a box with a lawnmower pattern at constant altitude while the FLS detector runs. On the
   first link, detect links, compute waypoints, centre the farthest link in the sonar view and
   follow the waypoints, all at once. At the last waypoint with no new link in view, turn around
-  (45 deg left and right); go on if that finds links. When it finds none, go back to where the
+  (the paper's 45 deg left and right, here swept out to 90 deg); go on if that finds links. When it finds none, go back to where the
   following began and look the other way along the chain; finish when that finds none either.
 
 blackboard:
@@ -18,9 +18,12 @@ blackboard:
   altitude_m: 0.9
   follow_speed_m_s: 0.1
   arrival_tolerance_m: 0.3
-  # The paper's turn-around: 45 deg each way (TurnAround also looks along the chain's
-  # direction when the detected links agree on it).
-  turn_angle_deg: 45.0
+  # The paper's turn-around looks 45 deg each way. Here each side is swept in 30 deg steps
+  # out to 90 deg, which covers the paper's +-45 deg (the ARIS window is 30 deg wide) and finds
+  # the chain after a sharp bend too. TurnAround also looks along the chain's direction when
+  # the detected links agree on it (not back along the links already visited).
+  turn_angle_deg: 90.0
+  turn_step_deg: 30.0
   new_links: false
 
 main:
@@ -47,6 +50,7 @@ main:
       - SetBlackboard: { key: phase, value: turn-around }
       - TurnAround:
           angle_deg: "{turn_angle_deg}"
+          step_deg: "{turn_step_deg}"
           altitude_m: "{altitude_m}"
           new_links: "{new_links}"
       - Precondition:
@@ -79,6 +83,7 @@ subtrees:
               - SetBlackboard: { key: phase, value: turn-around }
               - TurnAround:
                   angle_deg: "{turn_angle_deg}"
+                  step_deg: "{turn_step_deg}"
                   altitude_m: "{altitude_m}"
                   new_links: "{new_links}"
               - SetBlackboard: { key: phase, value: follow }

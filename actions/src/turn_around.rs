@@ -58,6 +58,14 @@ pub fn kind(link: Shared) -> LeafKind {
     )
     .port(
         PortSpec::input(
+            "step_deg",
+            PortType::F64,
+            "sweep each side in steps of this out to angle_deg (unset: straight to angle_deg, the paper's turn-around), deg",
+        )
+        .optional(),
+    )
+    .port(
+        PortSpec::input(
             "altitude_m",
             PortType::F64,
             "altitude kept while turning, m",
@@ -113,6 +121,13 @@ impl TurnAround {
 impl Leaf for TurnAround {
     fn start(&mut self, ctx: &mut LeafCtx<'_>) -> LeafResult {
         let angle = ctx.input::<f64>("angle_deg")?.to_radians();
+        let step = ctx.opt_input::<f64>("step_deg")?.map(f64::to_radians);
+        if !(angle.is_finite() && angle > 0.0 && angle <= PI) {
+            return Err(ctx.failure(
+                "bad_input",
+                format!("angle_deg must be in (0, 180], got {}", angle.to_degrees()),
+            ));
+        }
         {
             let link = self.link.borrow();
             let Some(nav) = link.nav() else {
@@ -123,8 +138,20 @@ impl Leaf for TurnAround {
             };
             self.hold_ned_m = nav.position_ned_m;
             let yaw0 = nav.orientation_rad[2];
-            // NED yaw grows clockwise seen from above: left is a smaller heading.
-            self.headings_rad = vec![wrap(yaw0 - angle), wrap(yaw0 + angle)];
+            // NED yaw grows clockwise seen from above: left is a smaller heading. With a step,
+            // each side is swept in steps out to the full angle (left, then right).
+            let steps = match step {
+                Some(st) if st > 0.0 && st < angle => (angle / st).ceil() as usize,
+                _ => 1,
+            };
+            let side: Vec<f64> = (1..=steps)
+                .map(|k| angle * k as f64 / steps as f64)
+                .collect();
+            self.headings_rad = side
+                .iter()
+                .map(|a| wrap(yaw0 - a))
+                .chain(side.iter().map(|a| wrap(yaw0 + a)))
+                .collect();
             // Beyond the paper: when the detected links agree on the chain's direction, look
             // along it both ways too (after a survey crossing, the chain lies abeam, outside
             // a +-45 deg sweep).

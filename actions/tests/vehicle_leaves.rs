@@ -403,3 +403,36 @@ fn turn_around_does_not_look_back_along_the_visited_links() {
         "left, right, ahead along the chain, back"
     );
 }
+
+#[test]
+fn turn_around_in_steps_sweeps_each_side_out_to_the_angle() {
+    let (mut t, link) = tree(
+        "mission: t\nmain:\n  TurnAround: { angle_deg: 90.0, step_deg: 30.0, dwell_s: 0.5 }\n",
+    );
+    {
+        let mut l = link.borrow_mut();
+        l.set_time(1.0);
+        l.on_nav(&nav(0.0, 0.0, 0.0));
+        l.on_controller_status(&still());
+        l.on_waypoints(&waypoints(&[[0.0, 0.0]], 1));
+    }
+    let mut headings = Vec::new();
+    let mut time = 1.0;
+    for _ in 0..100 {
+        time += 0.5;
+        link.borrow_mut().set_time(time);
+        if t.tick(time).status != Status::Running {
+            break;
+        }
+        let goal = link.borrow_mut().take_outbox().goal.unwrap();
+        if goal.mode == ControlMode::Pose as u8 && headings.last() != Some(&goal.pose[3]) {
+            headings.push(goal.pose[3]);
+            link.borrow_mut().on_nav(&nav(0.0, 0.0, goal.pose[3]));
+        }
+    }
+    let deg: Vec<i64> = headings
+        .iter()
+        .map(|h| h.to_degrees().round() as i64)
+        .collect();
+    assert_eq!(deg, vec![-30, -60, -90, 30, 60, 90, 0]);
+}

@@ -50,6 +50,7 @@ pub fn config_from_params(p: &Params) -> Result<(PlannerConfig, NodeSettings), P
         max_detections: usize::try_from(p.get_u64("max_detections", d.max_detections as u64)?)
             .unwrap_or(usize::MAX),
         max_iterations: u32::try_from(max_iterations).unwrap_or(u32::MAX),
+        max_chain_gap_m: optional("max_chain_gap_m")?,
     };
     cfg.validate()?;
     let publish_period_s = p.get_f64("publish_period_s", 0.5)?;

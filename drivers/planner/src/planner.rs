@@ -61,6 +61,9 @@ pub struct PlannerConfig {
     pub max_detections: usize,
     /// Mean-shift iterations per seed.
     pub max_iterations: u32,
+    /// Largest gap between neighbouring waypoints of one chain, m; `None` = 4 pitches, `0` =
+    /// no chain-continuity check. See [`Planner::recompute`].
+    pub max_chain_gap_m: Option<f64>,
 }
 
 impl Default for PlannerConfig {
@@ -76,6 +79,7 @@ impl Default for PlannerConfig {
             match_radius_m: None,
             max_detections: 20_000,
             max_iterations: 300,
+            max_chain_gap_m: None,
         }
     }
 }
@@ -107,6 +111,11 @@ impl PlannerConfig {
         self.bandwidth_m.unwrap_or(self.link_pitch_m * 0.5)
     }
 
+    /// The chain-continuity gap actually used, m (0 = no check).
+    pub fn max_chain_gap(&self) -> f64 {
+        self.max_chain_gap_m.unwrap_or(self.link_pitch_m * 4.0)
+    }
+
     /// The matching radius actually used, m.
     pub fn match_radius(&self) -> f64 {
         self.match_radius_m.unwrap_or_else(|| self.bandwidth())
@@ -119,6 +128,14 @@ impl PlannerConfig {
         }
         if let Some(r) = self.match_radius_m {
             positive("match_radius_m", r)?;
+        }
+        if let Some(g) = self.max_chain_gap_m {
+            if !(g.is_finite() && g >= 0.0) {
+                return Err(ConfigError::Invalid {
+                    field: "max_chain_gap_m",
+                    problem: format!("expected a finite value >= 0, got {g}"),
+                });
+            }
         }
         positive("arrival_tolerance_m", self.arrival_tolerance_m)?;
         positive("recent_detection_s", self.recent_detection_s)?;
@@ -182,6 +199,83 @@ pub enum Command {
     Reset,
     /// Mark the current waypoint visited.
     Advance,
+}
+
+/// The clusters `(centroid, support, newest stamp)` of the chain, in connected groups
+/// (neighbours within `max_gap_m`, horizontally): the group with the most detections (ties go
+/// to the group listed first), every group of two or more clusters, and every group with a
+/// cluster within `match_radius_m` of a waypoint already published (a waypoint is never
+/// withdrawn by this check). Only lone clusters away from the chain are held back. All of them
+/// when `max_gap_m` is 0.
+fn keep_the_chain(
+    clusters: Vec<([f64; 3], u32, u64)>,
+    max_gap_m: f64,
+    published: &[[f64; 3]],
+    match_radius_m: f64,
+) -> Vec<([f64; 3], u32, u64)> {
+    let n = clusters.len();
+    if max_gap_m <= 0.0 || n < 2 {
+        return clusters;
+    }
+    // Union-find over the pairs closer than the gap.
+    let mut parent: Vec<usize> = (0..n).collect();
+    fn root(parent: &mut [usize], mut i: usize) -> usize {
+        while parent[i] != i {
+            parent[i] = parent[parent[i]];
+            i = parent[i];
+        }
+        i
+    }
+    for i in 0..n {
+        for j in i + 1..n {
+            if horizontal_distance(clusters[i].0, clusters[j].0) <= max_gap_m {
+                let (a, b) = (root(&mut parent, i), root(&mut parent, j));
+                if a != b {
+                    parent[a.max(b)] = a.min(b);
+                }
+            }
+        }
+    }
+    let mut support = vec![0u64; n];
+    for (i, c) in clusters.iter().enumerate() {
+        let r = root(&mut parent, i);
+        support[r] += u64::from(c.1);
+    }
+    let mut best = 0;
+    for r in 0..n {
+        if support[r] > support[best] {
+            best = r;
+        }
+    }
+    // A chain fragment (two or more links within the gap of each other) is kept too: the far
+    // part of a chain seen across a gap of undetected links. A lone cluster is what a rock
+    // that looked like a link for a while gives.
+    let mut size = vec![0usize; n];
+    for i in 0..n {
+        size[root(&mut parent, i)] += 1;
+    }
+    let mut keep: Vec<bool> = size.iter().map(|&k| k >= 2).collect();
+    keep[best] = true;
+    for (i, c) in clusters.iter().enumerate() {
+        if published
+            .iter()
+            .any(|p| horizontal_distance(*p, c.0) <= match_radius_m)
+        {
+            let r = root(&mut parent, i);
+            keep[r] = true;
+        }
+    }
+    let kept: Vec<bool> = (0..n).map(|i| keep[root(&mut parent, i)]).collect();
+    let dropped = kept.iter().filter(|k| !**k).count();
+    if dropped > 0 {
+        tracing::debug!(dropped, "planner: clusters away from the chain held back");
+    }
+    clusters
+        .into_iter()
+        .zip(kept)
+        .filter(|(_, k)| *k)
+        .map(|(c, _)| c)
+        .collect()
 }
 
 fn horizontal_distance(a: [f64; 3], b: [f64; 3]) -> f64 {
@@ -359,6 +453,13 @@ impl Planner {
     }
 
     /// Clusters all stored detections again and updates the waypoints.
+    ///
+    /// **Chain continuity** (beyond the paper): the links of one chain lie a pitch apart, so the
+    /// waypoints of the chain form groups in which each is within `max_chain_gap_m` of
+    /// another (a few undetected links fit in the gap). A lone cluster farther than that from
+    /// every other (a rock that looked like a link for a while) gives no waypoint until the
+    /// chain reaches it, unless it is all there is; see `keep_the_chain`. Its detections are
+    /// kept and clustered again each time.
     pub fn recompute(&mut self) {
         self.recomputations += 1;
         let pts: Vec<[f64; 2]> = self
@@ -386,6 +487,13 @@ impl Planner {
                 )
             })
             .collect();
+        let published: Vec<[f64; 3]> = self.waypoints.iter().map(|w| w.position_ned_m).collect();
+        let fresh = keep_the_chain(
+            fresh,
+            self.cfg.max_chain_gap(),
+            &published,
+            self.cfg.match_radius(),
+        );
         self.match_and_replace(fresh);
         self.sort_and_arrive();
     }

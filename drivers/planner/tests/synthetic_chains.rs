@@ -200,7 +200,12 @@ fn isolated_outliers_and_small_clusters_give_no_waypoint() {
     // A pair of spurious detections close together: still below min_support (3).
     pts.push([20.0, 20.0, SEABED_Z]);
     pts.push([20.05, 20.0, SEABED_Z]);
-    let mut p = Planner::new(PlannerConfig::default()).expect("config");
+    // (Without the chain-continuity check, which would hold back a cluster that far away.)
+    let no_gap_check = PlannerConfig {
+        max_chain_gap_m: Some(0.0),
+        ..Default::default()
+    };
+    let mut p = Planner::new(no_gap_check.clone()).expect("config");
     feed(&mut p, &pts, 0);
     assert_one_waypoint_per_link(&p, &links, 0.04);
     // A third one makes it a cluster.
@@ -209,7 +214,7 @@ fn isolated_outliers_and_small_clusters_give_no_waypoint() {
     // Raising min_support removes it again.
     let cfg = PlannerConfig {
         min_support: 4,
-        ..Default::default()
+        ..no_gap_check
     };
     let mut q = Planner::new(cfg).expect("config");
     feed(&mut q, &pts, 0);
@@ -603,4 +608,66 @@ fn grid_mean_shift_finds_the_modes_of_the_exhaustive_algorithm() {
             .fold(f64::INFINITY, f64::min);
         assert!(d < 0.005, "mode {m:?} is {d} m from the reference");
     }
+}
+
+#[test]
+fn a_link_like_cluster_away_from_the_chain_gives_no_waypoint_until_the_chain_reaches_it() {
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let links = chain(8, [0.0, 0.0], 0.0, 0, 0.0);
+    let mut pts = scatter(&links, 12, 0.03, 0, &mut rng);
+    // A rock seen as a link ten times, 2.7 m beyond the chain's last link, to the side.
+    let last = links[links.len() - 1];
+    let rock = [last[0] + 1.0, last[1] + 2.5, SEABED_Z];
+    pts.extend((0..10).map(|i| [rock[0] + 0.01 * i as f64, rock[1], SEABED_Z]));
+    let mut p = Planner::new(PlannerConfig::default()).expect("config");
+    feed(&mut p, &pts, 0);
+    assert_one_waypoint_per_link(&p, &links, 0.03);
+    assert!(p.waypoints().iter().all(|w| hdist(w.position_ned_m, rock) > 1.0));
+
+    // The same rock with the continuity check off is a waypoint.
+    let cfg = PlannerConfig {
+        max_chain_gap_m: Some(0.0),
+        ..PlannerConfig::default()
+    };
+    let mut q = Planner::new(cfg).expect("config");
+    feed(&mut q, &pts, 0);
+    assert_eq!(q.waypoints().len(), links.len() + 1);
+
+    // Links detected between the chain and the "rock" join them: it is now part of the chain.
+    let bridge: Vec<[f64; 3]> = (1..=4)
+        .flat_map(|k| {
+            let f = k as f64 / 5.0;
+            let c = [
+                last[0] + f * (rock[0] - last[0]),
+                last[1] + f * (rock[1] - last[1]),
+                SEABED_Z,
+            ];
+            [c, c, c, c]
+        })
+        .collect();
+    feed(&mut p, &bridge, 10_000_000_000);
+    assert_eq!(p.waypoints().len(), links.len() + 4 + 1);
+}
+
+#[test]
+fn a_bad_chain_gap_is_a_config_error() {
+    let cfg = PlannerConfig {
+        max_chain_gap_m: Some(f64::NAN),
+        ..PlannerConfig::default()
+    };
+    assert!(Planner::new(cfg).is_err());
+}
+
+#[test]
+fn a_followed_part_of_the_chain_is_never_withdrawn_by_the_continuity_check() {
+    let mut rng = ChaCha8Rng::seed_from_u64(22);
+    // Two parts of one chain 3 m apart (links between them not detected): the first part is
+    // seen first and published; the second, seen later, has more detections.
+    let a = chain(3, [0.0, 0.0], 0.0, 0, 0.0);
+    let b = chain(4, [4.0, 0.0], 0.0, 0, 0.0);
+    let mut p = Planner::new(PlannerConfig::default()).expect("config");
+    let t = feed(&mut p, &scatter(&a, 6, 0.02, 0, &mut rng), 0);
+    assert_eq!(p.waypoints().len(), 3);
+    feed(&mut p, &scatter(&b, 12, 0.02, 0, &mut rng), t);
+    assert_eq!(p.waypoints().len(), 3 + 4, "both parts kept");
 }
