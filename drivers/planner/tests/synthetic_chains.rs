@@ -622,7 +622,10 @@ fn a_link_like_cluster_away_from_the_chain_gives_no_waypoint_until_the_chain_rea
     let mut p = Planner::new(PlannerConfig::default()).expect("config");
     feed(&mut p, &pts, 0);
     assert_one_waypoint_per_link(&p, &links, 0.03);
-    assert!(p.waypoints().iter().all(|w| hdist(w.position_ned_m, rock) > 1.0));
+    assert!(p
+        .waypoints()
+        .iter()
+        .all(|w| hdist(w.position_ned_m, rock) > 1.0));
 
     // The same rock with the continuity check off is a waypoint.
     let cfg = PlannerConfig {
