@@ -230,5 +230,3 @@ fn a_sharp_bend_is_followed_through_turn_arounds() {
     assert_followed_the_whole_chain(&r);
     let _ = std::fs::remove_dir_all(dir);
 }
-
-
