@@ -298,7 +298,7 @@ impl Default for IdentifyConfig {
             distance_tolerance: 0.09,
             angle_tolerance_rad: 20f64.to_radians(),
             duplicate_fraction: 1.07,
-            min_verification: 0.2,
+            min_verification: 0.4,
             min_parts: 3,
             min_parts_any_side: 4,
             min_parts_on_edge: 3,

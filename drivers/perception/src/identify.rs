@@ -429,12 +429,13 @@ pub fn identify(
             }
             // A link on edge interlaces its end with the neighbour's end on that side, where a
             // flat link's end arc looks like the end of a link on edge: that end is no evidence
-            // of its own, so the set must reach the end away from the neighbour (or the middle
-            // and the far end).
+            // of its own, so the set must be the middle (the top bar, its strongest echo) and
+            // the end away from the neighbour. (Two ends alone: rocks and the rope.)
             if pose == LinkPose::OnEdge
-                && !set
-                    .iter()
-                    .any(|v| sign * v.part.anchor_link_frame(link)[0] < -1e-9)
+                && !(set.iter().any(|v| v.part == PartType::EdgeMiddle)
+                    && set
+                        .iter()
+                        .any(|v| sign * v.part.anchor_link_frame(link)[0] < -1e-9))
             {
                 continue;
             }
