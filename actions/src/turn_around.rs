@@ -2,7 +2,9 @@
 //! the last waypoint is reached and no link is in view).
 //!
 //! When the recent link detections agree on the chain's direction, it also looks along the
-//! chain both ways, except back towards the waypoints already visited. Always succeeds once the look-around is over, writing `new_links`: true as soon as the
+//! chain both ways, except back towards the waypoints already visited. At a heading where
+//! links show that are no waypoint yet, it looks up to three times as long, so that the
+//! planner gets the detections it needs to confirm them. Always succeeds once the look-around is over, writing `new_links`: true as soon as the
 //! planner holds a waypoint not yet visited (it then stops turning early), false when the
 //! whole sweep found nothing. Fails `nav_unavailable` if there is no navigation estimate.
 
@@ -10,7 +12,12 @@ use std::f64::consts::PI;
 
 use catena_engine::{Halt, Leaf, LeafCtx, LeafKind, LeafResult, PortSpec, PortType, Status};
 
-use crate::vehicle::{MotionRequest, Shared, StopOnHalt, RECENT_WINDOW_S};
+use crate::vehicle::{horizontal_distance, MotionRequest, Shared, StopOnHalt, RECENT_WINDOW_S};
+
+/// A detection farther than this from every waypoint is a link not confirmed yet, m.
+const UNCONFIRMED_M: f64 = 0.3;
+/// At a heading where unconfirmed links show, the look lasts up to this many dwells.
+const MAX_DWELLS: f64 = 3.0;
 
 /// A sweep heading this close to the chain's axis counts as looking along it, rad (5 deg).
 const AXIS_COVERED_RAD: f64 = 0.087;
@@ -242,7 +249,26 @@ impl Leaf for TurnAround {
                 }
             }
             Stage::Dwelling(i, since) => {
-                if now - since >= dwell_s {
+                // Links detected at this heading that are no waypoint yet: the planner needs a
+                // few more detections of them, so look longer (up to MAX_DWELLS dwells).
+                let unconfirmed = {
+                    let link = self.link.borrow();
+                    let known: Vec<[f64; 3]> = link
+                        .waypoints()
+                        .map(|w| w.as_slice().iter().map(|p| p.position_ned_m).collect())
+                        .unwrap_or_default();
+                    let n = link
+                        .recent_links(now - since)
+                        .filter(|d| {
+                            known
+                                .iter()
+                                .all(|k| horizontal_distance(*k, *d) > UNCONFIRMED_M)
+                        })
+                        .count();
+                    n > 0
+                };
+                let longest = dwell_s * if unconfirmed { MAX_DWELLS } else { 1.0 };
+                if now - since >= longest {
                     if i + 1 == self.headings_rad.len() {
                         ctx.output("new_links", false)?;
                         return Ok(Status::Success);

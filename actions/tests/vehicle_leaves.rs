@@ -436,3 +436,47 @@ fn turn_around_in_steps_sweeps_each_side_out_to_the_angle() {
         .collect();
     assert_eq!(deg, vec![-30, -60, -90, 30, 60, 90, 0]);
 }
+
+#[test]
+fn turn_around_looks_longer_where_unconfirmed_links_show() {
+    // Returns how long the vehicle looked at the first heading (-45 deg).
+    let look = |with_detection: bool| -> f64 {
+        let (mut t, link) =
+            tree("mission: t\nmain:\n  TurnAround: { angle_deg: 45.0, dwell_s: 1.0 }\n");
+        {
+            let mut l = link.borrow_mut();
+            l.set_time(1.0);
+            l.on_nav(&nav(0.0, 0.0, 0.0));
+            l.on_controller_status(&still());
+            l.on_waypoints(&waypoints(&[[0.0, 0.0]], 1));
+        }
+        let first = -45f64.to_radians();
+        let (mut time, mut at_first) = (1.0, 0.0);
+        for _ in 0..200 {
+            time += 0.1;
+            link.borrow_mut().set_time(time);
+            if t.tick(time).status != Status::Running {
+                break;
+            }
+            let goal = link.borrow_mut().take_outbox().goal.unwrap();
+            if goal.mode == ControlMode::Pose as u8 {
+                link.borrow_mut().on_nav(&nav(0.0, 0.0, goal.pose[3]));
+                if (goal.pose[3] - first).abs() < 1e-9 {
+                    at_first += 0.1;
+                    if with_detection {
+                        // A link 2 m ahead-left, far from the only waypoint.
+                        let d = detections_with_orientations(&[([1.4, -1.4], 0.3)]);
+                        link.borrow_mut().on_detections(&d);
+                    }
+                }
+            } else if at_first > 0.0 {
+                break;
+            }
+        }
+        at_first
+    };
+    let plain = look(false);
+    let longer = look(true);
+    assert!((1.0..1.5).contains(&plain), "{plain}");
+    assert!((3.0..3.5).contains(&longer), "{longer}");
+}

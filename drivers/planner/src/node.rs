@@ -51,6 +51,10 @@ pub fn config_from_params(p: &Params) -> Result<(PlannerConfig, NodeSettings), P
             .unwrap_or(usize::MAX),
         max_iterations: u32::try_from(max_iterations).unwrap_or(u32::MAX),
         max_chain_gap_m: optional("max_chain_gap_m")?,
+        lone_min_support: u32::try_from(
+            p.get_u64("lone_min_support", u64::from(d.lone_min_support))?,
+        )
+        .unwrap_or(u32::MAX),
     };
     cfg.validate()?;
     let publish_period_s = p.get_f64("publish_period_s", 0.5)?;

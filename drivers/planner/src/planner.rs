@@ -64,6 +64,9 @@ pub struct PlannerConfig {
     /// Largest gap between neighbouring waypoints of one chain, m; `None` = 4 pitches, `0` =
     /// no chain-continuity check. See [`Planner::recompute`].
     pub max_chain_gap_m: Option<f64>,
+    /// A lone cluster beyond the gap still gives a waypoint with this many detections (a far
+    /// link seen long enough, e.g. after a bend, where the links in between were missed).
+    pub lone_min_support: u32,
 }
 
 impl Default for PlannerConfig {
@@ -80,6 +83,7 @@ impl Default for PlannerConfig {
             max_detections: 20_000,
             max_iterations: 300,
             max_chain_gap_m: None,
+            lone_min_support: 12,
         }
     }
 }
@@ -203,7 +207,8 @@ pub enum Command {
 
 /// The clusters `(centroid, support, newest stamp)` of the chain, in connected groups
 /// (neighbours within `max_gap_m`, horizontally): the group with the most detections (ties go
-/// to the group listed first), every group of two or more clusters, and every group with a
+/// to the group listed first), every group of two or more clusters, a lone cluster of at least
+/// `lone_min_support` detections, and every group with a
 /// cluster within `match_radius_m` of a waypoint already published (a waypoint is never
 /// withdrawn by this check). Only lone clusters away from the chain are held back. All of them
 /// when `max_gap_m` is 0.
@@ -212,6 +217,7 @@ fn keep_the_chain(
     max_gap_m: f64,
     published: &[[f64; 3]],
     match_radius_m: f64,
+    lone_min_support: u32,
 ) -> Vec<([f64; 3], u32, u64)> {
     let n = clusters.len();
     if max_gap_m <= 0.0 || n < 2 {
@@ -254,7 +260,11 @@ fn keep_the_chain(
     for i in 0..n {
         size[root(&mut parent, i)] += 1;
     }
-    let mut keep: Vec<bool> = size.iter().map(|&k| k >= 2).collect();
+    let mut keep: Vec<bool> = size
+        .iter()
+        .zip(&support)
+        .map(|(&k, &s)| k >= 2 || s >= u64::from(lone_min_support))
+        .collect();
     keep[best] = true;
     for (i, c) in clusters.iter().enumerate() {
         if published
@@ -458,8 +468,8 @@ impl Planner {
     /// waypoints of the chain form groups in which each is within `max_chain_gap_m` of
     /// another (a few undetected links fit in the gap). A lone cluster farther than that from
     /// every other (a rock that looked like a link for a while) gives no waypoint until the
-    /// chain reaches it, unless it is all there is; see `keep_the_chain`. Its detections are
-    /// kept and clustered again each time.
+    /// chain reaches it or it has `lone_min_support` detections, unless it is all there is;
+    /// see `keep_the_chain`. Its detections are kept and clustered again each time.
     pub fn recompute(&mut self) {
         self.recomputations += 1;
         let pts: Vec<[f64; 2]> = self
@@ -493,6 +503,7 @@ impl Planner {
             self.cfg.max_chain_gap(),
             &published,
             self.cfg.match_radius(),
+            self.cfg.lone_min_support,
         );
         self.match_and_replace(fresh);
         self.sort_and_arrive();

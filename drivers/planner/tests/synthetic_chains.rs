@@ -674,3 +674,20 @@ fn a_followed_part_of_the_chain_is_never_withdrawn_by_the_continuity_check() {
     feed(&mut p, &scatter(&b, 12, 0.02, 0, &mut rng), t);
     assert_eq!(p.waypoints().len(), 3 + 4, "both parts kept");
 }
+
+#[test]
+fn a_lone_far_cluster_seen_long_enough_gives_a_waypoint() {
+    let mut rng = ChaCha8Rng::seed_from_u64(23);
+    let links = chain(6, [0.0, 0.0], 0.0, 0, 0.0);
+    let mut pts = scatter(&links, 12, 0.03, 0, &mut rng);
+    // A link beyond a bend, 3 m from the last one found, seen 15 times.
+    let far = [links[5][0] + 2.0, links[5][1] + 2.3, SEABED_Z];
+    pts.extend((0..15).map(|i| [far[0] + 0.005 * i as f64, far[1], SEABED_Z]));
+    let mut p = Planner::new(PlannerConfig::default()).expect("config");
+    feed(&mut p, &pts, 0);
+    assert_eq!(p.waypoints().len(), links.len() + 1);
+    assert!(p
+        .waypoints()
+        .iter()
+        .any(|w| hdist(w.position_ned_m, far) < 0.05));
+}
