@@ -3,12 +3,15 @@
 //!
 //! The planner decides which waypoint is current and marks it visited when the vehicle is
 //! within its tolerance; this leaf sends the vehicle there at the following speed. When every
-//! waypoint is visited it holds and waits `settle_s` for new ones, then succeeds (the last
-//! waypoint is reached). Fails `planner_silent` if the planner stops publishing.
+//! waypoint is visited it settles on top of the last one (within 0.1 m) and waits `settle_s`
+//! for new ones, then succeeds (the last waypoint is reached; after 3 `settle_s` at most). Fails `planner_silent` if the planner stops publishing.
 
 use catena_engine::{Halt, Leaf, LeafCtx, LeafKind, LeafResult, PortSpec, PortType, Status};
 
-use crate::vehicle::{MotionRequest, Shared, StopOnHalt};
+use crate::vehicle::{horizontal_distance, MotionRequest, Shared, StopOnHalt};
+
+/// The vehicle settles within this of the last waypoint before succeeding, m.
+const SETTLE_TOLERANCE_M: f64 = 0.1;
 
 struct FollowLinkWaypoints {
     link: Shared,
@@ -80,9 +83,29 @@ impl Leaf for FollowLinkWaypoints {
             });
             return Ok(Status::Running);
         }
-        link.request_motion(MotionRequest::Hold);
         let since = *self.all_visited_since_s.get_or_insert(now);
-        if wps.count > 0 && now - since >= settle_s {
+        let Some(last) = wps.as_slice().last().map(|w| w.position_ned_m) else {
+            link.request_motion(MotionRequest::Hold);
+            return Ok(Status::Running);
+        };
+        // The planner marks a waypoint visited at the arrival tolerance; the last one is where
+        // the vehicle stops and looks around, so it settles on top of it.
+        let on_it = link
+            .nav()
+            .map(|n| horizontal_distance(n.position_ned_m, last) <= SETTLE_TOLERANCE_M)
+            .unwrap_or(false);
+        if on_it {
+            link.request_motion(MotionRequest::Hold);
+        } else {
+            link.request_motion(MotionRequest::Waypoint {
+                target_ned_m: last,
+                altitude_m: Some(altitude_m),
+                speed_m_s,
+                tolerance_m: SETTLE_TOLERANCE_M,
+            });
+        }
+        let settled = now - since >= settle_s && (on_it || now - since >= 3.0 * settle_s);
+        if settled {
             return Ok(Status::Success);
         }
         Ok(Status::Running)

@@ -113,11 +113,19 @@ fn following_goes_to_the_current_waypoint_and_settles_at_the_last() {
     assert_eq!(goal.look_at_ned_m, [2.0, 0.0, 15.0]);
     assert_eq!(goal.max_speed_m_s, 0.2);
 
-    // All visited: hold, then succeed after settle_s without new waypoints.
+    // All visited (the planner's 0.3 m tolerance): settle on top of the last waypoint, hold
+    // there, then succeed after settle_s without new waypoints.
     link.borrow_mut().set_time(1.0);
+    link.borrow_mut().on_nav(&nav(1.75, 0.0, 0.0));
     link.borrow_mut()
         .on_waypoints(&waypoints(&[[1.0, 0.0], [2.0, 0.0]], 2));
     assert_eq!(t.tick(1.0).status, Status::Running);
+    let goal = link.borrow_mut().take_outbox().goal.unwrap();
+    assert_eq!(goal.mode, ControlMode::Waypoint as u8);
+    assert_eq!(goal.pose[0], 2.0);
+    link.borrow_mut().on_nav(&nav(1.95, 0.0, 0.0));
+    link.borrow_mut().set_time(1.5);
+    assert_eq!(t.tick(1.5).status, Status::Running);
     assert_eq!(
         link.borrow_mut().take_outbox().goal.unwrap().mode,
         ControlMode::Hold as u8
