@@ -5,7 +5,7 @@
 //! after every detector cycle, also with `count == 0`, stamped with the ping time of the
 //! newest frame of the cycle.
 //!
-//! Pipelining (`pipeline_steps = L`, default 4): a frame taken in step k is processed by a
+//! Pipelining (`pipeline_steps = L`, default 16): a frame taken in step k is processed by a
 //! worker thread while the simulator renders the next frames, and its result is published in
 //! step k + L — the node blocks in that step until the worker is done, so the output schedule
 //! depends only on the inputs and every lockstep run is identical. `L = 0` processes in the
@@ -118,7 +118,10 @@ pub fn detections_message(header: &FlsFrameHeader, dets: &[LinkDetection]) -> Li
 /// Runs the perception node until the bus shuts down.
 pub fn run_node(cfg: &NodeConfig, params: &Params) -> Result<(), NodeError> {
     let config = config_from_params(params)?;
-    let pipeline = params.get_u64("pipeline_steps", 4)?.min(1000);
+    // 16 steps (160 ms at the default 10 ms step) is beyond the next frame at 8 frames/s, so
+    // the detector of one frame runs while the simulator renders the next: on the main job,
+    // side by side, 11.0x real time against 9.7-10.1x with 4 steps.
+    let pipeline = params.get_u64("pipeline_steps", 16)?.min(1000);
     let fallback_altitude = params.get_f64("altitude_m", config.projection.default_altitude_m)?;
     tracing::info!(
         pipeline_steps = pipeline,
