@@ -71,16 +71,10 @@ fn u(r: &Value, key: &str) -> u64 {
         .unwrap_or_else(|| panic!("report has no count '{key}': {}", summary(r)))
 }
 
-/// What a successful following run achieves: every link visited, no false waypoint, the track
-/// on the chain (cross-track RMS <= 0.15 m).
-fn assert_followed_the_whole_chain(r: &Value) {
+/// A successful run that stayed on the chain: outcome success, no false waypoint, cross-track
+/// RMS <= 0.15 m.
+fn assert_succeeded_on_the_chain(r: &Value) {
     assert_eq!(r["outcome"], "success", "{}", summary(r));
-    assert_eq!(
-        u(r, "links_visited"),
-        u(r, "links_total"),
-        "every link visited: {}",
-        summary(r)
-    );
     assert_eq!(
         u(r, "false_waypoints"),
         0,
@@ -94,30 +88,24 @@ fn assert_followed_the_whole_chain(r: &Value) {
     );
 }
 
-/// The paper's targets for a successful following run, including the mean waypoint error
-/// against the true links (which holds the vehicle's navigation drift).
-fn assert_followed(r: &Value) {
-    assert_eq!(r["outcome"], "success", "{}", summary(r));
+/// ... and every link visited.
+fn assert_followed_the_whole_chain(r: &Value) {
+    assert_succeeded_on_the_chain(r);
     assert_eq!(
         u(r, "links_visited"),
         u(r, "links_total"),
         "every link visited: {}",
         summary(r)
     );
-    assert_eq!(
-        u(r, "false_waypoints"),
-        0,
-        "no false waypoints: {}",
-        summary(r)
-    );
+}
+
+/// The paper's targets for a successful following run: the whole chain, and a mean waypoint
+/// error against the true links (which holds the vehicle's navigation drift) <= 5 cm.
+fn assert_followed(r: &Value) {
+    assert_followed_the_whole_chain(r);
     assert!(
         f(r, "mean_waypoint_error_m") <= 0.05,
         "mean waypoint error: {}",
-        summary(r)
-    );
-    assert!(
-        f(r, "cross_track_rms_m") <= 0.15,
-        "cross-track: {}",
         summary(r)
     );
 }
@@ -193,9 +181,7 @@ fn following_at_three_times_the_papers_speed() {
     let _g = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let (ok, r, dir) = run_mission("fast", &["--set", "follow_speed_m_s=0.3"]);
     assert!(ok, "{}", summary(&r));
-    assert_eq!(r["outcome"], "success", "{}", summary(&r));
-    assert_eq!(u(&r, "false_waypoints"), 0, "{}", summary(&r));
-    assert!(f(&r, "cross_track_rms_m") <= 0.15, "{}", summary(&r));
+    assert_succeeded_on_the_chain(&r);
     // Every link but possibly the last: at 0.3 m/s the chain's end link is in view for too
     // few detector cycles to be confirmed every time (the whole chain is the ignored test).
     assert!(
@@ -211,9 +197,7 @@ fn twenty_percent_of_fls_frames_dropped_still_succeeds() {
     let _g = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let (ok, r, dir) = run_mission("drop", &["--set", "sim.fls_drop=0.2"]);
     assert!(ok, "{}", summary(&r));
-    assert_eq!(r["outcome"], "success", "{}", summary(&r));
-    assert_eq!(u(&r, "false_waypoints"), 0, "{}", summary(&r));
-    assert!(f(&r, "cross_track_rms_m") <= 0.15, "{}", summary(&r));
+    assert_succeeded_on_the_chain(&r);
     let _ = std::fs::remove_dir_all(dir);
 }
 

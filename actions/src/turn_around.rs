@@ -4,12 +4,13 @@
 //! When the recent link detections agree on the chain's direction, it also looks along the
 //! chain both ways, except back towards the waypoints already visited. At a heading where
 //! links show that are no waypoint yet, it looks up to three times as long, so that the
-//! planner gets the detections it needs to confirm them. Always succeeds once the look-around is over, writing `new_links`: true as soon as the
-//! planner holds a waypoint not yet visited (it then stops turning early), false when the
-//! whole sweep found nothing. Fails `nav_unavailable` if there is no navigation estimate.
+//! planner gets the detections it needs to confirm them. Always succeeds once the look-around
+//! is over, writing `new_links`: true as soon as the planner holds a waypoint not yet visited
+//! (it then stops turning early), false when the whole sweep found nothing. Fails `nav_unavailable` if there is no navigation estimate.
 
 use std::f64::consts::PI;
 
+use catena_bus::msg::Waypoints;
 use catena_engine::{Halt, Leaf, LeafCtx, LeafKind, LeafResult, PortSpec, PortType, Status};
 
 use crate::vehicle::{horizontal_distance, MotionRequest, Shared, StopOnHalt, RECENT_WINDOW_S};
@@ -110,6 +111,20 @@ pub fn kind(link: Shared) -> LeafKind {
     ))
 }
 
+/// Mean direction (NED yaw, rad) from `p` to the visited waypoints more than 0.5 m away.
+fn direction_of_visited(w: &Waypoints, p: [f64; 3]) -> Option<f64> {
+    let (mut x, mut y) = (0.0, 0.0);
+    for v in w.as_slice().iter().filter(|v| v.visited == 1) {
+        let (dx, dy) = (v.position_ned_m[0] - p[0], v.position_ned_m[1] - p[1]);
+        let d = dx.hypot(dy);
+        if d > 0.5 {
+            x += dx / d;
+            y += dy / d;
+        }
+    }
+    (x.hypot(y) > 0.0).then(|| y.atan2(x))
+}
+
 fn wrap(a: f64) -> f64 {
     let mut a = (a + PI) % (2.0 * PI);
     if a < 0.0 {
@@ -160,25 +175,12 @@ impl Leaf for TurnAround {
                 .chain(side.iter().map(|a| wrap(yaw0 + a)))
                 .collect();
             // Beyond the paper: when the detected links agree on the chain's direction, look
-            // along it both ways too (after a survey crossing, the chain lies abeam, outside
-            // a +-45 deg sweep).
-            // A sweep heading within AXIS_COVERED_RAD of the axis already looks along it
-            // (the ARIS window is +-15 deg wide; the links lie up to ~0.3 m off the line).
-            // The way back along the chain (towards the visited waypoints) is skipped: links
-            // seen there are the ones already followed.
-            let back = link.waypoints().and_then(|w| {
-                let p = nav.position_ned_m;
-                let (mut x, mut y) = (0.0, 0.0);
-                for v in w.as_slice().iter().filter(|v| v.visited == 1) {
-                    let (dx, dy) = (v.position_ned_m[0] - p[0], v.position_ned_m[1] - p[1]);
-                    let d = dx.hypot(dy);
-                    if d > 0.5 {
-                        x += dx / d;
-                        y += dy / d;
-                    }
-                }
-                (x.hypot(y) > 0.0).then(|| y.atan2(x))
-            });
+            // along it too (after a survey crossing, the chain lies abeam, outside a +-45 deg
+            // sweep), unless a sweep heading already does (within AXIS_COVERED_RAD: the ARIS
+            // window is +-15 deg wide) or it is the way back to the links already followed.
+            let back = link
+                .waypoints()
+                .and_then(|w| direction_of_visited(w, nav.position_ned_m));
             if let Some(axis) = link.chain_axis_rad(RECENT_WINDOW_S) {
                 for h in [wrap(axis), wrap(axis + PI)] {
                     if back.is_some_and(|b| wrap(h - b).abs() < BACK_RAD) {
@@ -253,19 +255,13 @@ impl Leaf for TurnAround {
                 // few more detections of them, so look longer (up to MAX_DWELLS dwells).
                 let unconfirmed = {
                     let link = self.link.borrow();
-                    let known: Vec<[f64; 3]> = link
-                        .waypoints()
-                        .map(|w| w.as_slice().iter().map(|p| p.position_ned_m).collect())
-                        .unwrap_or_default();
-                    let n = link
-                        .recent_links(now - since)
-                        .filter(|d| {
-                            known
-                                .iter()
-                                .all(|k| horizontal_distance(*k, *d) > UNCONFIRMED_M)
-                        })
-                        .count();
-                    n > 0
+                    let known = link.waypoints().map(|w| w.as_slice()).unwrap_or(&[]);
+                    let any = link.recent_links(now - since).any(|d| {
+                        known
+                            .iter()
+                            .all(|k| horizontal_distance(k.position_ned_m, d) > UNCONFIRMED_M)
+                    });
+                    any
                 };
                 let longest = dwell_s * if unconfirmed { MAX_DWELLS } else { 1.0 };
                 if now - since >= longest {

@@ -47,6 +47,30 @@ fn waypoints(points: &[[f64; 2]], current: u32) -> Waypoints {
     w
 }
 
+/// Ticks a `TurnAround` tree every 0.5 s from t = 1 s (at most `max_ticks` times) with the
+/// vehicle at the origin turning at once to every heading asked, and returns the headings asked
+/// in turn, in whole degrees.
+fn sweep_headings_deg(t: &mut Tree, link: &Shared, max_ticks: usize) -> Vec<i64> {
+    let mut headings: Vec<f64> = Vec::new();
+    let mut time = 1.0;
+    for _ in 0..max_ticks {
+        time += 0.5;
+        link.borrow_mut().set_time(time);
+        if t.tick(time).status != Status::Running {
+            break;
+        }
+        let goal = link.borrow_mut().take_outbox().goal.unwrap();
+        if goal.mode == ControlMode::Pose as u8 && headings.last() != Some(&goal.pose[3]) {
+            headings.push(goal.pose[3]);
+            link.borrow_mut().on_nav(&nav(0.0, 0.0, goal.pose[3]));
+        }
+    }
+    headings
+        .iter()
+        .map(|h| h.to_degrees().round() as i64)
+        .collect()
+}
+
 fn still() -> ControllerStatus {
     ControllerStatus {
         stopped: 1,
@@ -256,24 +280,7 @@ fn turn_around_also_looks_along_the_detected_chain_axis() {
         l.on_controller_status(&still());
         l.on_waypoints(&waypoints(&[[0.0, 0.0]], 1));
     }
-    let mut headings = Vec::new();
-    let mut time = 1.0;
-    for _ in 0..60 {
-        time += 0.5;
-        link.borrow_mut().set_time(time);
-        if t.tick(time).status != Status::Running {
-            break;
-        }
-        let goal = link.borrow_mut().take_outbox().goal.unwrap();
-        if goal.mode == ControlMode::Pose as u8 && headings.last() != Some(&goal.pose[3]) {
-            headings.push(goal.pose[3]);
-            link.borrow_mut().on_nav(&nav(0.0, 0.0, goal.pose[3]));
-        }
-    }
-    let deg: Vec<i64> = headings
-        .iter()
-        .map(|h| h.to_degrees().round() as i64)
-        .collect();
+    let deg = sweep_headings_deg(&mut t, &link, 60);
     assert_eq!(
         deg,
         vec![-45, 45, 70, -110, 0],
@@ -387,24 +394,7 @@ fn turn_around_does_not_look_back_along_the_visited_links() {
         l.on_controller_status(&still());
         l.on_waypoints(&waypoints(&behind, 3));
     }
-    let mut headings = Vec::new();
-    let mut time = 1.0;
-    for _ in 0..60 {
-        time += 0.5;
-        link.borrow_mut().set_time(time);
-        if t.tick(time).status != Status::Running {
-            break;
-        }
-        let goal = link.borrow_mut().take_outbox().goal.unwrap();
-        if goal.mode == ControlMode::Pose as u8 && headings.last() != Some(&goal.pose[3]) {
-            headings.push(goal.pose[3]);
-            link.borrow_mut().on_nav(&nav(0.0, 0.0, goal.pose[3]));
-        }
-    }
-    let deg: Vec<i64> = headings
-        .iter()
-        .map(|h| h.to_degrees().round() as i64)
-        .collect();
+    let deg = sweep_headings_deg(&mut t, &link, 60);
     assert_eq!(
         deg,
         vec![-45, 45, 71, 0],
@@ -424,24 +414,7 @@ fn turn_around_in_steps_sweeps_each_side_out_to_the_angle() {
         l.on_controller_status(&still());
         l.on_waypoints(&waypoints(&[[0.0, 0.0]], 1));
     }
-    let mut headings = Vec::new();
-    let mut time = 1.0;
-    for _ in 0..100 {
-        time += 0.5;
-        link.borrow_mut().set_time(time);
-        if t.tick(time).status != Status::Running {
-            break;
-        }
-        let goal = link.borrow_mut().take_outbox().goal.unwrap();
-        if goal.mode == ControlMode::Pose as u8 && headings.last() != Some(&goal.pose[3]) {
-            headings.push(goal.pose[3]);
-            link.borrow_mut().on_nav(&nav(0.0, 0.0, goal.pose[3]));
-        }
-    }
-    let deg: Vec<i64> = headings
-        .iter()
-        .map(|h| h.to_degrees().round() as i64)
-        .collect();
+    let deg = sweep_headings_deg(&mut t, &link, 100);
     assert_eq!(deg, vec![-30, -60, -90, 30, 60, 90, 0]);
 }
 
