@@ -181,14 +181,7 @@ fn following_at_three_times_the_papers_speed() {
     let _g = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let (ok, r, dir) = run_mission("fast", &["--set", "follow_speed_m_s=0.3"]);
     assert!(ok, "{}", summary(&r));
-    assert_succeeded_on_the_chain(&r);
-    // Every link but possibly the last: at 0.3 m/s the chain's end link is in view for too
-    // few detector cycles to be confirmed every time (the whole chain is the ignored test).
-    assert!(
-        u(&r, "links_visited") + 1 >= u(&r, "links_total"),
-        "{}",
-        summary(&r)
-    );
+    assert_followed_the_whole_chain(&r);
     let _ = std::fs::remove_dir_all(dir);
 }
 
@@ -205,17 +198,7 @@ fn twenty_percent_of_fls_frames_dropped_still_succeeds() {
 // `cargo test -p catena --test horizontal_mission -- --ignored`.
 
 #[test]
-#[ignore = "not met every time: the chain's last link is missed in some runs at 0.3 m/s"]
-fn every_link_is_visited_at_three_times_the_papers_speed() {
-    let _g = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
-    let (ok, r, dir) = run_mission("fast-all", &["--set", "follow_speed_m_s=0.3"]);
-    assert!(ok);
-    assert_followed_the_whole_chain(&r);
-    let _ = std::fs::remove_dir_all(dir);
-}
-
-#[test]
-#[ignore = "mean waypoint error <= 5 cm not met: detections are placed with the DVL navigation, which drifts 0.1-0.4 m before and while following (report: nav_error_at_detections_mean_m)"]
+#[ignore = "mean waypoint error <= 5 cm not met: the landmark map carries the navigation error of the first sighting (0.1-0.25 m; report: nav_error_at_detections_mean_m); nav-corrected it is 3 cm"]
 fn the_main_job_meets_the_papers_targets() {
     let _g = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let (ok, r, dir) = run_mission("targets", &[]);

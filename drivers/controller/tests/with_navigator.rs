@@ -11,7 +11,7 @@ mod plant;
 
 use catena_bus::msg::{Ahrs, ControlMode, ControllerGoal, Depth, Dvl, Header, NavState, YawMode};
 use catena_controller::{Controller, ControllerConfig};
-use catena_navigator::node::{apply_step, estimate};
+use catena_navigator::node::{apply_step, estimate, StepInputs};
 use catena_navigator::{Navigator, NavigatorConfig};
 use plant::{Plant, PlantParams};
 use rand_chacha::ChaCha8Rng;
@@ -108,7 +108,13 @@ impl Loop {
                 altitude_valid: 1,
             });
         }
-        let report = apply_step(&mut self.nav, t_ns, ahrs, depth, dvl);
+        let inputs = StepInputs {
+            ahrs,
+            depth,
+            dvl,
+            links: Vec::new(),
+        };
+        let report = apply_step(&mut self.nav, t_ns, inputs);
         assert!(report.resets.is_empty(), "navigator reset at {t_ns} ns");
         let now = self.time_s();
         if let Some(n) = self.nav_prev {

@@ -25,11 +25,12 @@
 //! [`Validate`] and a rejected input leaves the filter unchanged.
 
 use catena_bus::msg::{Ahrs, Depth, Dvl, Header, NavState, Validate};
-use nalgebra::{Matrix3, Rotation3, SMatrix, SVector, Vector3};
+
+use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, SMatrix, SVector, Vector3};
 use serde::{Deserialize, Serialize};
 
-type Vec6 = SVector<f64, 6>;
-type Mat6 = SMatrix<f64, 6, 6>;
+type Vec9 = SVector<f64, 9>;
+type Mat9 = SMatrix<f64, 9, 9>;
 
 /// Process noise of one prediction step of `dt_s` for body-frame white acceleration noise of
 /// spectral density `sigma^2` per axis (continuous white-noise acceleration model, discretised
@@ -37,16 +38,33 @@ type Mat6 = SMatrix<f64, 6, 6>;
 /// `Q_pp = R S R^T dt^3/3`. The covariance added over an interval does not depend on how it is
 /// split into steps (the node predicts every 10 ms lockstep step; a per-step "piecewise constant
 /// acceleration" noise would shrink with the step and lock the DVL out behind the gate).
-fn process_noise(r: &Matrix3<f64>, sigma: &[f64; 3], dt_s: f64) -> Mat6 {
+/// The DVL bias states random-walk with `bias_walk^2 dt` per axis.
+fn process_noise(r: &Matrix3<f64>, sigma: &[f64; 3], bias_walk: f64, dt_s: f64) -> Mat9 {
     let s = Matrix3::from_diagonal(&Vector3::from(*sigma).map(|v| v * v));
-    let mut q = Mat6::zeros();
+    let mut q = Mat9::zeros();
     let pv = r * s * (0.5 * dt_s * dt_s);
     q.fixed_view_mut::<3, 3>(0, 0)
         .copy_from(&(r * s * r.transpose() * (dt_s * dt_s * dt_s / 3.0)));
     q.fixed_view_mut::<3, 3>(0, 3).copy_from(&pv);
     q.fixed_view_mut::<3, 3>(3, 0).copy_from(&pv.transpose());
     q.fixed_view_mut::<3, 3>(3, 3).copy_from(&(s * dt_s));
+    q.fixed_view_mut::<3, 3>(6, 6)
+        .copy_from(&(Matrix3::identity() * (bias_walk * bias_walk * dt_s)));
     q
+}
+
+/// Squared Mahalanobis distance of innovation `y` of a measurement `h` with noise `r`, and the
+/// innovation covariance; `None` when it cannot be inverted or is not finite.
+pub(crate) fn mahalanobis2(
+    p: &DMatrix<f64>,
+    h: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    y: &DVector<f64>,
+) -> Option<(f64, DMatrix<f64>)> {
+    let s = h * p * h.transpose() + r;
+    let s_inv = s.clone().try_inverse()?;
+    let d2 = (y.transpose() * s_inv * y)[(0, 0)];
+    d2.is_finite().then_some((d2, s))
 }
 
 /// Upper bound on the substeps of one prediction.
@@ -54,6 +72,8 @@ const MAX_SUBSTEPS: f64 = 1000.0;
 
 /// Chi-square value of 1 degree of freedom at 99.9 %.
 pub const CHI2_1DOF_999: f64 = 10.828;
+/// Chi-square value of 2 degrees of freedom at 99.9 %.
+pub const CHI2_2DOF_999: f64 = 13.816;
 /// Chi-square value of 3 degrees of freedom at 99.9 %.
 pub const CHI2_3DOF_999: f64 = 16.266;
 
@@ -96,6 +116,45 @@ pub struct NavigatorConfig {
     /// (without heading the position cannot be propagated; the filter keeps running and
     /// becomes valid again with the next AHRS reading).
     pub ahrs_timeout_s: f64,
+    /// Prior standard deviation of the constant DVL velocity bias, per body axis, m/s (a bias
+    /// state per axis; unobservable from the DVL alone, it is what makes dead reckoning drift,
+    /// and the chain landmarks estimate it).
+    pub dvl_bias_std_m_s: f64,
+    /// Random walk of the DVL bias, m/s/sqrt(s).
+    pub dvl_bias_walk_m_s_sqrt_s: f64,
+    /// Chain links as navigation landmarks (see [`crate::landmarks`]): the link detections of
+    /// the FLS detector correct the position once a link has been seen again. Only for links
+    /// that lie still on the seabed (a hanging chain moves and is not projected on the seabed).
+    pub landmarks: bool,
+    /// Standard deviation of one link detection relative to the vehicle, per horizontal axis, m.
+    pub landmark_std_m: f64,
+    /// Mahalanobis gate (squared distance) of a landmark update (2 dof).
+    pub landmark_gate_chi2: f64,
+    /// A detection is associated with the nearest landmark within this distance, m (the
+    /// second nearest must be at least twice as far).
+    pub landmark_associate_max_m: f64,
+    /// A detection farther than this from every landmark starts or feeds a candidate, m;
+    /// between the two distances it is ignored as ambiguous.
+    pub landmark_new_min_m: f64,
+    /// Detections within this distance of a candidate's mean feed it, m.
+    pub landmark_candidate_radius_m: f64,
+    /// A candidate seen this many times becomes a landmark.
+    pub landmark_promote_count: u32,
+    /// A candidate not seen for this long is forgotten, s.
+    pub landmark_candidate_timeout_s: f64,
+    /// At most this many landmarks in the state; the one seen longest ago is dropped
+    /// (marginalised) for a new one.
+    pub max_landmarks: u32,
+    /// Detections stamped longer than this before the filter time are dropped, s (the
+    /// detector's latency; the position history is kept this long).
+    pub landmark_max_lag_s: f64,
+    /// Detections whose ping, or the `landmark_window_s` before it (the frames the detector
+    /// averaged), saw the AHRS yaw rate above this are not used, rad/s.
+    pub landmark_max_yaw_rate_rad_s: f64,
+    /// See `landmark_max_yaw_rate_rad_s`, s.
+    pub landmark_window_s: f64,
+    /// Landmark corrections reach the published position at most this fast, m/s.
+    pub landmark_max_correction_rate_m_s: f64,
 }
 
 impl Default for NavigatorConfig {
@@ -123,6 +182,29 @@ impl Default for NavigatorConfig {
             altitude_timeout_s: 2.0,
             max_prediction_step_s: 0.1,
             ahrs_timeout_s: 1.0,
+            // RDI Explorer class DVLs: a few mm/s of bias over a run.
+            dvl_bias_std_m_s: 0.005,
+            dvl_bias_walk_m_s_sqrt_s: 1e-4,
+            // A link centre is found within ~3-4 cm in the simulated harbour (nav-corrected
+            // per-link error of the run report); frames of one link are correlated, hence 5 cm.
+            landmarks: true,
+            landmark_std_m: 0.05,
+            landmark_gate_chi2: CHI2_2DOF_999,
+            // Links are ~0.5 m apart (pitch 4d, d = 0.13 m): 0.2 m associates, beyond 0.35 m
+            // is another link.
+            landmark_associate_max_m: 0.2,
+            landmark_new_min_m: 0.35,
+            landmark_candidate_radius_m: 0.1,
+            landmark_promote_count: 3,
+            landmark_candidate_timeout_s: 10.0,
+            max_landmarks: 48,
+            landmark_max_lag_s: 3.0,
+            // Detections placed 10-25 cm off (against 4 cm) came from frames averaged while
+            // the vehicle yawed at 3-6 deg/s (harbour run, seed 1).
+            landmark_max_yaw_rate_rad_s: 3f64.to_radians(),
+            landmark_window_s: 1.0,
+            // 2.5 mm per frame at 8 frames/s: below what the frame registration notices.
+            landmark_max_correction_rate_m_s: 0.02,
         }
     }
 }
@@ -173,6 +255,51 @@ impl NavigatorConfig {
         positive("altitude_timeout_s", self.altitude_timeout_s)?;
         positive("max_prediction_step_s", self.max_prediction_step_s)?;
         positive("ahrs_timeout_s", self.ahrs_timeout_s)?;
+        positive("dvl_bias_std_m_s", self.dvl_bias_std_m_s)?;
+        positive("dvl_bias_walk_m_s_sqrt_s", self.dvl_bias_walk_m_s_sqrt_s)?;
+        positive("landmark_std_m", self.landmark_std_m)?;
+        positive("landmark_gate_chi2", self.landmark_gate_chi2)?;
+        positive("landmark_associate_max_m", self.landmark_associate_max_m)?;
+        positive(
+            "landmark_candidate_radius_m",
+            self.landmark_candidate_radius_m,
+        )?;
+        positive(
+            "landmark_candidate_timeout_s",
+            self.landmark_candidate_timeout_s,
+        )?;
+        positive("landmark_max_lag_s", self.landmark_max_lag_s)?;
+        positive(
+            "landmark_max_yaw_rate_rad_s",
+            self.landmark_max_yaw_rate_rad_s,
+        )?;
+        positive("landmark_window_s", self.landmark_window_s)?;
+        positive(
+            "landmark_max_correction_rate_m_s",
+            self.landmark_max_correction_rate_m_s,
+        )?;
+        if !(self.landmark_new_min_m.is_finite()
+            && self.landmark_new_min_m >= self.landmark_associate_max_m)
+        {
+            return Err(ConfigError::Invalid {
+                field: "landmark_new_min_m",
+                problem: format!(
+                    "expected a finite value >= landmark_associate_max_m ({}), got {}",
+                    self.landmark_associate_max_m, self.landmark_new_min_m
+                ),
+            });
+        }
+        for (field, v) in [
+            ("landmark_promote_count", self.landmark_promote_count),
+            ("max_landmarks", self.max_landmarks),
+        ] {
+            if v == 0 {
+                return Err(ConfigError::Invalid {
+                    field,
+                    problem: "expected at least 1".into(),
+                });
+            }
+        }
         if self.reset_after_rejections == 0 {
             return Err(ConfigError::Invalid {
                 field: "reset_after_rejections",
@@ -225,6 +352,12 @@ pub struct Counters {
     pub ahrs_accepted: u64,
     pub ahrs_rejected: u64,
     pub resets: u64,
+    /// Link detections that updated the position through a landmark.
+    pub landmark_updates: u64,
+    /// Link detections refused: outside the gate, ambiguous, stale or invalid.
+    pub landmark_rejected: u64,
+    /// Candidates promoted to landmarks.
+    pub landmarks_added: u64,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -234,18 +367,23 @@ struct Orientation {
     stamp_ns: u64,
 }
 
-#[derive(Debug, Clone, Copy)]
-struct Filter {
-    x: Vec6,
-    p: Mat6,
-    t_ns: u64,
+/// The joint state: the 6 vehicle states, then 2 per chain landmark (north, east, m).
+#[derive(Debug, Clone)]
+pub(crate) struct Filter {
+    pub(crate) x: DVector<f64>,
+    pub(crate) p: DMatrix<f64>,
+    pub(crate) t_ns: u64,
 }
+
+/// Number of vehicle states at the head of the joint state: position (3), body velocity (3),
+/// DVL velocity bias (3, body frame).
+pub(crate) const NV: usize = 9;
 
 /// The vehicle navigator. Feed it sensor messages in stamp order and ask for the state.
 #[derive(Debug, Clone)]
 pub struct Navigator {
-    cfg: NavigatorConfig,
-    filter: Option<Filter>,
+    pub(crate) cfg: NavigatorConfig,
+    pub(crate) filter: Option<Filter>,
     orientation: Option<Orientation>,
     /// Latest depth (value, std, stamp) seen before initialisation.
     first_depth: Option<(f64, f64, u64)>,
@@ -255,7 +393,9 @@ pub struct Navigator {
     seabed: Option<(f64, u64)>,
     depth_rejections_in_row: u32,
     dvl_rejections_in_row: u32,
-    counters: Counters,
+    pub(crate) counters: Counters,
+    /// Chain landmarks in the state (same order as the state blocks) and their candidates.
+    pub(crate) landmarks: crate::landmarks::LandmarkMap,
 }
 
 fn stamp_s(ns: u64) -> f64 {
@@ -290,6 +430,7 @@ impl Navigator {
             depth_rejections_in_row: 0,
             dvl_rejections_in_row: 0,
             counters: Counters::default(),
+            landmarks: crate::landmarks::LandmarkMap::default(),
         })
     }
 
@@ -308,21 +449,26 @@ impl Navigator {
 
     /// Filter time, ns (None before initialisation).
     pub fn time_ns(&self) -> Option<u64> {
-        self.filter.map(|f| f.t_ns)
+        self.filter.as_ref().map(|f| f.t_ns)
+    }
+
+    /// Estimated DVL velocity bias, body frame, m/s (None before initialisation).
+    pub fn dvl_bias_m_s(&self) -> Option<[f64; 3]> {
+        self.filter.as_ref().map(|f| [f.x[6], f.x[7], f.x[8]])
     }
 
     /// State vector `[x y z u v w]` (None before initialisation).
     pub fn state_vector(&self) -> Option<[f64; 6]> {
-        self.filter.map(|f| {
+        self.filter.as_ref().map(|f| {
             let mut out = [0.0; 6];
-            out.copy_from_slice(f.x.as_slice());
+            out.copy_from_slice(&f.x.as_slice()[..6]);
             out
         })
     }
 
     /// Covariance, row-major (None before initialisation).
     pub fn covariance(&self) -> Option<[[f64; 6]; 6]> {
-        self.filter.map(|f| {
+        self.filter.as_ref().map(|f| {
             let mut out = [[0.0; 6]; 6];
             for (i, row) in out.iter_mut().enumerate() {
                 for (j, v) in row.iter_mut().enumerate() {
@@ -351,31 +497,63 @@ impl Navigator {
             .clamp(1.0, MAX_SUBSTEPS);
         let dt = total / steps;
         let r = rotation(o.rpy);
-        let mut fm = Mat6::identity();
+        let mut fm = Mat9::identity();
         fm.fixed_view_mut::<3, 3>(0, 3).copy_from(&(r * dt));
-        let q = process_noise(&r, &self.cfg.accel_noise_m_s2, dt);
-        let (mut x, mut p) = (f.x, f.p);
+        let q = process_noise(
+            &r,
+            &self.cfg.accel_noise_m_s2,
+            self.cfg.dvl_bias_walk_m_s_sqrt_s,
+            dt,
+        );
+        // Only the vehicle block moves: P_vv -> F P_vv F^T + Q, P_vl -> F P_vl (landmarks
+        // are static), applied over the substeps.
+        let mut x = Vec9::from_iterator(f.x.rows(0, NV).iter().copied());
+        let mut p = Mat9::from_iterator(f.p.view((0, 0), (NV, NV)).iter().copied());
+        let mut f_total = Mat9::identity();
         for _ in 0..steps as u64 {
             x = fm * x;
             p = fm * p * fm.transpose() + q;
+            f_total = fm * f_total;
         }
         p = (p + p.transpose()) * 0.5;
-        if x.iter().all(|v| v.is_finite()) && p.iter().all(|v| v.is_finite()) {
-            f.x = x;
-            f.p = p;
+        let n = f.x.len();
+        let cross = if n > NV {
+            Some(f_total * f.p.view((0, NV), (NV, n - NV)))
+        } else {
+            None
+        };
+        let finite = x.iter().all(|v| v.is_finite())
+            && p.iter().all(|v| v.is_finite())
+            && cross
+                .as_ref()
+                .is_none_or(|c| c.iter().all(|v| v.is_finite()));
+        if finite {
+            f.x.rows_mut(0, NV).copy_from(&x);
+            f.p.view_mut((0, 0), (NV, NV)).copy_from(&p);
+            if let Some(c) = cross {
+                f.p.view_mut((0, NV), (NV, n - NV)).copy_from(&c);
+                f.p.view_mut((NV, 0), (n - NV, NV))
+                    .copy_from(&c.transpose());
+            }
         } else {
             tracing::error!(
                 "navigator: prediction produced a non-finite state; kept the previous one"
             );
         }
         f.t_ns = t_ns;
+        let position_ne_m = [f.x[0], f.x[1]];
+        self.landmarks
+            .release(self.cfg.landmark_max_correction_rate_m_s * total);
+        let keep_ns = ((self.cfg.landmark_max_lag_s + self.cfg.landmark_window_s) * 1e9) as u64;
+        self.landmarks
+            .record(t_ns, position_ne_m, o.rate[2], keep_ns);
     }
 
     /// Brings the filter to a measurement stamp: predicts forward, or accepts a small lag.
     fn align(&mut self, stamp_ns: u64) -> Result<(), Rejection> {
-        if let Some(f) = self.filter {
-            if stamp_ns < f.t_ns {
-                let lag_s = stamp_s(f.t_ns - stamp_ns);
+        if let Some(t_ns) = self.time_ns() {
+            if stamp_ns < t_ns {
+                let lag_s = stamp_s(t_ns - stamp_ns);
                 if lag_s > self.cfg.max_measurement_lag_s {
                     return Err(Rejection::Stale { lag_s });
                 }
@@ -432,10 +610,9 @@ impl Navigator {
             self.counters.depth_rejected += 1;
             return Outcome::Rejected(r);
         }
-        let mut h = SMatrix::<f64, 1, 6>::zeros();
-        h[(0, 2)] = 1.0;
-        let z = SVector::<f64, 1>::new(m.depth_m);
-        let r = SMatrix::<f64, 1, 1>::new(std * std);
+        let h = self.selector(&[2]);
+        let z = DVector::from_element(1, m.depth_m);
+        let r = DMatrix::from_element(1, 1, std * std);
         let out = self.update(&h, &z, &r, self.cfg.depth_gate_chi2, |nav| {
             &mut nav.depth_rejections_in_row
         });
@@ -452,7 +629,7 @@ impl Navigator {
         let out = self.dvl_velocity(m);
         if m.altitude_valid == 1 && m.altitude_m > 0.0 {
             // After the velocity update, so that the held seabed depth uses the newest depth.
-            let z = match (self.filter, self.first_depth) {
+            let z = match (self.filter.as_ref(), self.first_depth) {
                 (Some(f), _) => Some(f.x[2]),
                 (None, Some((d, _, _))) => Some(d),
                 _ => None,
@@ -492,12 +669,14 @@ impl Navigator {
             self.counters.dvl_rejected += 1;
             return Outcome::Rejected(r);
         }
-        let mut h = SMatrix::<f64, 3, 6>::zeros();
-        h[(0, 3)] = 1.0;
-        h[(1, 4)] = 1.0;
-        h[(2, 5)] = 1.0;
-        let r = SMatrix::<f64, 3, 3>::from_diagonal(&Vector3::from(std).map(|s| s * s));
-        let out = self.update(&h, &v, &r, self.cfg.dvl_gate_chi2, |nav| {
+        // The DVL measures velocity plus its bias.
+        let mut h = self.selector(&[3, 4, 5]);
+        for k in 0..3 {
+            h[(k, 6 + k)] = 1.0;
+        }
+        let r = DMatrix::from_diagonal(&DVector::from_iterator(3, std.iter().map(|s| s * s)));
+        let z = DVector::from_column_slice(v.as_slice());
+        let out = self.update(&h, &z, &r, self.cfg.dvl_gate_chi2, |nav| {
             &mut nav.dvl_rejections_in_row
         });
         self.count(out, false);
@@ -517,27 +696,34 @@ impl Navigator {
         }
     }
 
-    /// Gated linear update of a measurement that observes states directly (`h` is a selector).
-    fn update<const M: usize>(
+    /// A measurement matrix that selects the given states of the joint state, one per row.
+    fn selector(&self, states: &[usize]) -> DMatrix<f64> {
+        let n = self.filter.as_ref().map_or(NV, |f| f.x.len());
+        let mut h = DMatrix::zeros(states.len(), n);
+        for (row, &col) in states.iter().enumerate() {
+            h[(row, col)] = 1.0;
+        }
+        h
+    }
+
+    /// Gated linear update of a measurement that observes states directly (`h` is a selector
+    /// over the joint state). A reset re-initialises the selected states only.
+    fn update(
         &mut self,
-        h: &SMatrix<f64, M, 6>,
-        z: &SVector<f64, M>,
-        r: &SMatrix<f64, M, M>,
+        h: &DMatrix<f64>,
+        z: &DVector<f64>,
+        r: &DMatrix<f64>,
         gate: f64,
         in_row: impl Fn(&mut Self) -> &mut u32,
     ) -> Outcome {
-        let Some(f) = self.filter else {
+        let Some(f) = self.filter.as_ref() else {
             return Outcome::Rejected(Rejection::Numerical);
         };
-        let y = z - h * f.x;
-        let s = h * f.p * h.transpose() + r;
-        let Some(s_inv) = s.try_inverse() else {
-            return Outcome::Rejected(Rejection::Numerical);
+        let y = z - h * &f.x;
+        let d2 = match mahalanobis2(&f.p, h, r, &y) {
+            Some((d2, _)) => d2,
+            None => return Outcome::Rejected(Rejection::Numerical),
         };
-        let d2 = (y.transpose() * s_inv * y)[(0, 0)];
-        if !d2.is_finite() {
-            return Outcome::Rejected(Rejection::Numerical);
-        }
         if d2 > gate {
             let limit = self.cfg.reset_after_rejections;
             let n = in_row(self);
@@ -553,34 +739,54 @@ impl Navigator {
                 mahalanobis2 = d2,
                 "navigator: {limit} consecutive gate rejections; resetting the observed states"
             );
-            let mut fnew = f;
-            let obs = h.transpose() * z;
-            for i in 0..6 {
-                let selected = (0..M).find(|&k| h[(k, i)] != 0.0);
-                if let Some(k) = selected {
-                    fnew.x[i] = obs[i];
-                    for j in 0..6 {
-                        fnew.p[(i, j)] = 0.0;
-                        fnew.p[(j, i)] = 0.0;
-                    }
-                    fnew.p[(i, i)] = r[(k, k)];
-                }
+            let Some(f) = self.filter.as_mut() else {
+                return Outcome::Rejected(Rejection::Numerical);
+            };
+            let dim = f.x.len();
+            for k in 0..h.nrows() {
+                let Some(i) = (0..dim).find(|&i| h[(k, i)] != 0.0) else {
+                    continue;
+                };
+                f.x[i] = z[k];
+                f.p.row_mut(i).fill(0.0);
+                f.p.column_mut(i).fill(0.0);
+                f.p[(i, i)] = r[(k, k)];
             }
-            self.filter = Some(fnew);
             return Outcome::Reset;
         }
         *in_row(self) = 0;
-        let k = f.p * h.transpose() * s_inv;
-        let x = f.x + k * y;
-        let ikh = Mat6::identity() - k * h;
-        // Joseph form keeps P symmetric positive semi-definite.
-        let p = ikh * f.p * ikh.transpose() + k * r * k.transpose();
-        let p = (p + p.transpose()) * 0.5;
-        if !(x.iter().all(|v| v.is_finite()) && p.iter().all(|v| v.is_finite())) {
-            return Outcome::Rejected(Rejection::Numerical);
+        match self.apply_update(h, r, &y) {
+            Some(_) => Outcome::Accepted,
+            None => Outcome::Rejected(Rejection::Numerical),
         }
-        self.filter = Some(Filter { x, p, t_ns: f.t_ns });
-        Outcome::Accepted
+    }
+
+    /// The Kalman update of the joint state with innovation `y` (`P -= K S K^T`, symmetrised).
+    /// Returns the state correction `K y`, or `None` (state unchanged) when it is not finite.
+    pub(crate) fn apply_update(
+        &mut self,
+        h: &DMatrix<f64>,
+        r: &DMatrix<f64>,
+        y: &DVector<f64>,
+    ) -> Option<DVector<f64>> {
+        let f = self.filter.as_mut()?;
+        let pht = &f.p * h.transpose();
+        let s = h * &pht + r;
+        let s_inv = s.clone().try_inverse()?;
+        let k = &pht * s_inv;
+        let dx = &k * y;
+        let x = &f.x + &dx;
+        let mut p = &f.p - &k * (s * k.transpose());
+        p = (&p + p.transpose()) * 0.5;
+        let ok = x.iter().all(|v| v.is_finite())
+            && p.iter().all(|v| v.is_finite())
+            && (0..p.nrows()).all(|i| p[(i, i)] >= 0.0);
+        if !ok {
+            return None;
+        }
+        f.x = x;
+        f.p = p;
+        Some(dx)
     }
 
     fn try_initialise(&mut self, stamp_ns: u64) -> Outcome {
@@ -589,7 +795,7 @@ impl Navigator {
         else {
             return Outcome::Buffered;
         };
-        let mut x = Vec6::zeros();
+        let mut x = DVector::zeros(NV);
         x[0] = self.cfg.initial_position_ne_m[0];
         x[1] = self.cfg.initial_position_ne_m[1];
         x[2] = z;
@@ -597,22 +803,28 @@ impl Navigator {
         x[4] = v[1];
         x[5] = v[2];
         let ps = self.cfg.initial_position_std_m;
-        let p = Mat6::from_diagonal(&Vec6::from([
+        let b2 = self.cfg.dvl_bias_std_m_s * self.cfg.dvl_bias_std_m_s;
+        let p = DMatrix::from_diagonal(&DVector::from_column_slice(&[
             ps * ps,
             ps * ps,
             z_std * z_std,
-            v_std[0] * v_std[0],
-            v_std[1] * v_std[1],
-            v_std[2] * v_std[2],
+            v_std[0] * v_std[0] + b2,
+            v_std[1] * v_std[1] + b2,
+            v_std[2] * v_std[2] + b2,
+            b2,
+            b2,
+            b2,
         ]));
+        let mut p = p;
+        for k in 0..3 {
+            // v = reading - bias: the first velocity is anti-correlated with the bias.
+            p[(3 + k, 6 + k)] = -b2;
+            p[(6 + k, 3 + k)] = -b2;
+        }
         let t_ns = stamp_ns.max(tz).max(tv);
+        let (north_m, east_m) = (x[0], x[1]);
         self.filter = Some(Filter { x, p, t_ns });
-        tracing::info!(
-            north_m = x[0],
-            east_m = x[1],
-            depth_m = z,
-            "navigator initialised"
-        );
+        tracing::info!(north_m, east_m, depth_m = z, "navigator initialised");
         Outcome::Initialised
     }
 
@@ -626,13 +838,14 @@ impl Navigator {
             s.orientation_rad = o.rpy;
             s.rate_body_rad_s = o.rate;
         }
-        match self.filter {
+        match &self.filter {
             Some(f) => {
                 s.header = Header {
                     stamp_ns: f.t_ns,
                     ..Header::default()
                 };
-                s.position_ned_m = [f.x[0], f.x[1], f.x[2]];
+                let pending = self.landmarks.pending_ne_m();
+                s.position_ned_m = [f.x[0] - pending[0], f.x[1] - pending[1], f.x[2]];
                 s.velocity_body_m_s = [f.x[3], f.x[4], f.x[5]];
                 for i in 0..3 {
                     s.position_std_m[i] = f.p[(i, i)].max(0.0).sqrt();

@@ -2,9 +2,10 @@
 //!
 //! Every step: take the DVL, AHRS and depth messages of the step, apply them in stamp order
 //! (AHRS, then depth, then DVL on equal stamps, so that the orientation is current for the
-//! prediction), predict to the step time and publish the estimate on [`services::NAV`].
+//! prediction), predict to the step time, apply the step's link detections (chain landmarks,
+//! stamped at their ping in the past) and publish the estimate on [`services::NAV`].
 
-use catena_bus::msg::{Ahrs, Depth, Dvl, NavState};
+use catena_bus::msg::{Ahrs, Depth, Dvl, LinkDetections, NavState};
 use catena_bus::{services, BusError, BusNode, ClockSource, NodeConfig, ParamError, Params};
 
 use crate::filter::{ConfigError, Navigator, NavigatorConfig, Outcome};
@@ -57,6 +58,8 @@ pub struct StepReport {
     pub dropped_future: usize,
     /// Sensors whose states were reset this step (`"depth"` or `"dvl"`), in input order.
     pub resets: Vec<&'static str>,
+    /// What the link detections of the step did (summed over the messages).
+    pub landmarks: crate::LandmarkReport,
 }
 
 /// Why the navigator node stopped.
@@ -121,6 +124,39 @@ pub fn config_from_params(p: &Params) -> Result<NavigatorConfig, NavigatorError>
         altitude_timeout_s: p.get_f64("altitude_timeout_s", d.altitude_timeout_s)?,
         max_prediction_step_s: p.get_f64("max_prediction_step_s", d.max_prediction_step_s)?,
         ahrs_timeout_s: p.get_f64("ahrs_timeout_s", d.ahrs_timeout_s)?,
+        dvl_bias_std_m_s: p.get_f64("dvl_bias_std_m_s", d.dvl_bias_std_m_s)?,
+        dvl_bias_walk_m_s_sqrt_s: p
+            .get_f64("dvl_bias_walk_m_s_sqrt_s", d.dvl_bias_walk_m_s_sqrt_s)?,
+        landmarks: p.get_bool("landmarks", d.landmarks)?,
+        landmark_std_m: p.get_f64("landmark_std_m", d.landmark_std_m)?,
+        landmark_gate_chi2: p.get_f64("landmark_gate_chi2", d.landmark_gate_chi2)?,
+        landmark_associate_max_m: p
+            .get_f64("landmark_associate_max_m", d.landmark_associate_max_m)?,
+        landmark_new_min_m: p.get_f64("landmark_new_min_m", d.landmark_new_min_m)?,
+        landmark_candidate_radius_m: p
+            .get_f64("landmark_candidate_radius_m", d.landmark_candidate_radius_m)?,
+        landmark_promote_count: u32::try_from(
+            p.get_u64("landmark_promote_count", d.landmark_promote_count.into())?,
+        )
+        .unwrap_or(u32::MAX),
+        landmark_candidate_timeout_s: p.get_f64(
+            "landmark_candidate_timeout_s",
+            d.landmark_candidate_timeout_s,
+        )?,
+        max_landmarks: u32::try_from(p.get_u64("max_landmarks", d.max_landmarks.into())?)
+            .unwrap_or(u32::MAX),
+        landmark_max_lag_s: p.get_f64("landmark_max_lag_s", d.landmark_max_lag_s)?,
+        landmark_max_yaw_rate_rad_s: p
+            .get_f64(
+                "landmark_max_yaw_rate_deg_s",
+                d.landmark_max_yaw_rate_rad_s.to_degrees(),
+            )?
+            .to_radians(),
+        landmark_window_s: p.get_f64("landmark_window_s", d.landmark_window_s)?,
+        landmark_max_correction_rate_m_s: p.get_f64(
+            "landmark_max_correction_rate_m_s",
+            d.landmark_max_correction_rate_m_s,
+        )?,
     };
     cfg.validate()?;
     Ok(cfg)
@@ -144,15 +180,25 @@ impl Input {
     }
 }
 
-/// Applies one step's inputs to the filter in stamp order and predicts to `time_ns`.
-/// Inputs stamped more than 1 s after `time_ns` are dropped (counted in the report).
-pub fn apply_step(
-    nav: &mut Navigator,
-    time_ns: u64,
-    ahrs: Vec<Ahrs>,
-    depth: Vec<Depth>,
-    dvl: Vec<Dvl>,
-) -> StepReport {
+/// One step's inputs.
+#[derive(Debug, Clone, Default)]
+pub struct StepInputs {
+    pub ahrs: Vec<Ahrs>,
+    pub depth: Vec<Depth>,
+    pub dvl: Vec<Dvl>,
+    pub links: Vec<LinkDetections>,
+}
+
+/// Applies one step's sensor inputs to the filter in stamp order, predicts to `time_ns`,
+/// then applies the link detections (in stamp order). Inputs stamped more than 1 s after
+/// `time_ns` are dropped (counted in the report).
+pub fn apply_step(nav: &mut Navigator, time_ns: u64, step: StepInputs) -> StepReport {
+    let StepInputs {
+        ahrs,
+        depth,
+        dvl,
+        mut links,
+    } = step;
     let mut inputs: Vec<Input> = ahrs
         .into_iter()
         .map(Input::Ahrs)
@@ -185,6 +231,24 @@ pub fn apply_step(
         }
     }
     nav.predict_to(time_ns);
+    links.sort_by_key(|m| (m.header.stamp_ns, m.header.seq));
+    for m in &links {
+        if m.header.stamp_ns > time_ns.saturating_add(MAX_FUTURE_NS) {
+            report.dropped_future += 1;
+            continue;
+        }
+        let r = nav.on_links(m);
+        report.landmarks.updates += r.updates;
+        report.landmarks.candidates += r.candidates;
+        report.landmarks.added += r.added;
+        report.landmarks.rejected += r.rejected;
+        if r.added > 0 {
+            tracing::debug!(
+                landmarks = nav.landmark_count(),
+                "navigator: landmark added"
+            );
+        }
+    }
     report
 }
 
@@ -227,6 +291,7 @@ pub fn run_node(cfg: &NodeConfig, params: &Params) -> Result<(), NavigatorError>
     let mut dvl_sub = node.subscriber::<Dvl>(services::DVL)?;
     let mut ahrs_sub = node.subscriber::<Ahrs>(services::AHRS)?;
     let mut depth_sub = node.subscriber::<Depth>(services::DEPTH)?;
+    let mut links_sub = node.subscriber::<LinkDetections>(services::LINK_DETECTIONS)?;
     let mut nav_pub = node.publisher::<NavState>(services::NAV)?;
     node.ready()?;
     let warn_interval_s = params.get_f64("warn_interval_s", DEFAULT_WARN_INTERVAL_S)?;
@@ -248,10 +313,13 @@ pub fn run_node(cfg: &NodeConfig, params: &Params) -> Result<(), NavigatorError>
             Err(e) if e.is_shutdown() => break,
             Err(e) => return Err(e.into()),
         };
-        let ahrs = ahrs_sub.take(&step);
-        let depth = depth_sub.take(&step);
-        let dvl = dvl_sub.take(&step);
-        let report = apply_step(&mut nav, step.time_ns, ahrs, depth, dvl);
+        let inputs = StepInputs {
+            ahrs: ahrs_sub.take(&step),
+            depth: depth_sub.take(&step),
+            dvl: dvl_sub.take(&step),
+            links: links_sub.take(&step),
+        };
+        let report = apply_step(&mut nav, step.time_ns, inputs);
         dropped_future += report.dropped_future;
         for sensor in &report.resets {
             if let Some(held) = reset_warnings.event(step.time_ns) {
@@ -277,13 +345,14 @@ pub fn run_node(cfg: &NodeConfig, params: &Params) -> Result<(), NavigatorError>
         let c = nav.counters();
         let status = if nav.is_initialised() {
             format!(
-                "dvl {}/{} depth {}/{} resets {} future {}",
+                "dvl {}/{} depth {}/{} resets {} future {} landmarks {}",
                 c.dvl_accepted,
                 c.dvl_accepted + c.dvl_rejected,
                 c.depth_accepted,
                 c.depth_accepted + c.depth_rejected,
                 c.resets,
-                dropped_future
+                dropped_future,
+                nav.landmark_count(),
             )
         } else {
             "waiting for depth, AHRS and DVL".to_string()
@@ -384,24 +453,18 @@ mod tests {
             header: h(ns),
             ..Default::default()
         };
-        apply_step(
-            &mut nav,
-            0,
-            vec![ahrs(0)],
-            vec![depth(0, 5.0)],
-            vec![dvl(0)],
-        );
+        let inputs = |t, d| StepInputs {
+            ahrs: vec![ahrs(t)],
+            depth: vec![depth(t, d)],
+            dvl: vec![dvl(t)],
+            links: Vec::new(),
+        };
+        apply_step(&mut nav, 0, inputs(0, 5.0));
         // A depth sensor that jumps by 2 m and stays there: rejected, then trusted.
         let mut resets = Vec::new();
         for k in 1..=12u64 {
             let t = k * 200_000_000;
-            let r = apply_step(
-                &mut nav,
-                t,
-                vec![ahrs(t)],
-                vec![depth(t, 7.0)],
-                vec![dvl(t)],
-            );
+            let r = apply_step(&mut nav, t, inputs(t, 7.0));
             resets.extend(r.resets);
         }
         assert_eq!(resets, vec!["depth"]);
@@ -439,7 +502,13 @@ mod tests {
             velocity_valid: 1,
             ..Default::default()
         }];
-        let report = apply_step(&mut nav, 100_000_000, ahrs, depth, dvl);
+        let inputs = StepInputs {
+            ahrs,
+            depth,
+            dvl,
+            links: Vec::new(),
+        };
+        let report = apply_step(&mut nav, 100_000_000, inputs);
         assert_eq!(report.dropped_future, 1);
         assert!(report.resets.is_empty());
         let s = estimate(&nav);

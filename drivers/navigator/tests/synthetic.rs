@@ -665,9 +665,11 @@ fn the_prediction_noise_does_not_depend_on_the_step() {
             );
         }
     }
-    // Velocity variance grows by accel_noise^2 per second.
+    // Velocity variance grows by accel_noise^2 per second, from the first reading's
+    // variance plus the bias prior (velocity = reading - bias).
     let q = one.config().accel_noise_m_s2[0].powi(2);
-    assert!((a[3][3] - (1e-4 + q)).abs() < 1e-6, "{}", a[3][3]);
+    let b2 = one.config().dvl_bias_std_m_s.powi(2);
+    assert!((a[3][3] - (1e-4 + b2 + q)).abs() < 1e-6, "{}", a[3][3]);
 }
 
 #[test]
