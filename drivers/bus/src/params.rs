@@ -20,7 +20,14 @@ pub enum ParamError {
     /// A required parameter is absent.
     #[error("param '{0}': required but not given")]
     Missing(String),
+    /// No setting of the node reads this parameter (a misspelt one would otherwise be
+    /// silently ignored).
+    #[error("param '{key}': unknown to this node; it reads: {known}")]
+    Unknown { key: String, known: String },
 }
+
+/// Parameters `catena run` gives every node it launches; a node need not read them.
+pub const LAUNCHER_PARAMS: &[&str] = &["world", "seed", "out", "dt_s", "participants", "realtime"];
 
 /// Node parameters, sorted by key (deterministic iteration).
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
@@ -84,6 +91,22 @@ impl Params {
     /// Entries in key order.
     pub fn iter(&self) -> impl Iterator<Item = (&str, &str)> {
         self.0.iter().map(|(k, v)| (k.as_str(), v.as_str()))
+    }
+
+    /// Fails on the first key (in key order) that is neither in `known` nor one of
+    /// [`LAUNCHER_PARAMS`].
+    pub fn check_known(&self, known: &[&str]) -> Result<(), ParamError> {
+        match self
+            .0
+            .keys()
+            .find(|k| !known.contains(&k.as_str()) && !LAUNCHER_PARAMS.contains(&k.as_str()))
+        {
+            Some(k) => Err(ParamError::Unknown {
+                key: k.clone(),
+                known: known.join(", "),
+            }),
+            None => Ok(()),
+        }
     }
 
     /// `key=value` strings, in key order (the form `--param` takes).
@@ -187,6 +210,17 @@ pub fn parse_pair(item: &str) -> Result<(String, String), ParamError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn unknown_keys_are_named_and_launcher_keys_pass() {
+        let p = Params::parse(["seed=3", "gain=1", "out=/tmp/x"]).expect("params");
+        assert_eq!(p.check_known(&["gain"]), Ok(()));
+        let err = p.check_known(&["gian"]).expect_err("typo");
+        assert_eq!(
+            err.to_string(),
+            "param 'gain': unknown to this node; it reads: gian"
+        );
+    }
 
     #[test]
     fn typed_getters_and_located_errors() {

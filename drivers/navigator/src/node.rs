@@ -73,8 +73,47 @@ pub enum NavigatorError {
     Config(#[from] ConfigError),
 }
 
-/// Builds the filter configuration from `--param` values (see the crate README).
+/// Every parameter the node reads (see the crate README); any other is refused.
+pub const PARAMS: &[&str] = &[
+    "initial_north_m",
+    "initial_east_m",
+    "initial_position_std_m",
+    "accel_noise_m_s2",
+    "default_depth_std_m",
+    "min_depth_std_m",
+    "default_dvl_std_m_s",
+    "min_dvl_std_m_s",
+    "dvl_max_speed_m_s",
+    "depth_gate_chi2",
+    "dvl_gate_chi2",
+    "reset_after_rejections",
+    "max_measurement_lag_s",
+    "altitude_timeout_s",
+    "max_prediction_step_s",
+    "ahrs_timeout_s",
+    "dvl_bias_std_m_s",
+    "dvl_bias_walk_m_s_sqrt_s",
+    "landmarks",
+    "landmark_std_m",
+    "landmark_gate_chi2",
+    "landmark_associate_max_m",
+    "landmark_new_min_m",
+    "landmark_candidate_radius_m",
+    "landmark_promote_count",
+    "landmark_candidate_timeout_s",
+    "max_landmarks",
+    "landmark_max_lag_s",
+    "landmark_max_yaw_rate_deg_s",
+    "landmark_window_s",
+    "landmark_max_correction_rate_m_s",
+    "warn_interval_s",
+    "wall_publish_period_s",
+];
+
+/// Builds the filter configuration from `--param` values (see the crate README). A parameter
+/// the node does not read is an error that names it (a typo must not pass silently).
 pub fn config_from_params(p: &Params) -> Result<NavigatorConfig, NavigatorError> {
+    p.check_known(PARAMS)?;
     let d = NavigatorConfig::default();
     let accel = p.get_list("accel_noise_m_s2", &[])?;
     let accel_noise_m_s2 = match accel.len() {
@@ -394,6 +433,14 @@ mod tests {
             let err = config_from_params(&p).expect_err(bad).to_string();
             assert!(err.contains(key), "{err}");
         }
+        let p = Params::parse(["landmark_std=0.1"]).expect("params");
+        let err = config_from_params(&p).expect_err("typo").to_string();
+        assert!(
+            err.contains("'landmark_std'") && err.contains("landmark_std_m"),
+            "{err}"
+        );
+        let p = Params::parse(["seed=4", "world=harbor-horizontal"]).expect("params");
+        assert!(config_from_params(&p).is_ok(), "launcher params pass");
         let p = Params::parse(["altitude_timeout_s=-1"]).expect("params");
         assert!(config_from_params(&p)
             .expect_err("negative")

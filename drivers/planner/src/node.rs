@@ -28,8 +28,25 @@ pub struct NodeSettings {
     pub publish_period_s: f64,
 }
 
-/// Builds the planner configuration from `--param` values (see the crate README).
+/// Every parameter the node reads (see the crate README); any other is refused.
+pub const PARAMS: &[&str] = &[
+    "link_pitch_m",
+    "bandwidth_m",
+    "arrival_tolerance_m",
+    "min_support",
+    "recent_detection_s",
+    "match_radius_m",
+    "max_detections",
+    "max_iterations",
+    "max_chain_gap_m",
+    "lone_min_support",
+    "publish_period_s",
+];
+
+/// Builds the planner configuration from `--param` values (see the crate README). A parameter
+/// the node does not read is an error that names it.
 pub fn config_from_params(p: &Params) -> Result<(PlannerConfig, NodeSettings), PlannerError> {
+    p.check_known(PARAMS)?;
     let d = PlannerConfig::default();
     let optional = |key: &str| -> Result<Option<f64>, ParamError> {
         if p.contains(key) {
@@ -220,6 +237,7 @@ mod tests {
             "min_support=x",
             "arrival_tolerance_m=0",
             "publish_period_s=0",
+            "bandwith_m=0.3",
         ] {
             let p = Params::parse([bad]).expect("params");
             let key = bad.split('=').next().unwrap_or_default();
