@@ -24,6 +24,9 @@ blackboard:
   # the detected links agree on it (not back along the links already visited).
   turn_angle_deg: 90.0
   turn_step_deg: 30.0
+  # Back at the chain start, stop this far short of it (on the chain, facing it): the FLS shows
+  # the seabed from ~1.8 m ahead of the vehicle, so a link just beyond the start is in view.
+  start_standoff_m: 1.5
   new_links: false
 
 main:
@@ -47,6 +50,7 @@ main:
           altitude_m: "{altitude_m}"
           speed_m_s: "{survey_speed_m_s}"
           tolerance_m: "{arrival_tolerance_m}"
+          standoff_m: "{start_standoff_m}"
       - SetBlackboard: { key: phase, value: turn-around }
       - TurnAround:
           angle_deg: "{turn_angle_deg}"

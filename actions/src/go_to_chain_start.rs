@@ -5,6 +5,11 @@
 //! one way from there. Back at the first waypoint, a `TurnAround` (which does not look back
 //! along the links already visited) looks the other way along the chain. Fails `no_waypoint`
 //! when no waypoint has been visited, `nav_unavailable` without a navigation estimate.
+//!
+//! With `standoff_m` > 0 it stops that far short of the first waypoint, on the chain (towards
+//! the second waypoint visited), still facing the first: the sonar shows the seabed only from
+//! ~1.8 m ahead of the vehicle, so a link just beyond the first waypoint is in view from
+//! there and not from on top of it.
 
 use catena_engine::{Halt, Leaf, LeafCtx, LeafKind, LeafResult, PortSpec, PortType, Status};
 
@@ -36,21 +41,62 @@ pub fn kind(link: Shared) -> LeafKind {
         PortSpec::input("speed_m_s", PortType::F64, "speed along the line, m/s").with_default(0.3),
     )
     .port(PortSpec::input("tolerance_m", PortType::F64, "arrival tolerance, m").with_default(0.3))
+    .port(
+        PortSpec::input(
+            "standoff_m",
+            PortType::F64,
+            "stop this far short of the first waypoint, on the chain, facing it (0: on top of it), m",
+        )
+        .with_default(0.0),
+    )
+}
+
+/// The stop short of `first` by `standoff_m` towards `second`; `first` itself when the two
+/// are less than 0.2 m apart (no direction) or `standoff_m` is 0.
+fn standoff_point(first: [f64; 3], second: Option<[f64; 3]>, standoff_m: f64) -> [f64; 3] {
+    let Some(second) = second else {
+        return first;
+    };
+    let d = horizontal_distance(first, second);
+    if d < 0.2 || standoff_m <= 0.0 {
+        return first;
+    }
+    let k = standoff_m / d;
+    [
+        first[0] + k * (second[0] - first[0]),
+        first[1] + k * (second[1] - first[1]),
+        first[2],
+    ]
 }
 
 impl Leaf for GoToChainStart {
     fn start(&mut self, ctx: &mut LeafCtx<'_>) -> LeafResult {
+        let standoff_m: f64 = ctx.input("standoff_m")?;
+        if !(standoff_m.is_finite() && (0.0..=10.0).contains(&standoff_m)) {
+            return Err(ctx.failure(
+                "bad_input",
+                format!("standoff_m must be in [0, 10] m, got {standoff_m}"),
+            ));
+        }
         // The planner lists visited waypoints first, in the order they were visited.
-        let first = {
+        let (first, second) = {
             let link = self.link.borrow();
-            link.waypoints()
-                .and_then(|w| w.as_slice().first().copied())
-                .filter(|w| w.visited == 1)
+            let visited: Vec<[f64; 3]> = link
+                .waypoints()
+                .map(|w| {
+                    w.as_slice()
+                        .iter()
+                        .take_while(|w| w.visited == 1)
+                        .map(|w| w.position_ned_m)
+                        .collect()
+                })
+                .unwrap_or_default();
+            (visited.first().copied(), visited.get(1).copied())
         };
         let Some(first) = first else {
             return Err(ctx.failure("no_waypoint", "no link waypoint has been visited yet"));
         };
-        self.target_ned_m = first.position_ned_m;
+        self.target_ned_m = standoff_point(first, second, standoff_m);
         self.running(ctx)
     }
 
@@ -76,5 +122,25 @@ impl Leaf for GoToChainStart {
 
     fn halt(&mut self, ctx: &mut LeafCtx<'_>) -> Halt {
         self.stop.halt(&mut self.link.borrow_mut(), ctx.path())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::standoff_point;
+
+    #[test]
+    fn the_standoff_lies_on_the_chain_towards_the_second_waypoint() {
+        let first = [1.0, 2.0, 15.0];
+        let p = standoff_point(first, Some([1.0, 3.0, 15.2]), 1.5);
+        assert!(
+            (p[0] - 1.0).abs() < 1e-12 && (p[1] - 3.5).abs() < 1e-12,
+            "{p:?}"
+        );
+        assert_eq!(p[2], 15.0);
+        // No direction, or no standoff: the first waypoint itself.
+        assert_eq!(standoff_point(first, None, 1.5), first);
+        assert_eq!(standoff_point(first, Some([1.1, 2.0, 15.0]), 1.5), first);
+        assert_eq!(standoff_point(first, Some([1.0, 3.0, 15.0]), 0.0), first);
     }
 }
