@@ -39,8 +39,17 @@ pub enum NodeError {
     Worker,
 }
 
+/// The node's own parameters besides the `det.*` overrides; any other is refused.
+pub const PARAMS: &[&str] = &["config", "pipeline_steps", "altitude_m"];
+
 /// The detector configuration from the node parameters: `config` file, then `det.*` overrides.
+/// A key that is neither a `det.*` override nor in [`PARAMS`] is an error that names it.
 pub fn config_from_params(params: &Params) -> Result<DetectorConfig, NodeError> {
+    let mut own = Params::new();
+    for (k, v) in params.iter().filter(|(k, _)| !k.starts_with("det.")) {
+        own.set(k, v);
+    }
+    own.check_known(PARAMS)?;
     let path = params.get_str("config", "")?;
     let mut doc: serde_yaml::Value = if path.is_empty() {
         serde_yaml::Value::Mapping(Default::default())
@@ -262,6 +271,13 @@ mod tests {
         let bad = Params::new().with("det.grouping.imags", "2");
         let e = config_from_params(&bad).unwrap_err().to_string();
         assert!(e.contains("imags"), "{e}");
+        // A key that is neither an override nor the node's own is refused by name.
+        let typo = Params::new().with("pipline_steps", "4").with("seed", "1");
+        let e = config_from_params(&typo).unwrap_err().to_string();
+        assert!(
+            e.contains("'pipline_steps'") && e.contains("pipeline_steps"),
+            "{e}"
+        );
         let missing = Params::new().with("config", "/nonexistent/det.yaml");
         assert!(config_from_params(&missing).is_err());
         let _ = std::fs::remove_dir_all(&dir);

@@ -64,8 +64,23 @@ pub struct SimNodeParams {
     pub duration_s: f64,
 }
 
+/// Every parameter the node reads; any other is refused (a misspelt one must not pass).
+pub const PARAMS: &[&str] = &[
+    "world",
+    "seed",
+    "out",
+    "participants",
+    "dt_s",
+    "realtime",
+    "fls_fps",
+    "fls_drop",
+    "fls_latency_steps",
+    "duration_s",
+];
+
 impl SimNodeParams {
     pub fn from_params(p: &Params) -> Result<SimNodeParams, SimNodeError> {
+        p.check_known(PARAMS)?;
         let range = |key: &'static str, v: f64, lo: f64, hi: f64| {
             if v >= lo && v <= hi {
                 Ok(v)
@@ -277,6 +292,12 @@ mod tests {
         let e = SimNodeParams::from_params(&p).unwrap_err();
         assert!(e.to_string().contains("fls_drop"), "{e}");
         assert!(e.to_string().contains("0..1"), "{e}");
+        let p = Params::parse(["world=tank-horizontal", "fls_dorp=0.1"]).unwrap();
+        let err = SimNodeParams::from_params(&p).unwrap_err().to_string();
+        assert!(
+            err.contains("'fls_dorp'") && err.contains("fls_drop"),
+            "{err}"
+        );
         let p = Params::parse(["fls_drop=0.1"]).unwrap();
         assert!(SimNodeParams::from_params(&p).is_err(), "world is required");
         let p = Params::parse([
