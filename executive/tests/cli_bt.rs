@@ -1,4 +1,5 @@
-//! `catena validate | show | nodes | test` as a user runs them.
+//! `catena validate | show | nodes | test` as a user runs them, and `catena run` refusing bad
+//! node parameters.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -120,4 +121,33 @@ fn show_prints_the_tree_and_graphviz() {
         out.starts_with("digraph \"demo\" {") && out.trim_end().ends_with('}'),
         "{out}"
     );
+}
+
+#[test]
+fn run_refuses_a_misspelt_node_parameter_before_starting_anything() {
+    let out = std::env::temp_dir().join(format!("catena-typo-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let out_s = out.display().to_string();
+    for (set, named) in [
+        ("navigator.landmark_stdx=0.1", "'landmark_stdx'"),
+        ("sim.fls_drop=2", "fls_drop"),
+        ("perception.det.grouping.imags=2", "imags"),
+        ("planner.bandwith_m=0.3", "'bandwith_m'"),
+    ] {
+        let o = catena(&[
+            "run",
+            "trees/horizontal.yaml",
+            "--set",
+            set,
+            "--out",
+            &out_s,
+        ]);
+        assert_eq!(o.status.code(), Some(1), "{set}");
+        let err = text(&o.stderr);
+        assert!(
+            err.contains("error: node '") && err.contains(named),
+            "{set}: {err}"
+        );
+        assert!(!out.exists(), "{set}: nothing written");
+    }
 }

@@ -227,6 +227,20 @@ fn default_out_dir(mission: &str, seed: u64) -> anyhow::Result<PathBuf> {
     bail!("no free run directory under {}", base.display())
 }
 
+/// The configuration checks a launched node makes on its parameters at start (unknown keys,
+/// values out of range), made before launch; nodes without such a check pass.
+fn check_node_params(name: &str, p: &Params) -> anyhow::Result<()> {
+    match name {
+        "navigator" => catena_navigator::node::config_from_params(p).map(drop)?,
+        "planner" => catena_planner::node::config_from_params(p).map(drop)?,
+        "perception" => catena_perception::node::config_from_params(p).map(drop)?,
+        "controller" => catena_controller::node::config_from_params(p).map(drop)?,
+        "sim" => catena_sim::node::SimNodeParams::from_params(p).map(drop)?,
+        _ => {}
+    }
+    Ok(())
+}
+
 pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
     let looks_like_file = a.mission.contains('/') || a.mission.ends_with(".yaml");
     if looks_like_file && !Path::new(&a.mission).is_file() {
@@ -283,6 +297,18 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
         if !nav.contains("initial_east_m") {
             nav.set("initial_east_m", e.to_string());
         }
+    }
+    // The launched nodes' parameters are checked here too, before anything starts or is
+    // written: a misspelt `--set NODE.KEY` ends the run with nothing in the run folder.
+    for name in &a.nodes {
+        let mut p = Params::new();
+        p.set("world", a.world.clone())
+            .set("seed", a.seed.to_string())
+            .set("dt_s", a.dt_s.to_string());
+        if let Some(own) = per_node.get(name) {
+            p.merge(own);
+        }
+        check_node_params(name, &p).map_err(|e| anyhow::anyhow!("node '{name}': {e}"))?;
     }
     let out_dir = match &a.out {
         Some(d) => d.clone(),
