@@ -79,20 +79,8 @@ impl Leaf for GoToChainStart {
             ));
         }
         // The planner lists visited waypoints first, in the order they were visited.
-        let (first, second) = {
-            let link = self.link.borrow();
-            let visited: Vec<[f64; 3]> = link
-                .waypoints()
-                .map(|w| {
-                    w.as_slice()
-                        .iter()
-                        .take_while(|w| w.visited == 1)
-                        .map(|w| w.position_ned_m)
-                        .collect()
-                })
-                .unwrap_or_default();
-            (visited.first().copied(), visited.get(1).copied())
-        };
+        let visited = self.link.borrow().visited_waypoints();
+        let (first, second) = (visited.first().copied(), visited.get(1).copied());
         let Some(first) = first else {
             return Err(ctx.failure("no_waypoint", "no link waypoint has been visited yet"));
         };

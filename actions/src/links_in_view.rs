@@ -38,16 +38,7 @@ impl Leaf for LinksInView {
         let window_s: f64 = ctx.input::<f64>("window_s")?.min(RECENT_WINDOW_S);
         let radius_m: f64 = ctx.input("visited_radius_m")?;
         let link = self.link.borrow();
-        let visited: Vec<[f64; 3]> = link
-            .waypoints()
-            .map(|w| {
-                w.as_slice()
-                    .iter()
-                    .filter(|p| p.visited == 1)
-                    .map(|p| p.position_ned_m)
-                    .collect()
-            })
-            .unwrap_or_default();
+        let visited = link.visited_waypoints();
         let new_link = link.recent_links(window_s).any(|d| {
             visited
                 .iter()

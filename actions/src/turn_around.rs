@@ -10,7 +10,6 @@
 
 use std::f64::consts::PI;
 
-use catena_bus::msg::Waypoints;
 use catena_engine::{Halt, Leaf, LeafCtx, LeafKind, LeafResult, PortSpec, PortType, Status};
 
 use crate::vehicle::{horizontal_distance, MotionRequest, Shared, StopOnHalt, RECENT_WINDOW_S};
@@ -112,10 +111,10 @@ pub fn kind(link: Shared) -> LeafKind {
 }
 
 /// Mean direction (NED yaw, rad) from `p` to the visited waypoints more than 0.5 m away.
-fn direction_of_visited(w: &Waypoints, p: [f64; 3]) -> Option<f64> {
+fn direction_of_visited(visited: &[[f64; 3]], p: [f64; 3]) -> Option<f64> {
     let (mut x, mut y) = (0.0, 0.0);
-    for v in w.as_slice().iter().filter(|v| v.visited == 1) {
-        let (dx, dy) = (v.position_ned_m[0] - p[0], v.position_ned_m[1] - p[1]);
+    for v in visited {
+        let (dx, dy) = (v[0] - p[0], v[1] - p[1]);
         let d = dx.hypot(dy);
         if d > 0.5 {
             x += dx / d;
@@ -178,9 +177,7 @@ impl Leaf for TurnAround {
             // along it too (after a survey crossing, the chain lies abeam, outside a +-45 deg
             // sweep), unless a sweep heading already does (within AXIS_COVERED_RAD: the ARIS
             // window is +-15 deg wide) or it is the way back to the links already followed.
-            let back = link
-                .waypoints()
-                .and_then(|w| direction_of_visited(w, nav.position_ned_m));
+            let back = direction_of_visited(&link.visited_waypoints(), nav.position_ned_m);
             if let Some(axis) = link.chain_axis_rad(RECENT_WINDOW_S) {
                 for h in [wrap(axis), wrap(axis + PI)] {
                     if back.is_some_and(|b| wrap(h - b).abs() < BACK_RAD) {

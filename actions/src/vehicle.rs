@@ -152,6 +152,21 @@ impl VehicleLink {
         self.waypoints.as_ref()
     }
 
+    /// Positions of the waypoints visited so far, NED m, in the planner's order (it lists the
+    /// visited ones first, in the order they were visited); empty without waypoints.
+    pub fn visited_waypoints(&self) -> Vec<[f64; 3]> {
+        self.waypoints
+            .as_ref()
+            .map(|w| {
+                w.as_slice()
+                    .iter()
+                    .filter(|p| p.visited == 1)
+                    .map(|p| p.position_ned_m)
+                    .collect()
+            })
+            .unwrap_or_default()
+    }
+
     /// Seconds since the planner last published, or `None` if it never did.
     pub fn waypoints_age_s(&self) -> Option<f64> {
         self.waypoints_s.map(|t| self.now_s - t)

@@ -53,18 +53,38 @@ fn process_noise(r: &Matrix3<f64>, sigma: &[f64; 3], bias_walk: f64, dt_s: f64) 
     q
 }
 
-/// Squared Mahalanobis distance of innovation `y` of a measurement `h` with noise `r`, and the
-/// innovation covariance; `None` when it cannot be inverted or is not finite.
-pub(crate) fn mahalanobis2(
-    p: &DMatrix<f64>,
-    h: &DMatrix<f64>,
-    r: &DMatrix<f64>,
-    y: &DVector<f64>,
-) -> Option<(f64, DMatrix<f64>)> {
-    let s = h * p * h.transpose() + r;
-    let s_inv = s.clone().try_inverse()?;
-    let d2 = (y.transpose() * s_inv * y)[(0, 0)];
-    d2.is_finite().then_some((d2, s))
+/// One measurement against the joint state: what the gate and the update both need, computed
+/// once (`P H^T` is the costly part, `n^2 m` for `n` states and `m` measured values).
+pub(crate) struct Innovation {
+    /// `y = z - h(x)`.
+    pub(crate) y: DVector<f64>,
+    pht: DMatrix<f64>,
+    s: DMatrix<f64>,
+    s_inv: DMatrix<f64>,
+    /// Squared Mahalanobis distance `y^T S^-1 y`.
+    pub(crate) d2: f64,
+}
+
+impl Innovation {
+    /// `None` when `S = H P H^T + R` cannot be inverted or the distance is not finite.
+    pub(crate) fn new(
+        p: &DMatrix<f64>,
+        h: &DMatrix<f64>,
+        r: &DMatrix<f64>,
+        y: DVector<f64>,
+    ) -> Option<Innovation> {
+        let pht = p * h.transpose();
+        let s = h * &pht + r;
+        let s_inv = s.clone().try_inverse()?;
+        let d2 = (y.transpose() * &s_inv * &y)[(0, 0)];
+        d2.is_finite().then_some(Innovation {
+            y,
+            pht,
+            s,
+            s_inv,
+            d2,
+        })
+    }
 }
 
 /// Upper bound on the substeps of one prediction.
@@ -719,11 +739,10 @@ impl Navigator {
         let Some(f) = self.filter.as_ref() else {
             return Outcome::Rejected(Rejection::Numerical);
         };
-        let y = z - h * &f.x;
-        let d2 = match mahalanobis2(&f.p, h, r, &y) {
-            Some((d2, _)) => d2,
-            None => return Outcome::Rejected(Rejection::Numerical),
+        let Some(innovation) = Innovation::new(&f.p, h, r, z - h * &f.x) else {
+            return Outcome::Rejected(Rejection::Numerical);
         };
+        let d2 = innovation.d2;
         if d2 > gate {
             let limit = self.cfg.reset_after_rejections;
             let n = in_row(self);
@@ -755,28 +774,21 @@ impl Navigator {
             return Outcome::Reset;
         }
         *in_row(self) = 0;
-        match self.apply_update(h, r, &y) {
+        match self.apply_update(&innovation) {
             Some(_) => Outcome::Accepted,
             None => Outcome::Rejected(Rejection::Numerical),
         }
     }
 
-    /// The Kalman update of the joint state with innovation `y` (`P -= K S K^T`, symmetrised).
-    /// Returns the state correction `K y`, or `None` (state unchanged) when it is not finite.
-    pub(crate) fn apply_update(
-        &mut self,
-        h: &DMatrix<f64>,
-        r: &DMatrix<f64>,
-        y: &DVector<f64>,
-    ) -> Option<DVector<f64>> {
+    /// The Kalman update of the joint state (`P -= K S K^T`, symmetrised) with an innovation
+    /// computed against the current state. Returns the state correction `K y`, or `None`
+    /// (state unchanged) when it is not finite.
+    pub(crate) fn apply_update(&mut self, inn: &Innovation) -> Option<DVector<f64>> {
         let f = self.filter.as_mut()?;
-        let pht = &f.p * h.transpose();
-        let s = h * &pht + r;
-        let s_inv = s.clone().try_inverse()?;
-        let k = &pht * s_inv;
-        let dx = &k * y;
+        let k = &inn.pht * &inn.s_inv;
+        let dx = &k * &inn.y;
         let x = &f.x + &dx;
-        let mut p = &f.p - &k * (s * k.transpose());
+        let mut p = &f.p - &k * (&inn.s * k.transpose());
         p = (&p + p.transpose()) * 0.5;
         let ok = x.iter().all(|v| v.is_finite())
             && p.iter().all(|v| v.is_finite())

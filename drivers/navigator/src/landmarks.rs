@@ -34,7 +34,7 @@ use std::collections::VecDeque;
 use catena_bus::msg::{LinkDetections, Validate};
 use nalgebra::{DMatrix, DVector};
 
-use crate::filter::{mahalanobis2, Navigator, NV};
+use crate::filter::{Innovation, Navigator, NV};
 
 /// One landmark of the state.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -333,11 +333,13 @@ impl Navigator {
         ]);
         let var = self.cfg.landmark_std_m * self.cfg.landmark_std_m;
         let r = DMatrix::from_diagonal_element(2, 2, var);
-        match mahalanobis2(&f.p, &h, &r, &y) {
-            Some((d2, _)) if d2 <= self.cfg.landmark_gate_chi2 => {}
-            _ => return false,
+        let Some(innovation) = Innovation::new(&f.p, &h, &r, y) else {
+            return false;
+        };
+        if innovation.d2 > self.cfg.landmark_gate_chi2 {
+            return false;
         }
-        let Some(dx) = self.apply_update(&h, &r, &y) else {
+        let Some(dx) = self.apply_update(&innovation) else {
             return false;
         };
         self.landmarks.correction_ne_m[0] += dx[0];
