@@ -40,6 +40,9 @@ pub const PARAMS: &[&str] = &[
     "max_iterations",
     "max_chain_gap_m",
     "lone_min_support",
+    "lone_min_views",
+    "detached_min_support",
+    "detached_min_views",
     "publish_period_s",
 ];
 
@@ -70,6 +73,16 @@ pub fn config_from_params(p: &Params) -> Result<(PlannerConfig, NodeSettings), P
         max_chain_gap_m: optional("max_chain_gap_m")?,
         lone_min_support: u32::try_from(
             p.get_u64("lone_min_support", u64::from(d.lone_min_support))?,
+        )
+        .unwrap_or(u32::MAX),
+        lone_min_views: u32::try_from(p.get_u64("lone_min_views", u64::from(d.lone_min_views))?)
+            .unwrap_or(u32::MAX),
+        detached_min_support: u32::try_from(
+            p.get_u64("detached_min_support", u64::from(d.detached_min_support))?,
+        )
+        .unwrap_or(u32::MAX),
+        detached_min_views: u32::try_from(
+            p.get_u64("detached_min_views", u64::from(d.detached_min_views))?,
         )
         .unwrap_or(u32::MAX),
     };

@@ -67,7 +67,26 @@ pub struct PlannerConfig {
     /// A lone cluster beyond the gap still gives a waypoint with this many detections (a far
     /// link seen long enough, e.g. after a bend, where the links in between were missed).
     pub lone_min_support: u32,
+    /// ... seen from at least this many distinct viewpoints (see [`VIEW_SEPARATION_M`]).
+    pub lone_min_views: u32,
+    /// A detached cluster (no waypoint yet, farther than [`NEXT_LINK_PITCHES`] from every
+    /// waypoint, while there are waypoints) becomes one only with this many detections ...
+    pub detached_min_support: u32,
+    /// ... from this many distinct viewpoints: from one viewpoint the sonar shows the same echo
+    /// in every frame, so a link-like rock looked at during a turn-around dwell is detected
+    /// again and again, while a link keeps looking like one as the vehicle moves or turns.
+    pub detached_min_views: u32,
 }
+
+/// A cluster within this many pitches of a published waypoint continues the chain: it needs
+/// only `min_support` (see [`PlannerConfig::detached_min_support`]).
+pub const NEXT_LINK_PITCHES: f64 = 1.25;
+
+/// Two detections come from distinct viewpoints when the vehicle was this far apart
+/// (horizontally) between them, m, ...
+pub const VIEW_SEPARATION_M: f64 = 0.2;
+/// ... or its heading differed by this much, rad (10 deg, a third of the ARIS window).
+pub const VIEW_SEPARATION_RAD: f64 = 0.175;
 
 impl Default for PlannerConfig {
     /// The paper's chain mock-up (pitch 0.48 m, bandwidth 0.24 m), its 0.3 m arrival
@@ -84,6 +103,9 @@ impl Default for PlannerConfig {
             max_iterations: 300,
             max_chain_gap_m: None,
             lone_min_support: 12,
+            lone_min_views: 3,
+            detached_min_support: 6,
+            detached_min_views: 2,
         }
     }
 }
@@ -172,6 +194,63 @@ pub struct StoredDetection {
     pub position_ned_m: [f64; 3],
     /// Stamp of the detection message, ns.
     pub stamp_ns: u64,
+    /// Where the vehicle was when it saw the link: navigation position (NED m) and yaw (rad)
+    /// of the detection message; `None` = unknown (each such detection counts as a viewpoint
+    /// of its own).
+    pub viewpoint: Option<([f64; 3], f64)>,
+}
+
+/// Distinct viewpoints among `detections`, counted up to `enough`: a viewpoint is new when it
+/// is at least [`VIEW_SEPARATION_M`] or [`VIEW_SEPARATION_RAD`] from every one counted before
+/// it. Counted greedily twice, in the order given (the order of the track: a vehicle moving
+/// along) and by heading (a vehicle turning on the spot, where starting from the middle
+/// heading would hide both sides), and the larger count is kept.
+fn distinct_viewpoints<'a>(
+    detections: impl Iterator<Item = &'a StoredDetection>,
+    enough: u32,
+) -> u32 {
+    let mut unknown = 0u32;
+    let mut views: Vec<([f64; 3], f64)> = Vec::new();
+    for d in detections {
+        match d.viewpoint {
+            Some(v) => views.push(v),
+            None => unknown = unknown.saturating_add(1),
+        }
+    }
+    let greedy = |order: &[([f64; 3], f64)]| -> u32 {
+        let mut seen: Vec<([f64; 3], f64)> = Vec::new();
+        for v in order {
+            if unknown.saturating_add(u32::try_from(seen.len()).unwrap_or(u32::MAX)) >= enough {
+                break;
+            }
+            let new = seen.iter().all(|s| {
+                let dyaw = (v.1 - s.1).sin().atan2((v.1 - s.1).cos()).abs();
+                horizontal_distance(s.0, v.0) >= VIEW_SEPARATION_M || dyaw >= VIEW_SEPARATION_RAD
+            });
+            if new {
+                seen.push(*v);
+            }
+        }
+        u32::try_from(seen.len()).unwrap_or(u32::MAX)
+    };
+    let along = greedy(&views);
+    if unknown.saturating_add(along) >= enough {
+        return unknown.saturating_add(along);
+    }
+    views.sort_by(|a, b| a.1.total_cmp(&b.1));
+    unknown.saturating_add(along.max(greedy(&views)))
+}
+
+/// A cluster of detections before it becomes a waypoint.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Cluster {
+    /// Centroid (x, y) and mean depth (z), world NED m.
+    position_ned_m: [f64; 3],
+    support: u32,
+    /// Stamp of the newest detection, ns.
+    newest_ns: u64,
+    /// Distinct viewpoints of its detections.
+    views: u32,
 }
 
 /// A link waypoint with its identity across recomputations.
@@ -205,20 +284,20 @@ pub enum Command {
     Advance,
 }
 
-/// The clusters `(centroid, support, newest stamp)` of the chain, in connected groups
+/// The clusters of the chain, in connected groups
 /// (neighbours within `max_gap_m`, horizontally): the group with the most detections (ties go
 /// to the group listed first), every group of two or more clusters, a lone cluster of at least
-/// `lone_min_support` detections, and every group with a
+/// `lone_min_support` detections seen from `lone_min_views` viewpoints, and every group with a
 /// cluster within `match_radius_m` of a waypoint already published (a waypoint is never
 /// withdrawn by this check). Only lone clusters away from the chain are held back. All of them
 /// when `max_gap_m` is 0.
 fn keep_the_chain(
-    clusters: Vec<([f64; 3], u32, u64)>,
+    clusters: Vec<Cluster>,
     max_gap_m: f64,
     published: &[[f64; 3]],
     match_radius_m: f64,
-    lone_min_support: u32,
-) -> Vec<([f64; 3], u32, u64)> {
+    (lone_min_support, lone_min_views): (u32, u32),
+) -> Vec<Cluster> {
     let n = clusters.len();
     if max_gap_m <= 0.0 || n < 2 {
         return clusters;
@@ -234,7 +313,9 @@ fn keep_the_chain(
     }
     for i in 0..n {
         for j in i + 1..n {
-            if horizontal_distance(clusters[i].0, clusters[j].0) <= max_gap_m {
+            if horizontal_distance(clusters[i].position_ned_m, clusters[j].position_ned_m)
+                <= max_gap_m
+            {
                 let (a, b) = (root(&mut parent, i), root(&mut parent, j));
                 if a != b {
                     parent[a.max(b)] = a.min(b);
@@ -245,7 +326,7 @@ fn keep_the_chain(
     let mut support = vec![0u64; n];
     for (i, c) in clusters.iter().enumerate() {
         let r = root(&mut parent, i);
-        support[r] += u64::from(c.1);
+        support[r] += u64::from(c.support);
     }
     let mut best = 0;
     for r in 0..n {
@@ -260,16 +341,20 @@ fn keep_the_chain(
     for i in 0..n {
         size[root(&mut parent, i)] += 1;
     }
-    let mut keep: Vec<bool> = size
-        .iter()
-        .zip(&support)
-        .map(|(&k, &s)| k >= 2 || s >= u64::from(lone_min_support))
+    // A lone cluster is its group's root.
+    let mut keep: Vec<bool> = (0..n)
+        .map(|r| {
+            size[r] >= 2
+                || (size[r] == 1
+                    && support[r] >= u64::from(lone_min_support)
+                    && clusters[r].views >= lone_min_views)
+        })
         .collect();
     keep[best] = true;
     for (i, c) in clusters.iter().enumerate() {
         if published
             .iter()
-            .any(|p| horizontal_distance(*p, c.0) <= match_radius_m)
+            .any(|p| horizontal_distance(*p, c.position_ned_m) <= match_radius_m)
         {
             let r = root(&mut parent, i);
             keep[r] = true;
@@ -376,8 +461,22 @@ impl Planner {
         self.now_ns = self.now_ns.max(now_ns);
     }
 
-    /// Stores a detection without recomputing (see [`Self::recompute`]).
+    /// Stores a detection without recomputing (see [`Self::recompute`]); its viewpoint
+    /// unknown.
     pub fn insert(&mut self, position_ned_m: [f64; 3], stamp_ns: u64) {
+        self.insert_seen_from(position_ned_m, stamp_ns, None);
+    }
+
+    /// As [`Self::insert`], with the vehicle's navigation position (NED m) and yaw (rad) when
+    /// it saw the link.
+    pub fn insert_seen_from(
+        &mut self,
+        position_ned_m: [f64; 3],
+        stamp_ns: u64,
+        viewpoint: Option<([f64; 3], f64)>,
+    ) {
+        let viewpoint =
+            viewpoint.filter(|(p, yaw)| p.iter().all(|v| v.is_finite()) && yaw.is_finite());
         if !position_ned_m.iter().all(|v| v.is_finite()) {
             return;
         }
@@ -391,6 +490,7 @@ impl Planner {
         self.detections.push_back(StoredDetection {
             position_ned_m,
             stamp_ns,
+            viewpoint,
         });
         self.last_detection_ns = self.last_detection_ns.max(stamp_ns);
         self.set_time(stamp_ns);
@@ -404,8 +504,9 @@ impl Planner {
         if m.count == 0 {
             return Ok(false);
         }
+        let viewpoint = Some((m.nav_position_ned_m, m.nav_orientation_rad[2]));
         for d in m.as_slice() {
-            self.insert(d.center_world_ned_m, m.header.stamp_ns);
+            self.insert_seen_from(d.center_world_ned_m, m.header.stamp_ns, viewpoint);
         }
         self.recompute();
         Ok(true)
@@ -468,7 +569,9 @@ impl Planner {
     /// waypoints of the chain form groups in which each is within `max_chain_gap_m` of
     /// another (a few undetected links fit in the gap). A lone cluster farther than that from
     /// every other (a rock that looked like a link for a while) gives no waypoint until the
-    /// chain reaches it or it has `lone_min_support` detections, unless it is all there is;
+    /// chain reaches it or it has `lone_min_support` detections from `lone_min_views`
+    /// viewpoints, unless it is all there is; and a detached cluster (not the next link of a
+    /// waypoint) needs `detached_min_support` detections from `detached_min_views` viewpoints;
     /// see `keep_the_chain`. Its detections are kept and clustered again each time.
     pub fn recompute(&mut self) {
         self.recomputations += 1;
@@ -478,7 +581,7 @@ impl Planner {
             .map(|d| [d.position_ned_m[0], d.position_ned_m[1]])
             .collect();
         let clustering = self.shift.cluster(&pts);
-        let fresh: Vec<([f64; 3], u32, u64)> = clustering
+        let fresh: Vec<Cluster> = clustering
             .clusters
             .iter()
             .filter(|c| c.members.len() >= self.cfg.min_support as usize)
@@ -490,32 +593,52 @@ impl Planner {
                     last = last.max(self.detections[i].stamp_ns);
                 }
                 z /= c.members.len() as f64;
-                (
-                    [c.centroid[0], c.centroid[1], z],
-                    u32::try_from(c.members.len()).unwrap_or(u32::MAX),
-                    last,
-                )
+                Cluster {
+                    position_ned_m: [c.centroid[0], c.centroid[1], z],
+                    support: u32::try_from(c.members.len()).unwrap_or(u32::MAX),
+                    newest_ns: last,
+                    views: distinct_viewpoints(
+                        c.members.iter().map(|&i| &self.detections[i]),
+                        self.cfg.lone_min_views.max(self.cfg.detached_min_views),
+                    ),
+                }
             })
             .collect();
         let published: Vec<[f64; 3]> = self.waypoints.iter().map(|w| w.position_ned_m).collect();
+        // The next link of the chain (a pitch from a waypoint) needs no more: the vehicle that
+        // holds at the last waypoint must still see the chain go on. Nor does the first part
+        // of the chain found.
+        let adjacent = NEXT_LINK_PITCHES * self.cfg.link_pitch_m;
+        let fresh: Vec<Cluster> = fresh
+            .into_iter()
+            .filter(|c| {
+                published.is_empty()
+                    || self.cfg.max_chain_gap() <= 0.0
+                    || (c.support >= self.cfg.detached_min_support
+                        && c.views >= self.cfg.detached_min_views)
+                    || published
+                        .iter()
+                        .any(|p| horizontal_distance(*p, c.position_ned_m) <= adjacent)
+            })
+            .collect();
         let fresh = keep_the_chain(
             fresh,
             self.cfg.max_chain_gap(),
             &published,
             self.cfg.match_radius(),
-            self.cfg.lone_min_support,
+            (self.cfg.lone_min_support, self.cfg.lone_min_views),
         );
         self.match_and_replace(fresh);
         self.sort_and_arrive();
     }
 
     /// One-to-one matching of new centroids to the previous waypoints, closest pairs first.
-    fn match_and_replace(&mut self, fresh: Vec<([f64; 3], u32, u64)>) {
+    fn match_and_replace(&mut self, fresh: Vec<Cluster>) {
         let radius = self.cfg.match_radius();
         let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
         for (i, f) in fresh.iter().enumerate() {
             for (j, w) in self.waypoints.iter().enumerate() {
-                let d = horizontal_distance(f.0, w.position_ned_m);
+                let d = horizontal_distance(f.position_ned_m, w.position_ned_m);
                 if d <= radius {
                     pairs.push((d, i, j));
                 }
@@ -537,7 +660,8 @@ impl Planner {
             }
         }
         let mut next = Vec::with_capacity(fresh.len());
-        for (i, (pos, support, last)) in fresh.into_iter().enumerate() {
+        for (i, c) in fresh.into_iter().enumerate() {
+            let (pos, support, last) = (c.position_ned_m, c.support, c.newest_ns);
             let (id, visit) = match old_of_new[i] {
                 Some(j) => (self.waypoints[j].id, self.waypoints[j].visit),
                 None => {

@@ -48,8 +48,10 @@ fn the_node_publishes_waypoints_on_change_and_at_two_hertz() {
         nav_pub.publish(&step, &nav).expect("publish");
         // Detections of all three links in steps 10, 20, 30 (3 detections each: support 3).
         if k % 10 == 0 && k <= 30 {
+            // Seen from three places 0.4 m apart (a waypoint needs distinct viewpoints).
             let mut m = LinkDetections {
                 count: 3,
+                nav_position_ned_m: [0.04 * k as f64 - 1.2, 0.0, 13.5],
                 ..Default::default()
             };
             for (slot, l) in m.detections.iter_mut().zip(&links) {

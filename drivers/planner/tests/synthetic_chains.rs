@@ -96,9 +96,17 @@ fn header(stamp_ns: u64) -> Header {
     }
 }
 
+/// A detection message; its viewpoint (the vehicle's position in the message) moves 0.5 m
+/// every 0.1 s of stamp, so each message is a distinct viewpoint for the planner (see
+/// `a_rock_looked_at_from_one_place_gives_no_waypoint` for one viewpoint).
 fn detections_msg(pts: &[[f64; 3]], stamp_ns: u64) -> LinkDetections {
+    seen_from(pts, stamp_ns, [5.0 * stamp_ns as f64 * 1e-9, -3.0, 14.0])
+}
+
+fn seen_from(pts: &[[f64; 3]], stamp_ns: u64, vehicle_ned_m: [f64; 3]) -> LinkDetections {
     let mut m = LinkDetections {
         header: header(stamp_ns),
+        nav_position_ned_m: vehicle_ned_m,
         ..Default::default()
     };
     for (slot, p) in m.detections.iter_mut().zip(pts) {
@@ -435,7 +443,13 @@ fn invalid_messages_are_refused_and_change_nothing() {
 
 #[test]
 fn more_clusters_than_a_message_holds_drop_the_oldest_visited() {
-    let mut p = Planner::new(PlannerConfig::default()).expect("config");
+    // Clusters 1 m apart (detached from each other), of 3 detections in one message each.
+    let cfg = PlannerConfig {
+        detached_min_support: 3,
+        detached_min_views: 1,
+        ..PlannerConfig::default()
+    };
+    let mut p = Planner::new(cfg).expect("config");
     // 140 well separated clusters on a line.
     let mut pts = Vec::new();
     for i in 0..140 {
@@ -619,7 +633,8 @@ fn a_link_like_cluster_away_from_the_chain_gives_no_waypoint_until_the_chain_rea
     let last = links[links.len() - 1];
     let rock = [last[0] + 1.0, last[1] + 2.5, SEABED_Z];
     pts.extend((0..10).map(|i| [rock[0] + 0.01 * i as f64, rock[1], SEABED_Z]));
-    let mut p = Planner::new(PlannerConfig::default()).expect("config");
+    let base = PlannerConfig::default();
+    let mut p = Planner::new(base.clone()).expect("config");
     feed(&mut p, &pts, 0);
     assert_one_waypoint_per_link(&p, &links, 0.03);
     assert!(p
@@ -630,7 +645,7 @@ fn a_link_like_cluster_away_from_the_chain_gives_no_waypoint_until_the_chain_rea
     // The same rock with the continuity check off is a waypoint.
     let cfg = PlannerConfig {
         max_chain_gap_m: Some(0.0),
-        ..PlannerConfig::default()
+        ..base
     };
     let mut q = Planner::new(cfg).expect("config");
     feed(&mut q, &pts, 0);
@@ -690,4 +705,48 @@ fn a_lone_far_cluster_seen_long_enough_gives_a_waypoint() {
         .waypoints()
         .iter()
         .any(|w| hdist(w.position_ned_m, far) < 0.05));
+}
+
+#[test]
+fn a_rock_looked_at_from_one_place_gives_no_waypoint() {
+    // The vehicle holds still at the end of a followed chain and looks at a link-like rock
+    // 1 m beyond the last link (within the chain gap): 20 detections, one viewpoint.
+    let mut rng = ChaCha8Rng::seed_from_u64(24);
+    let links = chain(5, [0.0, 0.0], 0.0, 0, 0.0);
+    let mut p = Planner::new(PlannerConfig::default()).expect("config");
+    let mut t = feed(&mut p, &scatter(&links, 8, 0.02, 0, &mut rng), 0);
+    assert_one_waypoint_per_link(&p, &links, 0.03);
+    let last = links[links.len() - 1];
+    let rock = [last[0] + 1.0, last[1] + 0.3, SEABED_Z];
+    let here = [last[0] - 1.5, last[1], 14.0];
+    for _ in 0..20 {
+        t += 375_000_000;
+        p.on_detections(&seen_from(&[rock], t, here))
+            .expect("valid");
+    }
+    assert_eq!(
+        p.waypoints().len(),
+        links.len(),
+        "one viewpoint: no waypoint"
+    );
+    // Seen again from 0.4 m to the side (the vehicle moved): a waypoint.
+    for _ in 0..3 {
+        t += 375_000_000;
+        let there = [here[0], here[1] + 0.4, here[2]];
+        p.on_detections(&seen_from(&[rock], t, there))
+            .expect("valid");
+    }
+    assert_eq!(p.waypoints().len(), links.len() + 1);
+    // A heading 10 deg or more apart counts as another viewpoint too.
+    let mut q = Planner::new(PlannerConfig::default()).expect("config");
+    let mut t = feed(&mut q, &scatter(&links, 8, 0.02, 0, &mut rng), 0);
+    let n = q.waypoints().len();
+    for yaw_deg in [0.0f64, 0.0, 0.0, 0.0, 0.0, 0.0, 12.0] {
+        assert_eq!(q.waypoints().len(), n, "one heading so far");
+        t += 375_000_000;
+        let mut m = seen_from(&[rock], t, here);
+        m.nav_orientation_rad[2] = yaw_deg.to_radians();
+        q.on_detections(&m).expect("valid");
+    }
+    assert_eq!(q.waypoints().len(), n + 1);
 }
