@@ -3,8 +3,9 @@ description: >
   Find a chain lying on the seabed and follow it link by link (Hurtós et al. 2017, Fig. 5).
   Survey a box with a lawnmower pattern at constant altitude while the FLS detector runs. On the
   first link, detect links, compute waypoints, centre the farthest link in the sonar view and
-  follow the waypoints, all at once. At the last waypoint with no new link in view, turn around
-  (the paper's 45 deg left and right, here swept out to 90 deg); go on if that finds links. When it finds none, go back to where the
+  follow the waypoints, all at once. At the last waypoint with no new link in view, back off
+  along the chain and turn around (the paper's 45 deg left and right, here swept out to 90 deg);
+  go on if that finds links. When it finds none, go back to where the
   following began and look the other way along the chain; finish when that finds none either.
 
 blackboard:
@@ -21,9 +22,16 @@ blackboard:
   # The paper's turn-around looks 45 deg each way. Here each side is swept in 30 deg steps
   # out to 90 deg, which covers the paper's +-45 deg (the ARIS window is 30 deg wide) and finds
   # the chain after a sharp bend too. TurnAround also looks along the chain's direction when
-  # the detected links agree on it (not back along the links already visited).
+  # the detected links agree on it (not back along the links already visited). Steps of 15 deg
+  # see every bearing nearer the boresight but double the time spent turning, and the DVL
+  # bias drifts the navigation all that time (measured in the issue 6 note).
   turn_angle_deg: 90.0
   turn_step_deg: 30.0
+  # At the last waypoint, back off this far along the links already followed before sweeping:
+  # from on top of the last link, the next ones (or those just past a bend) lie in the FLS near
+  # blind zone (the seabed shows from ~1.8 to ~4 m ahead of the vehicle at 0.9 m altitude).
+  # From 2 m back, a link just beyond the last one is 2.5 m ahead, mid-window.
+  turn_backoff_m: 2.0
   # Back at the chain start, stop this far short of it (on the chain, facing it): the FLS shows
   # the seabed from ~1.8 m ahead of the vehicle, so a link just beyond the start is in view.
   start_standoff_m: 1.5
@@ -88,6 +96,7 @@ subtrees:
               - TurnAround:
                   angle_deg: "{turn_angle_deg}"
                   step_deg: "{turn_step_deg}"
+                  backoff_m: "{turn_backoff_m}"
                   altitude_m: "{altitude_m}"
                   new_links: "{new_links}"
               - SetBlackboard: { key: phase, value: follow }

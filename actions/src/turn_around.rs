@@ -7,6 +7,15 @@
 //! planner gets the detections it needs to confirm them. Always succeeds once the look-around
 //! is over, writing `new_links`: true as soon as the planner holds a waypoint not yet visited
 //! (it then stops turning early), false when the whole sweep found nothing. Fails `nav_unavailable` if there is no navigation estimate.
+//!
+//! With `backoff_m` > 0, a turn-around that starts on the last waypoint visited first backs
+//! off that far along the chain, over the links already followed, still facing the end, and
+//! sweeps from there. The FLS sees the seabed only from ~1.8 m ahead of the vehicle: from on
+//! top of the last link, the chain's continuation (the next links, or the links just past a
+//! bend) lies in the near blind zone, where no sweep can see it. The back-off goes along the
+//! path through the visited waypoints (round a bend, it stays over the chain), and when the
+//! look-around finds new links it comes back the same way to where it began before it
+//! succeeds, so that the following goes on from the end of the chain, not across a bend.
 
 use std::f64::consts::PI;
 
@@ -16,8 +25,12 @@ use crate::vehicle::{horizontal_distance, MotionRequest, Shared, StopOnHalt, REC
 
 /// A detection farther than this from every waypoint is a link not confirmed yet, m.
 const UNCONFIRMED_M: f64 = 0.3;
-/// At a heading where unconfirmed links show, the look lasts up to this many dwells.
+/// At a heading where unconfirmed links show, the look lasts up to this many dwells; the
+/// extra ones look at those links from this much to the left, then to the right, rad (6 deg):
+/// the planner makes a waypoint only of links seen from distinct viewpoints (headings 10 deg
+/// apart count), and the links stay well inside the ARIS window (+-15 deg).
 const MAX_DWELLS: f64 = 3.0;
+const LOOK_AGAIN_RAD: f64 = 0.105;
 
 /// A sweep heading this close to the chain's axis counts as looking along it, rad (5 deg).
 const AXIS_COVERED_RAD: f64 = 0.087;
@@ -26,9 +39,19 @@ const AXIS_COVERED_RAD: f64 = 0.087;
 /// (60 deg).
 const BACK_RAD: f64 = 1.05;
 
+/// The back-off applies when the turn-around starts this close to the last waypoint visited, m.
+const BACKOFF_NEAR_M: f64 = 1.0;
+/// The back-off point counts as reached within this, m.
+const BACKOFF_TOLERANCE_M: f64 = 0.15;
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Stage {
     Stopping,
+    /// Moving back along the chain, facing the end, to point `index` of the back-off path.
+    BackingOff(usize),
+    /// New links found: coming back along the back-off path, to point `index` (the path's
+    /// length = where the turn-around began).
+    Returning(usize),
     /// Turning to heading `index` of the sweep (left, right, back).
     Turning(usize),
     /// Looking at heading `index` since the given time.
@@ -40,7 +63,13 @@ struct TurnAround {
     stage: Stage,
     stage_since_s: f64,
     hold_ned_m: [f64; 3],
+    /// Where the turn-around began (NED m) and the back-off path from there, its last point
+    /// the sweep point (empty: no back-off).
+    start_ned_m: [f64; 3],
+    backoff_path: Vec<[f64; 3]>,
     headings_rad: Vec<f64>,
+    /// While dwelling longer: the heading that looks again at unconfirmed links.
+    look_again_rad: Option<f64>,
     stop: StopOnHalt,
 }
 
@@ -54,6 +83,9 @@ pub fn kind(link: Shared) -> LeafKind {
                 stage: Stage::Stopping,
                 stage_since_s: 0.0,
                 hold_ned_m: [0.0; 3],
+                start_ned_m: [0.0; 3],
+                backoff_path: Vec::new(),
+                look_again_rad: None,
                 headings_rad: Vec::new(),
                 stop: StopOnHalt::default(),
             }))
@@ -78,6 +110,14 @@ pub fn kind(link: Shared) -> LeafKind {
             "altitude kept while turning, m",
         )
         .with_default(1.0),
+    )
+    .port(
+        PortSpec::input(
+            "backoff_m",
+            PortType::F64,
+            "on the last waypoint visited, first back off this far along the chain, facing the end (0 = sweep where it stands, the paper's turn-around), m",
+        )
+        .with_default(0.0),
     )
     .port(
         PortSpec::input(
@@ -124,6 +164,48 @@ fn direction_of_visited(visited: &[[f64; 3]], p: [f64; 3]) -> Option<f64> {
     (x.hypot(y) > 0.0).then(|| y.atan2(x))
 }
 
+/// The back-off path and the heading that faces the chain's end from its last point (the
+/// sweep point): `backoff_m` back from the last visited waypoint along the path through the
+/// visited waypoints (newest first, so round a bend it stays on the chain; past the first one,
+/// straight on), when the vehicle at `p` is within [`BACKOFF_NEAR_M`] of that last one. The
+/// path holds the visited waypoints passed on the way, then the sweep point, at the vehicle's
+/// depth. `None`: sweep where the vehicle is (no back-off asked, not at the end of the visited
+/// waypoints, or fewer than two distinct ones).
+fn backoff_path(visited: &[[f64; 3]], p: [f64; 3], backoff_m: f64) -> Option<(Vec<[f64; 3]>, f64)> {
+    let last = *visited.last()?;
+    if backoff_m <= 0.0 || horizontal_distance(last, p) > BACKOFF_NEAR_M {
+        return None;
+    }
+    let mut path = Vec::new();
+    let mut at = last;
+    let mut left = backoff_m;
+    let mut dir: Option<(f64, f64)> = None;
+    for w in visited.iter().rev().skip(1) {
+        let d = horizontal_distance(at, *w);
+        if d < 1e-6 {
+            continue;
+        }
+        let u = ((w[0] - at[0]) / d, (w[1] - at[1]) / d);
+        dir = Some(u);
+        if d >= left {
+            at = [at[0] + left * u.0, at[1] + left * u.1, at[2]];
+            left = 0.0;
+            break;
+        }
+        at = *w;
+        left -= d;
+        // A vertex closer than the tolerance to the sweep point adds nothing.
+        if left > BACKOFF_TOLERANCE_M {
+            path.push([w[0], w[1], p[2]]);
+        }
+    }
+    let u = dir?;
+    let point = [at[0] + left * u.0, at[1] + left * u.1, p[2]];
+    path.push(point);
+    let facing = (last[1] - point[1]).atan2(last[0] - point[0]);
+    Some((path, facing))
+}
+
 fn wrap(a: f64) -> f64 {
     let mut a = (a + PI) % (2.0 * PI);
     if a < 0.0 {
@@ -137,12 +219,28 @@ impl TurnAround {
         self.stage = stage;
         self.stage_since_s = now;
     }
+
+    /// Coming back, point `k` of the way: the back-off path's point `k - 1`, or where the
+    /// turn-around began for `k == 0`.
+    fn return_target(&self, k: usize) -> [f64; 3] {
+        match k.checked_sub(1) {
+            Some(i) => self.backoff_path[i.min(self.backoff_path.len().saturating_sub(1))],
+            None => self.start_ned_m,
+        }
+    }
 }
 
 impl Leaf for TurnAround {
     fn start(&mut self, ctx: &mut LeafCtx<'_>) -> LeafResult {
         let angle = ctx.input::<f64>("angle_deg")?.to_radians();
         let step = ctx.opt_input::<f64>("step_deg")?.map(f64::to_radians);
+        let backoff_m: f64 = ctx.input("backoff_m")?;
+        if !(backoff_m.is_finite() && (0.0..=5.0).contains(&backoff_m)) {
+            return Err(ctx.failure(
+                "bad_input",
+                format!("backoff_m must be in [0, 5] m, got {backoff_m}"),
+            ));
+        }
         if !(angle.is_finite() && angle > 0.0 && angle <= PI) {
             return Err(ctx.failure(
                 "bad_input",
@@ -157,8 +255,13 @@ impl Leaf for TurnAround {
                     "no valid navigation estimate to turn around",
                 ));
             };
-            self.hold_ned_m = nav.position_ned_m;
-            let yaw0 = nav.orientation_rad[2];
+            let visited = link.visited_waypoints();
+            self.start_ned_m = nav.position_ned_m;
+            let (path, yaw0) = backoff_path(&visited, nav.position_ned_m, backoff_m)
+                .unwrap_or((Vec::new(), nav.orientation_rad[2]));
+            self.hold_ned_m = path.last().copied().unwrap_or(nav.position_ned_m);
+            self.backoff_path = path;
+            let backing_off = !self.backoff_path.is_empty();
             // NED yaw grows clockwise seen from above: left is a smaller heading. With a step,
             // each side is swept in steps out to the full angle (left, then right).
             let steps = match step {
@@ -168,16 +271,18 @@ impl Leaf for TurnAround {
             let side: Vec<f64> = (1..=steps)
                 .map(|k| angle * k as f64 / steps as f64)
                 .collect();
-            self.headings_rad = side
-                .iter()
-                .map(|a| wrap(yaw0 - a))
+            // Backed off, look at the end first: the chain most likely goes on straight.
+            self.headings_rad = backing_off
+                .then_some(wrap(yaw0))
+                .into_iter()
+                .chain(side.iter().map(|a| wrap(yaw0 - a)))
                 .chain(side.iter().map(|a| wrap(yaw0 + a)))
                 .collect();
             // Beyond the paper: when the detected links agree on the chain's direction, look
             // along it too (after a survey crossing, the chain lies abeam, outside a +-45 deg
             // sweep), unless a sweep heading already does (within AXIS_COVERED_RAD: the ARIS
             // window is +-15 deg wide) or it is the way back to the links already followed.
-            let back = direction_of_visited(&link.visited_waypoints(), nav.position_ned_m);
+            let back = direction_of_visited(&visited, nav.position_ned_m);
             if let Some(axis) = link.chain_axis_rad(RECENT_WINDOW_S) {
                 for h in [wrap(axis), wrap(axis + PI)] {
                     if back.is_some_and(|b| wrap(h - b).abs() < BACK_RAD) {
@@ -204,7 +309,7 @@ impl Leaf for TurnAround {
         let tol = ctx.input::<f64>("heading_tolerance_deg")?.to_radians();
         let stage_timeout_s: f64 = ctx.input("stage_timeout_s")?;
         let now = ctx.now_s();
-        let (unvisited, yaw, stopped, has_controller) = {
+        let (unvisited, yaw, position, stopped, has_controller) = {
             let link = self.link.borrow();
             let unvisited = link
                 .waypoints()
@@ -219,20 +324,70 @@ impl Leaf for TurnAround {
             (
                 unvisited,
                 nav.orientation_rad[2],
+                nav.position_ned_m,
                 link.stopped(),
                 link.controller().is_some(),
             )
         };
-        if unvisited {
-            ctx.output("new_links", true)?;
-            return Ok(Status::Success);
-        }
         let timed_out = now - self.stage_since_s > stage_timeout_s;
+        if unvisited {
+            // Backed off: back to where the turn-around began first, the way it came.
+            let returning_to = match self.stage {
+                Stage::Returning(k) => Some(k),
+                Stage::BackingOff(k) => Some(k),
+                Stage::Turning(_) | Stage::Dwelling(..) if !self.backoff_path.is_empty() => {
+                    Some(self.backoff_path.len() - 1)
+                }
+                _ => None,
+            };
+            let Some(k) = returning_to else {
+                ctx.output("new_links", true)?;
+                return Ok(Status::Success);
+            };
+            if !matches!(self.stage, Stage::Returning(_)) {
+                self.set_stage(Stage::Returning(k), now);
+            }
+        }
         match self.stage {
             Stage::Stopping => {
                 self.link.borrow_mut().request_motion(MotionRequest::Hold);
                 if stopped || !has_controller || timed_out {
-                    self.set_stage(Stage::Turning(0), now);
+                    let next = if self.backoff_path.is_empty() {
+                        Stage::Turning(0)
+                    } else {
+                        Stage::BackingOff(0)
+                    };
+                    self.set_stage(next, now);
+                }
+            }
+            Stage::BackingOff(k) => {
+                let last = k + 1 == self.backoff_path.len();
+                let there = horizontal_distance(position, self.backoff_path[k])
+                    <= BACKOFF_TOLERANCE_M
+                    && (!last || wrap(yaw - self.headings_rad[0]).abs() <= tol);
+                if there || timed_out {
+                    if timed_out {
+                        tracing::warn!(
+                            node = ctx.path(),
+                            "back-off point not reached in {stage_timeout_s} s"
+                        );
+                    }
+                    let next = if last {
+                        Stage::Turning(0)
+                    } else {
+                        Stage::BackingOff(k + 1)
+                    };
+                    self.set_stage(next, now);
+                }
+            }
+            Stage::Returning(k) => {
+                let target = self.return_target(k);
+                if horizontal_distance(position, target) <= BACKOFF_TOLERANCE_M || timed_out {
+                    if k == 0 {
+                        ctx.output("new_links", true)?;
+                        return Ok(Status::Success);
+                    }
+                    self.set_stage(Stage::Returning(k - 1), now);
                 }
             }
             Stage::Turning(i) => {
@@ -249,19 +404,41 @@ impl Leaf for TurnAround {
             }
             Stage::Dwelling(i, since) => {
                 // Links detected at this heading that are no waypoint yet: the planner needs a
-                // few more detections of them, so look longer (up to MAX_DWELLS dwells).
+                // few more detections of them, from other viewpoints, so look longer (up to
+                // MAX_DWELLS dwells), turned a little left, then right, of them.
                 let unconfirmed = {
                     let link = self.link.borrow();
                     let known = link.waypoints().map(|w| w.as_slice()).unwrap_or(&[]);
-                    let any = link.recent_links(now - since).any(|d| {
-                        known
+                    let (mut n, mut sum) = (0usize, [0.0; 2]);
+                    for d in link.recent_links(now - since) {
+                        if known
                             .iter()
                             .all(|k| horizontal_distance(k.position_ned_m, d) > UNCONFIRMED_M)
-                    });
-                    any
+                        {
+                            n += 1;
+                            sum[0] += d[0];
+                            sum[1] += d[1];
+                        }
+                    }
+                    (n > 0).then(|| [sum[0] / n as f64, sum[1] / n as f64])
                 };
-                let longest = dwell_s * if unconfirmed { MAX_DWELLS } else { 1.0 };
+                let longest = dwell_s
+                    * if unconfirmed.is_some() {
+                        MAX_DWELLS
+                    } else {
+                        1.0
+                    };
+                let extra = ((now - since) / dwell_s.max(1e-3)).floor();
+                self.look_again_rad = match unconfirmed {
+                    Some(c) if extra >= 1.0 => {
+                        let bearing = (c[1] - position[1]).atan2(c[0] - position[0]);
+                        let side = if extra < 2.0 { -1.0 } else { 1.0 };
+                        Some(wrap(bearing + side * LOOK_AGAIN_RAD))
+                    }
+                    _ => None,
+                };
                 if now - since >= longest {
+                    self.look_again_rad = None;
                     if i + 1 == self.headings_rad.len() {
                         ctx.output("new_links", false)?;
                         return Ok(Status::Success);
@@ -270,11 +447,37 @@ impl Leaf for TurnAround {
                 }
             }
         }
-        if let Stage::Turning(i) | Stage::Dwelling(i, _) = self.stage {
+        // Moving along the back-off path, the vehicle faces the end of the chain (where the
+        // turn-around began).
+        let facing_start = |from: [f64; 3], fallback: f64| {
+            let (dx, dy) = (self.start_ned_m[0] - from[0], self.start_ned_m[1] - from[1]);
+            if dx.hypot(dy) > BACKOFF_TOLERANCE_M {
+                dy.atan2(dx)
+            } else {
+                fallback
+            }
+        };
+        let goal = match self.stage {
+            Stage::Stopping => None,
+            Stage::BackingOff(k) => {
+                let target = self.backoff_path[k];
+                Some((target, facing_start(target, self.headings_rad[0])))
+            }
+            Stage::Returning(k) => {
+                let target = self.return_target(k);
+                Some((target, facing_start(position, yaw)))
+            }
+            Stage::Turning(i) => Some((self.hold_ned_m, self.headings_rad[i])),
+            Stage::Dwelling(i, _) => Some((
+                self.hold_ned_m,
+                self.look_again_rad.unwrap_or(self.headings_rad[i]),
+            )),
+        };
+        if let Some((target_ned_m, yaw_rad)) = goal {
             self.link.borrow_mut().request_motion(MotionRequest::Pose {
-                target_ned_m: self.hold_ned_m,
+                target_ned_m,
                 altitude_m: Some(altitude_m),
-                yaw_rad: self.headings_rad[i],
+                yaw_rad,
                 tolerance_m: 0.2,
             });
         }
@@ -288,7 +491,33 @@ impl Leaf for TurnAround {
 
 #[cfg(test)]
 mod tests {
-    use super::wrap;
+    use super::{backoff_path, wrap};
+
+    #[test]
+    fn backoff_goes_back_along_the_visited_waypoints_facing_the_end() {
+        // Visited along +north, the vehicle on the last one.
+        let visited: Vec<[f64; 3]> = (0..6).map(|k| [0.5 * k as f64, 0.0, 15.0]).collect();
+        let (path, yaw) = backoff_path(&visited, [2.5, 0.1, 14.0], 1.2).unwrap();
+        // Through the waypoints at 2.0 and 1.5 m north on the way.
+        assert_eq!(path.len(), 3, "{path:?}");
+        let p = path[2];
+        assert!(
+            (p[0] - 1.3).abs() < 1e-9 && p[1].abs() < 1e-9 && p[2] == 14.0,
+            "{p:?}"
+        );
+        assert!(yaw.abs() < 1e-9, "faces north, the end: {yaw}");
+        // Round a corner: back along the visited path, facing the last waypoint.
+        let corner = [[0.0, 1.0, 15.0], [0.0, 0.0, 15.0], [1.0, 0.0, 15.0]];
+        let (path, yaw) = backoff_path(&corner, [1.0, 0.0, 14.0], 1.5).unwrap();
+        assert_eq!(path[0], [0.0, 0.0, 14.0], "round the corner, not across it");
+        let p = path[1];
+        assert!(p[0].abs() < 1e-9 && (p[1] - 0.5).abs() < 1e-9, "{p:?}");
+        assert!((yaw - (-0.5f64).atan2(1.0)).abs() < 1e-9, "{yaw}");
+        // Away from the last waypoint, with one waypoint, or with no back-off: none.
+        assert!(backoff_path(&visited, [0.0, 0.0, 14.0], 1.2).is_none());
+        assert!(backoff_path(&visited[..1], [0.0, 0.0, 14.0], 1.2).is_none());
+        assert!(backoff_path(&visited, [2.5, 0.0, 14.0], 0.0).is_none());
+    }
 
     #[test]
     fn wrap_keeps_angles_in_minus_pi_pi() {

@@ -420,8 +420,9 @@ fn turn_around_in_steps_sweeps_each_side_out_to_the_angle() {
 
 #[test]
 fn turn_around_looks_longer_where_unconfirmed_links_show() {
-    // Returns how long the vehicle looked at the first heading (-45 deg).
-    let look = |with_detection: bool| -> f64 {
+    // Returns the headings asked (whole degrees) with how long each was asked, until the
+    // sweep's second heading (+45 deg).
+    let look = |with_detection: bool| -> Vec<(i64, f64)> {
         let (mut t, link) =
             tree("mission: t\nmain:\n  TurnAround: { angle_deg: 45.0, dwell_s: 1.0 }\n");
         {
@@ -431,8 +432,8 @@ fn turn_around_looks_longer_where_unconfirmed_links_show() {
             l.on_controller_status(&still());
             l.on_waypoints(&waypoints(&[[0.0, 0.0]], 1));
         }
-        let first = -45f64.to_radians();
-        let (mut time, mut at_first) = (1.0, 0.0);
+        let mut asked: Vec<(i64, f64)> = Vec::new();
+        let mut time = 1.0;
         for _ in 0..200 {
             time += 0.1;
             link.borrow_mut().set_time(time);
@@ -440,24 +441,119 @@ fn turn_around_looks_longer_where_unconfirmed_links_show() {
                 break;
             }
             let goal = link.borrow_mut().take_outbox().goal.unwrap();
-            if goal.mode == ControlMode::Pose as u8 {
-                link.borrow_mut().on_nav(&nav(0.0, 0.0, goal.pose[3]));
-                if (goal.pose[3] - first).abs() < 1e-9 {
-                    at_first += 0.1;
-                    if with_detection {
-                        // A link 2 m ahead-left, far from the only waypoint.
-                        let d = detections_with_orientations(&[([1.4, -1.4], 0.3)]);
-                        link.borrow_mut().on_detections(&d);
-                    }
-                }
-            } else if at_first > 0.0 {
+            if goal.mode != ControlMode::Pose as u8 {
+                continue;
+            }
+            link.borrow_mut().on_nav(&nav(0.0, 0.0, goal.pose[3]));
+            let deg = goal.pose[3].to_degrees().round() as i64;
+            if deg == 45 {
                 break;
             }
+            match asked.last_mut() {
+                Some((d, s)) if *d == deg => *s += 0.1,
+                _ => asked.push((deg, 0.1)),
+            }
+            if with_detection && deg == -45 {
+                // A link 2 m ahead-left (bearing -45 deg), far from the only waypoint.
+                let d = detections_with_orientations(&[([1.4, -1.4], 0.3)]);
+                link.borrow_mut().on_detections(&d);
+            }
         }
-        at_first
+        asked
     };
     let plain = look(false);
+    assert_eq!(plain.len(), 1, "{plain:?}");
+    assert_eq!(plain[0].0, -45);
+    assert!((1.0..1.5).contains(&plain[0].1), "{plain:?}");
+    // With a link no waypoint yet: one dwell at the sweep heading, then one each 6 deg left
+    // and right of the link (distinct viewpoints for the planner).
     let longer = look(true);
-    assert!((1.0..1.5).contains(&plain), "{plain}");
-    assert!((3.0..3.5).contains(&longer), "{longer}");
+    let headings: Vec<i64> = longer.iter().map(|a| a.0).collect();
+    assert_eq!(headings, vec![-45, -51, -39], "{longer:?}");
+    let total: f64 = longer.iter().map(|a| a.1).sum();
+    assert!((3.0..3.5).contains(&total), "{longer:?}");
+}
+
+/// A `TurnAround` with a back-off, at the end of four waypoints visited eastwards (NED yaw
+/// 90 deg), the vehicle on the last one. Ticks every 0.5 s; the vehicle reaches each pose goal
+/// at once. Returns the distinct goals `(north, east, heading deg)` until the leaf ends or
+/// `new_waypoint_after` goals, when the planner publishes a new waypoint; and the leaf's
+/// `new_links`.
+fn backoff_goals(new_waypoint_after: Option<usize>) -> (Vec<(f64, f64, i64)>, Option<bool>) {
+    let (mut t, link) = tree(
+        "mission: t\nmain:\n  Sequence:\n    children:\n      - TurnAround: { angle_deg: 30.0, step_deg: 15.0, backoff_m: 1.5, dwell_s: 0.5, new_links: \"{found}\" }\n",
+    );
+    let mut visited = vec![[0.0, 0.0], [0.0, 0.5], [0.0, 1.0], [0.0, 1.5]];
+    let east = 90f64.to_radians();
+    {
+        let mut l = link.borrow_mut();
+        l.set_time(1.0);
+        l.on_nav(&nav(0.0, 1.5, east));
+        l.on_controller_status(&still());
+        l.on_waypoints(&waypoints(&visited, 4));
+    }
+    let mut goals: Vec<(f64, f64, i64)> = Vec::new();
+    let mut time = 1.0;
+    for _ in 0..200 {
+        time += 0.5;
+        link.borrow_mut().set_time(time);
+        if t.tick(time).status != Status::Running {
+            break;
+        }
+        let Some(g) = link.borrow_mut().take_outbox().goal else {
+            continue;
+        };
+        if g.mode != ControlMode::Pose as u8 {
+            continue;
+        }
+        let goal = (
+            (g.pose[0] * 100.0).round() / 100.0,
+            (g.pose[1] * 100.0).round() / 100.0,
+            g.pose[3].to_degrees().round() as i64,
+        );
+        if goals.last() != Some(&goal) {
+            goals.push(goal);
+            link.borrow_mut()
+                .on_nav(&nav(g.pose[0], g.pose[1], g.pose[3]));
+            if new_waypoint_after == Some(goals.len()) {
+                visited.push([0.0, 3.0]);
+                link.borrow_mut().on_waypoints(&waypoints(&visited, 4));
+            }
+        }
+    }
+    let found = t.blackboard().get("found").and_then(|v| match v {
+        Value::Bool(b) => Some(*b),
+        _ => None,
+    });
+    (goals, found)
+}
+
+/// The back-off of [`backoff_goals`]: 1.5 m west over the visited waypoints, facing the end
+/// (east).
+const BACK_OFF: [(f64, f64, i64); 3] = [(0.0, 1.0, 90), (0.0, 0.5, 90), (0.0, 0.0, 90)];
+
+#[test]
+fn turn_around_at_the_last_waypoint_backs_off_along_the_chain_before_sweeping() {
+    let (goals, found) = backoff_goals(None);
+    // The back-off, then the sweep from there: first facing the end, then each side, and
+    // back to facing the end.
+    let sweep = [
+        (0.0, 0.0, 75),
+        (0.0, 0.0, 60),
+        (0.0, 0.0, 105),
+        (0.0, 0.0, 120),
+        (0.0, 0.0, 90),
+    ];
+    assert_eq!(goals, [&BACK_OFF[..], &sweep[..]].concat());
+    assert_eq!(found, Some(false));
+}
+
+#[test]
+fn turn_around_that_backed_off_comes_back_the_same_way_when_it_finds_links() {
+    // A new waypoint appears while looking at the end from the sweep point: back over the
+    // visited waypoints to where the turn-around began, then new_links.
+    let (goals, found) = backoff_goals(Some(3));
+    let back = [(0.0, 0.5, 90), (0.0, 1.0, 90), (0.0, 1.5, 90)];
+    assert_eq!(goals, [&BACK_OFF[..], &back[..]].concat());
+    assert_eq!(found, Some(true));
 }

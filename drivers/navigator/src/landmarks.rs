@@ -336,6 +336,13 @@ impl Navigator {
         let Some(innovation) = Innovation::new(&f.p, &h, &r, y) else {
             return false;
         };
+        tracing::trace!(
+            landmark = j,
+            innovation_m = ?[innovation.y[0], innovation.y[1]],
+            d2 = innovation.d2,
+            gated = innovation.d2 > self.cfg.landmark_gate_chi2,
+            "navigator: landmark update"
+        );
         if innovation.d2 > self.cfg.landmark_gate_chi2 {
             return false;
         }
