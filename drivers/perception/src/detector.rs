@@ -672,8 +672,9 @@ fn project_part(p: &GroupedPart, pose: &SonarPose, height: f64) -> Option<Groupe
     })
 }
 
-/// Box-average downsampling by `f` (rows/cols truncated to whole blocks).
-fn downsample(src: &[f32], rows: usize, cols: usize, f: usize) -> Vec<f32> {
+/// Box-average downsampling by `f` (rows/cols truncated to whole blocks), as the matching
+/// reduces the enhanced image and the fan mask.
+pub fn downsample(src: &[f32], rows: usize, cols: usize, f: usize) -> Vec<f32> {
     if f <= 1 {
         return src.to_vec();
     }
