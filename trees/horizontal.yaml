@@ -36,6 +36,8 @@ blackboard:
   # the seabed from ~1.8 m ahead of the vehicle, so a link just beyond the start is in view.
   start_standoff_m: 1.5
   new_links: false
+  # Written by the looks at the chain start (LookAtTheStart): they found links.
+  look_again: false
 
 main:
   Sequence:
@@ -52,31 +54,49 @@ main:
       - FollowToTheEnd: {}
       # Beyond the paper: the survey may have crossed the chain anywhere along it, and the
       # following went one way from there. Go back to where it began and look the other way
-      # (TurnAround does not look back along the links already visited).
-      - SetBlackboard: { key: phase, value: back-to-start }
-      - GoToChainStart:
-          altitude_m: "{altitude_m}"
-          speed_m_s: "{survey_speed_m_s}"
-          tolerance_m: "{arrival_tolerance_m}"
-          standoff_m: "{start_standoff_m}"
-      - SetBlackboard: { key: phase, value: turn-around }
-      - TurnAround:
-          angle_deg: "{turn_angle_deg}"
-          step_deg: "{turn_step_deg}"
-          altitude_m: "{altitude_m}"
-          new_links: "{new_links}"
-      - Precondition:
-          if: "{new_links}"
-          else: success
+      # (TurnAround does not look back along the links already visited); follow what that finds
+      # to its end. The first following may have ended where it began (the crossing was near an
+      # end, or the links beyond the first turn-around were confirmed only later): go back
+      # again while the look at the start finds links, up to three looks in all.
+      - LookAtTheStart: {}
+      - Repeat:
+          num_cycles: 2
           child:
-            Sequence:
-              children:
-                - SetBlackboard: { key: phase, value: follow }
-                - FollowToTheEnd: {}
+            Precondition:
+              if: "{look_again}"
+              else: success
+              child: { LookAtTheStart: {} }
       - SetBlackboard: { key: phase, value: done }
       - Hold: { duration_s: 2.0 }
 
 subtrees:
+  # Back where the following began, stopped short of it on the chain: look around, and follow
+  # to its end whatever that finds. Writes look_again: it found links.
+  LookAtTheStart:
+    main:
+      Sequence:
+        children:
+          - SetBlackboard: { key: phase, value: back-to-start }
+          - GoToChainStart:
+              altitude_m: "{altitude_m}"
+              speed_m_s: "{survey_speed_m_s}"
+              tolerance_m: "{arrival_tolerance_m}"
+              standoff_m: "{start_standoff_m}"
+          - SetBlackboard: { key: phase, value: turn-around }
+          - TurnAround:
+              angle_deg: "{turn_angle_deg}"
+              step_deg: "{turn_step_deg}"
+              altitude_m: "{altitude_m}"
+              new_links: "{look_again}"
+          - Precondition:
+              if: "{look_again}"
+              else: success
+              child:
+                Sequence:
+                  children:
+                    - SetBlackboard: { key: phase, value: follow }
+                    - FollowToTheEnd: {}
+
   # Follow the chain to its end: the four concurrent actions, then a turn-around at the last
   # waypoint with no link in view; again while turn-arounds find new links.
   FollowToTheEnd:

@@ -2,8 +2,11 @@
 # finds new links (a new waypoint appears), so following resumes; the second finds nothing
 # (the end of the chain). Back where the following began, the look the other way finds new
 # links too: the chain went on beyond the first link found; following resumes there the same
-# way, and the mission ends with success at that end. (Scripts are per node instance: the
-# FollowToTheEnd subtree appears twice, so its leaves run their scripts twice.)
+# way. The mocked look-arounds always report new links, so the tree goes back to the start
+# the three times it allows (one LookAtTheStart, then the Repeat's twice) and the mission ends
+# with success. (Scripts are per node instance: FollowToTheEnd appears three times, the
+# Repeat's LookAtTheStart runs twice and continues its scripts: its GoToChainStart takes 2
+# ticks, then 1.)
 tree: ../horizontal.yaml
 tick_s: 0.1
 ticks: 200
@@ -21,6 +24,6 @@ mocks:
   Hold: [success]
 expect:
   status: success
-  ticked: { TurnAround: 10, AtLastWaypoint: 4, FollowLinkWaypoints: 12, LawnmowerSearch: 3, GoToChainStart: 2 }
+  ticked: { TurnAround: 19, AtLastWaypoint: 7, FollowLinkWaypoints: 19, LawnmowerSearch: 3, GoToChainStart: 5 }
   halted: { LawnmowerSearch: 0 }
   blackboard: { phase: done }

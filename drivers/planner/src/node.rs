@@ -43,6 +43,7 @@ pub const PARAMS: &[&str] = &[
     "lone_min_views",
     "detached_min_support",
     "detached_min_views",
+    "detached_min_score",
     "publish_period_s",
 ];
 
@@ -85,6 +86,7 @@ pub fn config_from_params(p: &Params) -> Result<(PlannerConfig, NodeSettings), P
             p.get_u64("detached_min_views", u64::from(d.detached_min_views))?,
         )
         .unwrap_or(u32::MAX),
+        detached_min_score: p.get_f64("detached_min_score", d.detached_min_score)?,
     };
     cfg.validate()?;
     let publish_period_s = p.get_f64("publish_period_s", 0.5)?;

@@ -76,6 +76,10 @@ pub struct PlannerConfig {
     /// in every frame, so a link-like rock looked at during a turn-around dwell is detected
     /// again and again, while a link keeps looking like one as the vehicle moves or turns.
     pub detached_min_views: u32,
+    /// ... and a mean detector score (normalised cross-correlation, 0..1) of at least this.
+    /// Links score 0.59 on average in the harbour runs (a quarter below 0.54); the link-like
+    /// rocks that got past the other checks, 0.41-0.50.
+    pub detached_min_score: f64,
 }
 
 /// A cluster within this many pitches of a published waypoint continues the chain: it needs
@@ -106,6 +110,7 @@ impl Default for PlannerConfig {
             lone_min_views: 3,
             detached_min_support: 6,
             detached_min_views: 2,
+            detached_min_score: 0.5,
         }
     }
 }
@@ -149,6 +154,12 @@ impl PlannerConfig {
 
     pub fn validate(&self) -> Result<(), ConfigError> {
         positive("link_pitch_m", self.link_pitch_m)?;
+        if !(0.0..=1.0).contains(&self.detached_min_score) {
+            return Err(ConfigError::Invalid {
+                field: "detached_min_score",
+                problem: format!("expected 0..1, got {}", self.detached_min_score),
+            });
+        }
         if let Some(b) = self.bandwidth_m {
             positive("bandwidth_m", b)?;
         }
@@ -198,6 +209,8 @@ pub struct StoredDetection {
     /// of the detection message; `None` = unknown (each such detection counts as a viewpoint
     /// of its own).
     pub viewpoint: Option<([f64; 3], f64)>,
+    /// The detector's score of the link (0..1); `None` = unknown.
+    pub score: Option<f64>,
 }
 
 /// Distinct viewpoints among `detections`, counted up to `enough`: a viewpoint is new when it
@@ -251,6 +264,8 @@ struct Cluster {
     newest_ns: u64,
     /// Distinct viewpoints of its detections.
     views: u32,
+    /// Mean detector score of the detections that have one (1 when none has).
+    mean_score: f64,
 }
 
 /// A link waypoint with its identity across recomputations.
@@ -464,19 +479,21 @@ impl Planner {
     /// Stores a detection without recomputing (see [`Self::recompute`]); its viewpoint
     /// unknown.
     pub fn insert(&mut self, position_ned_m: [f64; 3], stamp_ns: u64) {
-        self.insert_seen_from(position_ned_m, stamp_ns, None);
+        self.insert_seen_from(position_ned_m, stamp_ns, None, None);
     }
 
     /// As [`Self::insert`], with the vehicle's navigation position (NED m) and yaw (rad) when
-    /// it saw the link.
+    /// it saw the link, and the detector's score of it.
     pub fn insert_seen_from(
         &mut self,
         position_ned_m: [f64; 3],
         stamp_ns: u64,
         viewpoint: Option<([f64; 3], f64)>,
+        score: Option<f64>,
     ) {
         let viewpoint =
             viewpoint.filter(|(p, yaw)| p.iter().all(|v| v.is_finite()) && yaw.is_finite());
+        let score = score.filter(|s| s.is_finite());
         if !position_ned_m.iter().all(|v| v.is_finite()) {
             return;
         }
@@ -491,6 +508,7 @@ impl Planner {
             position_ned_m,
             stamp_ns,
             viewpoint,
+            score,
         });
         self.last_detection_ns = self.last_detection_ns.max(stamp_ns);
         self.set_time(stamp_ns);
@@ -506,7 +524,12 @@ impl Planner {
         }
         let viewpoint = Some((m.nav_position_ned_m, m.nav_orientation_rad[2]));
         for d in m.as_slice() {
-            self.insert_seen_from(d.center_world_ned_m, m.header.stamp_ns, viewpoint);
+            self.insert_seen_from(
+                d.center_world_ned_m,
+                m.header.stamp_ns,
+                viewpoint,
+                Some(d.score),
+            );
         }
         self.recompute();
         Ok(true)
@@ -588,9 +611,15 @@ impl Planner {
             .map(|c| {
                 let mut z = 0.0;
                 let mut last = 0u64;
+                let (mut score_sum, mut scored) = (0.0, 0usize);
                 for &i in &c.members {
-                    z += self.detections[i].position_ned_m[2];
-                    last = last.max(self.detections[i].stamp_ns);
+                    let d = &self.detections[i];
+                    z += d.position_ned_m[2];
+                    last = last.max(d.stamp_ns);
+                    if let Some(s) = d.score {
+                        score_sum += s;
+                        scored += 1;
+                    }
                 }
                 z /= c.members.len() as f64;
                 Cluster {
@@ -601,6 +630,11 @@ impl Planner {
                         c.members.iter().map(|&i| &self.detections[i]),
                         self.cfg.lone_min_views.max(self.cfg.detached_min_views),
                     ),
+                    mean_score: if scored > 0 {
+                        score_sum / scored as f64
+                    } else {
+                        1.0
+                    },
                 }
             })
             .collect();
@@ -615,7 +649,8 @@ impl Planner {
                 published.is_empty()
                     || self.cfg.max_chain_gap() <= 0.0
                     || (c.support >= self.cfg.detached_min_support
-                        && c.views >= self.cfg.detached_min_views)
+                        && c.views >= self.cfg.detached_min_views
+                        && c.mean_score >= self.cfg.detached_min_score)
                     || published
                         .iter()
                         .any(|p| horizontal_distance(*p, c.position_ned_m) <= adjacent)

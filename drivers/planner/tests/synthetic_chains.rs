@@ -750,3 +750,27 @@ fn a_rock_looked_at_from_one_place_gives_no_waypoint() {
     }
     assert_eq!(q.waypoints().len(), n + 1);
 }
+
+#[test]
+fn a_detached_cluster_with_a_low_detector_score_gives_no_waypoint() {
+    // Seen from two places, 8 times, 1 m beyond the chain's last link: a waypoint when the
+    // detector scored it like a link (0.8), none at a rock's 0.45.
+    let rock_run = |score: f64| -> usize {
+        let mut rng = ChaCha8Rng::seed_from_u64(25);
+        let links = chain(5, [0.0, 0.0], 0.0, 0, 0.0);
+        let mut p = Planner::new(PlannerConfig::default()).expect("config");
+        let mut t = feed(&mut p, &scatter(&links, 8, 0.02, 0, &mut rng), 0);
+        let last = links[links.len() - 1];
+        let rock = [last[0] + 1.0, last[1], SEABED_Z];
+        for k in 0..8 {
+            t += 375_000_000;
+            let here = [last[0] - 1.5 - 0.1 * k as f64, last[1], 14.0];
+            let mut m = seen_from(&[rock], t, here);
+            m.detections[0].score = score;
+            p.on_detections(&m).expect("valid");
+        }
+        p.waypoints().len() - links.len()
+    };
+    assert_eq!(rock_run(0.8), 1);
+    assert_eq!(rock_run(0.45), 0);
+}
