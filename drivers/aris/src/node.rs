@@ -62,9 +62,24 @@ fn bad(key: &'static str, value: impl ToString, problem: &str) -> ArisNodeError 
     }
 }
 
+/// The parameters this node reads (any other is refused by name, the launcher's aside).
+pub const PARAMS: &[&str] = &[
+    "file",
+    "rate",
+    "loop",
+    "start_frame",
+    "end_frame",
+    "tilt_deg",
+    "aperture_deg",
+    "mount_x_m",
+    "mount_y_m",
+    "mount_z_m",
+];
+
 impl ReplayConfig {
     /// Reads and checks the parameters.
     pub fn from_params(p: &Params) -> Result<ReplayConfig, ArisNodeError> {
+        p.check_known(PARAMS)?;
         let file = p.get_str("file", "")?;
         if file.is_empty() {
             return Err(ParamError::Missing("file".into()).into());
@@ -452,6 +467,9 @@ mod tests {
         assert!(e(&[("tilt_deg", "100")]).contains("0..=90"));
         assert!(e(&[("start_frame", "9")]).contains("6 frames"));
         assert!(e(&[("start_frame", "3"), ("end_frame", "1")]).contains("before start_frame"));
+        // A misspelt key is refused by name; a launcher key passes.
+        assert!(e(&[("tilt_dg", "15")]).contains("param 'tilt_dg': unknown to this node"));
+        assert_eq!(e(&[("seed", "3")]), "");
         let mut p = Params::new();
         p.set("file", "/nonexistent.aris");
         let msg = ReplayConfig::from_params(&p)

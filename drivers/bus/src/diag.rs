@@ -86,6 +86,7 @@ fn seed_of(params: &Params) -> Result<u64, ParamError> {
 /// `clock`: lockstep clock owner. Params: `participants` (list), `dt_s` (0.01), `steps`
 /// (0 = until stopped), `realtime` (false).
 pub fn run_clock(cfg: &NodeConfig, params: &Params) -> Result<(), DiagError> {
+    params.check_known(&["steps"])?;
     let participants = params.get_list("participants", &[])?;
     let dt_s = params.get_f64("dt_s", 0.01)?;
     if !(1e-6..=10.0).contains(&dt_s) {
@@ -124,6 +125,7 @@ pub fn run_clock(cfg: &NodeConfig, params: &Params) -> Result<(), DiagError> {
 /// (`beams` x `samples`, default 128 x 2000) every `fls_every` steps (0 = none). With
 /// `invalid_every` = N it publishes every N-th depth as NaN (to exercise validation).
 pub fn run_talker(cfg: &NodeConfig, params: &Params) -> Result<(), DiagError> {
+    params.check_known(&["fls_every", "beams", "samples", "invalid_every"])?;
     let seed = seed_of(params)?;
     let fls_every = params.get_u64("fls_every", 0)?;
     let beams = params.get_u64("beams", 128)?.min(FLS_MAX_BEAMS as u64) as u32;
@@ -168,6 +170,7 @@ pub fn run_talker(cfg: &NodeConfig, params: &Params) -> Result<(), DiagError> {
 /// against the talker pattern of `seed`. Its status (heartbeat) shows the counts; a wrong
 /// frame is an error when `strict` (default true).
 pub fn run_listener(cfg: &NodeConfig, params: &Params) -> Result<(), DiagError> {
+    params.check_known(&["strict"])?;
     let seed = seed_of(params)?;
     let strict = params.get_bool("strict", true)?;
     let mut node = BusNode::open(cfg)?;
@@ -209,7 +212,8 @@ pub fn run_listener(cfg: &NodeConfig, params: &Params) -> Result<(), DiagError> 
 
 /// `fls-echo`: re-publishes every FLS frame unchanged on `diag/fls_echo`, straight from
 /// shared memory to shared memory.
-pub fn run_fls_echo(cfg: &NodeConfig, _params: &Params) -> Result<(), DiagError> {
+pub fn run_fls_echo(cfg: &NodeConfig, params: &Params) -> Result<(), DiagError> {
+    params.check_known(&[])?;
     let mut node = BusNode::open(cfg)?;
     let mut sub = node.fls_subscriber()?;
     let mut publ = node.fls_publisher_on(services::DIAG_FLS_ECHO)?;
