@@ -62,7 +62,6 @@ struct TurnAround {
     link: Shared,
     stage: Stage,
     stage_since_s: f64,
-    hold_ned_m: [f64; 3],
     /// Where the turn-around began (NED m) and the back-off path from there, its last point
     /// the sweep point (empty: no back-off).
     start_ned_m: [f64; 3],
@@ -82,7 +81,6 @@ pub fn kind(link: Shared) -> LeafKind {
                 link: link.clone(),
                 stage: Stage::Stopping,
                 stage_since_s: 0.0,
-                hold_ned_m: [0.0; 3],
                 start_ned_m: [0.0; 3],
                 backoff_path: Vec::new(),
                 look_again_rad: None,
@@ -220,6 +218,14 @@ impl TurnAround {
         self.stage_since_s = now;
     }
 
+    /// Where the sweep turns: the back-off path's end, or where the turn-around began.
+    fn sweep_point(&self) -> [f64; 3] {
+        self.backoff_path
+            .last()
+            .copied()
+            .unwrap_or(self.start_ned_m)
+    }
+
     /// Coming back, point `k` of the way: the back-off path's point `k - 1`, or where the
     /// turn-around began for `k == 0`.
     fn return_target(&self, k: usize) -> [f64; 3] {
@@ -259,7 +265,6 @@ impl Leaf for TurnAround {
             self.start_ned_m = nav.position_ned_m;
             let (path, yaw0) = backoff_path(&visited, nav.position_ned_m, backoff_m)
                 .unwrap_or((Vec::new(), nav.orientation_rad[2]));
-            self.hold_ned_m = path.last().copied().unwrap_or(nav.position_ned_m);
             self.backoff_path = path;
             let backing_off = !self.backoff_path.is_empty();
             // NED yaw grows clockwise seen from above: left is a smaller heading. With a step,
@@ -467,9 +472,9 @@ impl Leaf for TurnAround {
                 let target = self.return_target(k);
                 Some((target, facing_start(position, yaw)))
             }
-            Stage::Turning(i) => Some((self.hold_ned_m, self.headings_rad[i])),
+            Stage::Turning(i) => Some((self.sweep_point(), self.headings_rad[i])),
             Stage::Dwelling(i, _) => Some((
-                self.hold_ned_m,
+                self.sweep_point(),
                 self.look_again_rad.unwrap_or(self.headings_rad[i]),
             )),
         };

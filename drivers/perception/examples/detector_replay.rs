@@ -49,7 +49,7 @@ use catena_perception::config::DetectorConfig;
 use catena_perception::detector::{downsample, LinkDetector};
 use catena_perception::grouping::{GroupedPart, TemplateDetection};
 use catena_perception::identify::{identify, IdentifiedLink};
-use catena_perception::ncc::ncc_at;
+use catena_perception::ncc::{centred_in_mask, ncc_at};
 use catena_perception::node::config_from_params;
 use catena_perception::polar::{CartesianGrid, Image};
 use catena_perception::projection::SonarPose;
@@ -371,24 +371,7 @@ impl Matching {
         let (rows, cols) = (enh.rows / ds, enh.cols / ds);
         let img = downsample(&enh.data, enh.rows, enh.cols, ds);
         let mask = downsample(&mask.data, enh.rows, enh.cols, ds);
-        let n: f64 = mask.iter().map(|&m| m as f64).sum();
-        let mean = img
-            .iter()
-            .zip(&mask)
-            .map(|(&v, &m)| v as f64 * m as f64)
-            .sum::<f64>()
-            / n.max(1e-12);
-        let centred = img
-            .iter()
-            .zip(&mask)
-            .map(|(&v, &m)| {
-                if m > 0.0 {
-                    (v as f64 - mean) as f32
-                } else {
-                    0.0
-                }
-            })
-            .collect();
+        let centred = centred_in_mask(&img, &mask);
         Matching {
             rows,
             cols,
@@ -405,6 +388,14 @@ impl Matching {
         let half = 0.5 * (f - 1.0);
         let (r, c) = grid.sonar_to_pixel(im[0], im[1]);
         ((r - half) / f, (c - half) / f)
+    }
+
+    /// NCC of `t` at top-left `(r0, c0)` as the detector scores it (`ncc_at`: the whole window
+    /// inside the fan).
+    fn strict(&self, t: &Template, r0: i64, c0: i64, min_std: f64) -> Option<f64> {
+        ncc_at(
+            &self.img, &self.mask, self.rows, self.cols, &t.data, t.rows, t.cols, r0, c0, min_std,
+        )
     }
 
     /// NCC of `t` at top-left `(r0, c0)` as the matcher computes it over a window that may leave
@@ -493,14 +484,8 @@ fn verify(
                         < 1e-9
             })
             .filter_map(|t| {
-                ncc_at(
-                    &m.img,
-                    &m.mask,
-                    m.rows,
-                    m.cols,
-                    &t.data,
-                    t.rows,
-                    t.cols,
+                m.strict(
+                    t,
                     (r - t.anchor_row).round() as i64,
                     (c - t.anchor_col).round() as i64,
                     cfg.matching.min_window_std,
@@ -648,18 +633,8 @@ fn see_parts(
                         if dr * dr + dc * dc > reach * reach {
                             continue;
                         }
-                        if let Some(s) = ncc_at(
-                            &m.img,
-                            &m.mask,
-                            m.rows,
-                            m.cols,
-                            &t.data,
-                            t.rows,
-                            t.cols,
-                            r0 + dr,
-                            c0 + dc,
-                            cfg.matching.min_window_std,
-                        ) {
+                        if let Some(s) = m.strict(t, r0 + dr, c0 + dc, cfg.matching.min_window_std)
+                        {
                             if strict.is_none_or(|b| s > b) {
                                 strict = Some(s);
                                 strict_phi = t.orientation_rad;

@@ -195,6 +195,33 @@ struct Prepared {
     norm: f64,
 }
 
+/// `image` (row-major) minus its mean over `mask` (1 valid, 0 not; same size) inside the mask,
+/// and 0 (that mean level) outside it: what the matcher correlates the templates with.
+pub fn centred_in_mask(image: &[f32], mask: &[f32]) -> Vec<f32> {
+    let n_valid: f64 = mask.iter().map(|&m| m as f64).sum();
+    let mean = if n_valid > 0.0 {
+        image
+            .iter()
+            .zip(mask)
+            .map(|(&v, &m)| v as f64 * m as f64)
+            .sum::<f64>()
+            / n_valid
+    } else {
+        0.0
+    };
+    image
+        .iter()
+        .zip(mask)
+        .map(|(&v, &m)| {
+            if m > 0.0 {
+                (v as f64 - mean) as f32
+            } else {
+                0.0
+            }
+        })
+        .collect()
+}
+
 /// Matches a fixed set of templates against images of one size.
 pub struct Matcher {
     rows: usize,
@@ -275,30 +302,8 @@ impl Matcher {
         if image.len() != rows * cols || mask.len() != rows * cols {
             return result;
         }
-        let n_valid: f64 = mask.iter().map(|&m| m as f64).sum();
-        let mean = if n_valid > 0.0 {
-            image
-                .iter()
-                .zip(mask)
-                .map(|(&v, &m)| v as f64 * m as f64)
-                .sum::<f64>()
-                / n_valid
-        } else {
-            0.0
-        };
         // Centred image (reduces the dynamic range the f32 transforms carry).
-        // Outside the mask the image is set to that mean level.
-        let centred: Vec<f32> = image
-            .iter()
-            .zip(mask)
-            .map(|(&v, &m)| {
-                if m > 0.0 {
-                    (v as f64 - mean) as f32
-                } else {
-                    0.0
-                }
-            })
-            .collect();
+        let centred = centred_in_mask(image, mask);
         let s1 = integral(|i| centred[i] as f64, rows, cols);
         let s2 = integral(|i| (centred[i] as f64).powi(2), rows, cols);
         let sm = integral(|i| mask[i] as f64, rows, cols);
