@@ -317,6 +317,12 @@ fn recorded_logs_are_deterministic_and_readable_when_cut() {
     assert!(namespace_files(&ns_a).len() <= 1); // at most the global management file
     let _ = clean_namespace(&ns_a);
     assert!(namespace_files(&ns_a).is_empty());
+    // Passed: the scratch directories go (a failing run keeps them for inspection).
+    for log in [&a, &b, &c] {
+        if let Some(dir) = log.parent() {
+            let _ = std::fs::remove_dir_all(dir);
+        }
+    }
 }
 
 #[test]
