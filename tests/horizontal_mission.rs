@@ -208,7 +208,7 @@ fn the_main_job_meets_the_papers_targets() {
 }
 
 #[test]
-#[ignore = "not met yet: after the bend the chain is found only part of the time (see the issue note)"]
+#[ignore = "not met yet: the corner links and the links past the bend are found on some seeds only (13, 15 and 12 of 17 visited on seeds 1-3, no false waypoint), cross-track RMS 0.11-0.19 m (see the issue note)"]
 fn a_sharp_bend_is_followed_through_turn_arounds() {
     let _g = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let (ok, r, dir) = run_mission("bend", &["--world", "harbor-horizontal-bend"]);

@@ -8,8 +8,20 @@
 //! sonar then looks where the next links must be instead of at a link about to leave the
 //! window, which turns the vehicle onto the chain after a survey crossing and keeps the chain
 //! ahead through bends.
+//!
+//! Also beyond the paper: the unvisited waypoints between the vehicle and the farthest link
+//! stay in view too. Aiming at the farthest link alone, at a bend the nearer links of the
+//! chain (those before the corner, seen at the side) drift to the edge of the 30 deg fan, where
+//! the detector cannot see them, and the follower then cuts the corner. The look-at direction
+//! is the middle of the bearings of the farthest link and of the unvisited waypoints from
+//! `span_min_range_m` out (nearer ones are under the sonar's near edge), but never more than
+//! `max_offset_deg` from the farthest link, which stays in view. Only across a gap: while the
+//! waypoints in view and the farthest link are one chain in hops of `span_gap_m`, the look-at
+//! is the paper's.
 
 use catena_engine::{Leaf, LeafCtx, LeafKind, LeafResult, PortSpec, PortType, Status};
+
+use std::f64::consts::{FRAC_PI_4, PI};
 
 use crate::vehicle::{horizontal_distance, Shared, RECENT_WINDOW_S};
 
@@ -39,6 +51,103 @@ pub fn kind(link: Shared) -> LeafKind {
         )
         .with_default(1.5),
     )
+    .port(
+        PortSpec::input(
+            "span_min_range_m",
+            PortType::F64,
+            "unvisited waypoints from this far out (horizontally) are kept in view with the farthest link, m",
+        )
+        .with_default(1.5),
+    )
+    .port(
+        PortSpec::input(
+            "span_gap_m",
+            PortType::F64,
+            "only when the waypoints in view and the farthest link are not one chain in hops of this (links missing between them), m",
+        )
+        .with_default(1.2),
+    )
+    .port(
+        PortSpec::input(
+            "max_offset_deg",
+            PortType::F64,
+            "the look-at direction stays within this of the farthest link, deg (0 = look at the farthest link only)",
+        )
+        .with_default(10.0),
+    )
+}
+
+fn wrap_pi(a: f64) -> f64 {
+    let w = (a + PI).rem_euclid(2.0 * PI) - PI;
+    if w < -PI {
+        w + 2.0 * PI
+    } else {
+        w
+    }
+}
+
+/// Turns the look-at point `target` about the vehicle so that the bearings of `target` and of
+/// the `waypoints` (NED m) from `min_range_m` out to `target`'s distance (+0.5 m) are centred,
+/// by at most `max_offset_rad`; waypoints more than 45 deg off `target`'s bearing do not
+/// count (another part of the seabed, not the chain ahead). Only across a gap: when those
+/// waypoints and the `farthest` link are one chain in hops of at most `gap_m`, the chain
+/// ahead is known link by link and `target` is kept (the paper's look-at). The point keeps its
+/// distance and depth.
+pub fn span_look_at(
+    vehicle_ned_m: [f64; 3],
+    target_ned_m: [f64; 3],
+    farthest_ned_m: [f64; 3],
+    waypoints: impl IntoIterator<Item = [f64; 3]>,
+    min_range_m: f64,
+    gap_m: f64,
+    max_offset_rad: f64,
+) -> [f64; 3] {
+    let (dx, dy) = (
+        target_ned_m[0] - vehicle_ned_m[0],
+        target_ned_m[1] - vehicle_ned_m[1],
+    );
+    let range = dx.hypot(dy);
+    if max_offset_rad <= 0.0 || range < 1e-6 {
+        return target_ned_m;
+    }
+    let bearing = dy.atan2(dx);
+    let (mut lo, mut hi) = (0.0f64, 0.0f64);
+    // The farthest link first, then the waypoints that count.
+    let mut span = vec![farthest_ned_m];
+    for w in waypoints {
+        let d = horizontal_distance(vehicle_ned_m, w);
+        if d < min_range_m || d > range + 0.5 {
+            continue;
+        }
+        let rel = wrap_pi((w[1] - vehicle_ned_m[1]).atan2(w[0] - vehicle_ned_m[0]) - bearing);
+        if rel.abs() <= FRAC_PI_4 {
+            lo = lo.min(rel);
+            hi = hi.max(rel);
+            span.push(w);
+        }
+    }
+    // One chain in hops of gap_m from the farthest link: nothing missing in between.
+    let mut reached = vec![false; span.len()];
+    reached[0] = true;
+    let mut stack = vec![0];
+    while let Some(i) = stack.pop() {
+        for j in 0..span.len() {
+            if !reached[j] && horizontal_distance(span[i], span[j]) <= gap_m {
+                reached[j] = true;
+                stack.push(j);
+            }
+        }
+    }
+    if reached.iter().all(|&r| r) {
+        return target_ned_m;
+    }
+    let turn = (0.5 * (lo + hi)).clamp(-max_offset_rad, max_offset_rad);
+    let (s, c) = (bearing + turn).sin_cos();
+    [
+        vehicle_ned_m[0] + range * c,
+        vehicle_ned_m[1] + range * s,
+        target_ned_m[2],
+    ]
 }
 
 /// The look-at point: `farthest` (NED m), carried along the chain direction `axis_rad`
@@ -92,6 +201,9 @@ impl Leaf for CenterLastLinkInView {
     fn running(&mut self, ctx: &mut LeafCtx<'_>) -> LeafResult {
         let lookahead_m: f64 = ctx.input("lookahead_m")?;
         let axis_radius_m: f64 = ctx.input("axis_radius_m")?;
+        let span_min_range_m: f64 = ctx.input("span_min_range_m")?;
+        let span_gap_m: f64 = ctx.input("span_gap_m")?;
+        let max_offset_rad = ctx.input::<f64>("max_offset_deg")?.to_radians();
         let mut link = self.link.borrow_mut();
         let Some(w) = link.waypoints().copied() else {
             return Ok(Status::Running);
@@ -104,12 +216,26 @@ impl Leaf for CenterLastLinkInView {
                 let axis = link
                     .chain_axis_near_rad(RECENT_WINDOW_S, Some((w.farthest_ned_m, axis_radius_m)))
                     .or_else(|| link.chain_axis_rad(RECENT_WINDOW_S));
-                look_ahead_point(
+                let ahead = look_ahead_point(
                     nav.position_ned_m,
                     nav.orientation_rad[2],
                     w.farthest_ned_m,
                     axis,
                     lookahead_m,
+                );
+                let unvisited = w
+                    .as_slice()
+                    .iter()
+                    .filter(|p| p.visited == 0)
+                    .map(|p| p.position_ned_m);
+                span_look_at(
+                    nav.position_ned_m,
+                    ahead,
+                    w.farthest_ned_m,
+                    unvisited,
+                    span_min_range_m,
+                    span_gap_m,
+                    max_offset_rad,
                 )
             }
             None => w.farthest_ned_m,
@@ -121,7 +247,7 @@ impl Leaf for CenterLastLinkInView {
 
 #[cfg(test)]
 mod tests {
-    use super::look_ahead_point;
+    use super::{look_ahead_point, span_look_at};
     use std::f64::consts::FRAC_PI_2;
 
     fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
@@ -153,6 +279,51 @@ mod tests {
         let east = look_ahead_point([0.0; 3], 1.4, f, Some(FRAC_PI_2), 2.0);
         let west = look_ahead_point([0.0; 3], -1.4, f, Some(FRAC_PI_2), 2.0);
         assert!(east[1] > 1.99 && west[1] < -1.99);
+    }
+
+    fn bearing_deg(v: [f64; 3], p: [f64; 3]) -> f64 {
+        (p[1] - v[1]).atan2(p[0] - v[0]).to_degrees()
+    }
+
+    #[test]
+    fn the_waypoints_before_a_bend_stay_in_view_with_the_farthest_link() {
+        // The farthest link 3 m due north, the next waypoint 2 m out at 20 deg east of it.
+        let v = [0.0, 0.0, 5.0];
+        let far = [3.0, 0.0, 10.0];
+        let next = [
+            2.0 * 20f64.to_radians().cos(),
+            2.0 * 20f64.to_radians().sin(),
+            10.0,
+        ];
+        let p = span_look_at(v, far, far, [next], 1.5, 1.2, 15f64.to_radians());
+        assert!((bearing_deg(v, p) - 10.0).abs() < 1e-9, "{p:?}");
+        assert!((dist(v, p) - 3.0).abs() < 1e-9 && p[2] == 10.0);
+        // Never more than the bound off the farthest link.
+        let p = span_look_at(v, far, far, [next], 1.5, 1.2, 5f64.to_radians());
+        assert!((bearing_deg(v, p) - 5.0).abs() < 1e-9, "{p:?}");
+        // Waypoints under the near edge, beyond the farthest link or far to the side: as before.
+        let near = [1.0, 0.5, 10.0];
+        let beyond = [4.0, 1.0, 10.0];
+        let side = [0.0, 2.5, 10.0];
+        let p = span_look_at(
+            v,
+            far,
+            far,
+            [near, beyond, side],
+            1.5,
+            1.2,
+            15f64.to_radians(),
+        );
+        assert!(dist(p, far) < 1e-9, "{p:?}");
+        // Waypoints on both sides: centred between them; no bound: the farthest link.
+        let left = [1.6, -1.6 * 10f64.to_radians().tan(), 10.0];
+        let p = span_look_at(v, far, far, [next, left], 1.5, 1.2, 15f64.to_radians());
+        assert!((bearing_deg(v, p) - 5.0).abs() < 1e-6, "{p:?}");
+        assert!(dist(span_look_at(v, far, far, [next], 1.5, 1.2, 0.0), far) < 1e-12);
+        // The chain ahead known link by link (no gap to the farthest link): the paper's look-at.
+        let chain = [[2.0, 0.4, 10.0], [2.5, 0.2, 10.0]];
+        let p = span_look_at(v, far, far, chain, 1.5, 1.2, 15f64.to_radians());
+        assert!(dist(p, far) < 1e-12, "{p:?}");
     }
 
     #[test]

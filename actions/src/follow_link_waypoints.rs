@@ -5,6 +5,13 @@
 //! within its tolerance; this leaf sends the vehicle there at the following speed. When every
 //! waypoint is visited it settles on top of the last one (within 0.1 m) and waits `settle_s`
 //! for new ones, then succeeds (the last waypoint is reached; after 3 `settle_s` at most). Fails `planner_silent` if the planner stops publishing.
+//!
+//! Beyond the paper: the way to the current waypoint goes along the chain. A waypoint can be
+//! far from the vehicle (a link confirmed late, in the middle of the chain, or past a bend
+//! after a turn-around); straight there would cross the seabed beside the chain, across the
+//! inside of a bend. The vehicle goes by the known waypoints (visited or not): the shortest
+//! path to it where a hop longer than `route_hop_m` (a gap of undetected links) counts double,
+//! so that it keeps to the chain it knows and crosses the shortest gaps.
 
 use catena_engine::{Halt, Leaf, LeafCtx, LeafKind, LeafResult, PortSpec, PortType, Status};
 
@@ -36,8 +43,72 @@ pub fn kind(link: Shared) -> LeafKind {
     .port(PortSpec::input("tolerance_m", PortType::F64, "arrival tolerance sent to the controller, m").with_default(0.3))
     .port(PortSpec::input("settle_s", PortType::F64, "hold time at the last waypoint before succeeding, s").with_default(3.0))
     .port(PortSpec::input("planner_timeout_s", PortType::F64, "fail when the planner is silent this long, s").with_default(5.0))
+    .port(PortSpec::input("route_hop_m", PortType::F64, "go to the current waypoint by the known waypoints when they are at most this far apart, m (0 = straight there)").with_default(1.2))
     .port(PortSpec::output("current", PortType::I64, "index of the waypoint being approached"))
     .port(PortSpec::output("count", PortType::I64, "number of link waypoints"))
+}
+
+/// A hop longer than `route_hop_m` costs this many times its length.
+const GAP_COST: f64 = 2.0;
+
+/// The next point to head for on the way from `vehicle` to `target` (NED m): the first point
+/// farther than `reached_m` from the vehicle on the cheapest path through `known` (Dijkstra
+/// from the vehicle; a hop costs its horizontal length, [`GAP_COST`] times that when longer
+/// than `hop_m`). `target` itself when it is within a hop or `hop_m` <= 0.
+pub fn next_on_route(
+    vehicle: [f64; 3],
+    target: [f64; 3],
+    known: &[[f64; 3]],
+    hop_m: f64,
+    reached_m: f64,
+) -> [f64; 3] {
+    if hop_m <= 0.0 || horizontal_distance(vehicle, target) <= hop_m {
+        return target;
+    }
+    // Nodes: 0 the vehicle, 1 the target, then the known waypoints.
+    let nodes: Vec<[f64; 3]> = [vehicle, target]
+        .into_iter()
+        .chain(known.iter().copied())
+        .collect();
+    let n = nodes.len();
+    let mut dist = vec![f64::INFINITY; n];
+    let mut prev = vec![usize::MAX; n];
+    let mut done = vec![false; n];
+    dist[0] = 0.0;
+    loop {
+        let mut u = None;
+        for k in 0..n {
+            if !done[k] && dist[k].is_finite() && u.is_none_or(|j: usize| dist[k] < dist[j]) {
+                u = Some(k);
+            }
+        }
+        let Some(u) = u else { break };
+        done[u] = true;
+        if u == 1 {
+            break;
+        }
+        for k in 0..n {
+            let d = horizontal_distance(nodes[u], nodes[k]);
+            let cost = if d <= hop_m { d } else { GAP_COST * d };
+            if !done[k] && dist[u] + cost < dist[k] {
+                dist[k] = dist[u] + cost;
+                prev[k] = u;
+            }
+        }
+    }
+    let mut path = vec![1];
+    while let Some(&k) = path.last() {
+        match prev[k] {
+            0 | usize::MAX => break,
+            p => path.push(p),
+        }
+    }
+    path.iter()
+        .rev()
+        .map(|&k| nodes[k])
+        .find(|p| horizontal_distance(vehicle, *p) > reached_m)
+        .map(|p| [p[0], p[1], target[2]])
+        .unwrap_or(target)
 }
 
 impl Leaf for FollowLinkWaypoints {
@@ -52,6 +123,7 @@ impl Leaf for FollowLinkWaypoints {
         let tolerance_m: f64 = ctx.input("tolerance_m")?;
         let settle_s: f64 = ctx.input("settle_s")?;
         let timeout_s: f64 = ctx.input("planner_timeout_s")?;
+        let route_hop_m: f64 = ctx.input("route_hop_m")?;
         let now = ctx.now_s();
         let mut link = self.link.borrow_mut();
         match link.waypoints_age_s() {
@@ -75,8 +147,13 @@ impl Leaf for FollowLinkWaypoints {
         if wps.current < wps.count {
             self.all_visited_since_s = None;
             let w = wps.waypoints[wps.current as usize].position_ned_m;
+            let known: Vec<[f64; 3]> = wps.as_slice().iter().map(|p| p.position_ned_m).collect();
+            let goal = match link.nav() {
+                Some(nav) => next_on_route(nav.position_ned_m, w, &known, route_hop_m, tolerance_m),
+                None => w,
+            };
             link.request_motion(MotionRequest::Waypoint {
-                target_ned_m: w,
+                target_ned_m: goal,
                 altitude_m: Some(altitude_m),
                 speed_m_s,
                 tolerance_m,
@@ -114,5 +191,61 @@ impl Leaf for FollowLinkWaypoints {
     fn halt(&mut self, ctx: &mut LeafCtx<'_>) -> Halt {
         self.all_visited_since_s = None;
         self.stop.halt(&mut self.link.borrow_mut(), ctx.path())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::next_on_route;
+
+    #[test]
+    fn a_far_waypoint_is_reached_along_the_chain_round_a_bend() {
+        // Chain east along y = 0 to (0, 2), then north to (2, 2); the vehicle at (0, 0.5).
+        let known = [
+            [0.0, 0.0, 10.0],
+            [0.0, 1.0, 10.0],
+            [0.0, 2.0, 10.0],
+            [1.0, 2.0, 10.0],
+            [2.0, 2.0, 10.0],
+        ];
+        let v = [0.0, 0.5, 9.0];
+        let target = [2.0, 2.0, 10.0];
+        assert_eq!(next_on_route(v, target, &known, 1.2, 0.3), [0.0, 1.0, 10.0]);
+        // On that waypoint (within the tolerance): the next one.
+        let v = [0.1, 1.1, 9.0];
+        assert_eq!(next_on_route(v, target, &known, 1.2, 0.3), [0.0, 2.0, 10.0]);
+        // Within a hop: straight there.
+        let v = [1.2, 2.0, 9.0];
+        assert_eq!(next_on_route(v, target, &known, 1.2, 0.3), target);
+        // A gap (the corner links not detected): along the known chain up to it, then across.
+        let gap = [
+            [0.0, 0.0, 10.0],
+            [0.0, 1.0, 10.0],
+            [0.0, 2.0, 10.0],
+            [1.5, 2.5, 10.0],
+            [2.0, 2.5, 10.0],
+        ];
+        let t = [2.0, 2.5, 10.0];
+        assert_eq!(
+            next_on_route([0.0, 0.0, 9.0], t, &gap, 1.2, 0.3),
+            [0.0, 1.0, 10.0]
+        );
+        assert_eq!(
+            next_on_route([0.0, 1.0, 9.0], t, &gap, 1.2, 0.3),
+            [0.0, 2.0, 10.0]
+        );
+        assert_eq!(
+            next_on_route([0.0, 2.0, 9.0], t, &gap, 1.2, 0.3),
+            [1.5, 2.5, 10.0]
+        );
+        // Nothing known on the way: straight there.
+        assert_eq!(
+            next_on_route([0.0, 0.0, 9.0], target, &[], 1.2, 0.3),
+            target
+        );
+        assert_eq!(
+            next_on_route([0.0, 0.5, 9.0], target, &known, 0.0, 0.3),
+            target
+        );
     }
 }

@@ -43,6 +43,12 @@ const BACK_RAD: f64 = 1.05;
 const BACKOFF_NEAR_M: f64 = 1.0;
 /// The back-off point counts as reached within this, m.
 const BACKOFF_TOLERANCE_M: f64 = 0.15;
+/// The back-off walks to a visited waypoint at most this far from the previous one, m (a
+/// link or two not detected between two waypoints).
+const BACKOFF_MAX_HOP_M: f64 = 1.5;
+/// ... and turning by at most this from the previous step, rad (110 deg: the chain may bend
+/// sharply, but not fold back on itself).
+const BACKOFF_MAX_TURN_RAD: f64 = 1.92;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Stage {
@@ -163,13 +169,23 @@ fn direction_of_visited(visited: &[[f64; 3]], p: [f64; 3]) -> Option<f64> {
 }
 
 /// The back-off path and the heading that faces the chain's end from its last point (the
-/// sweep point): `backoff_m` back from the last visited waypoint along the path through the
-/// visited waypoints (newest first, so round a bend it stays on the chain; past the first one,
-/// straight on), when the vehicle at `p` is within [`BACKOFF_NEAR_M`] of that last one. The
-/// path holds the visited waypoints passed on the way, then the sweep point, at the vehicle's
-/// depth. `None`: sweep where the vehicle is (no back-off asked, not at the end of the visited
-/// waypoints, or fewer than two distinct ones).
-fn backoff_path(visited: &[[f64; 3]], p: [f64; 3], backoff_m: f64) -> Option<(Vec<[f64; 3]>, f64)> {
+/// sweep point): `backoff_m` back from the last visited waypoint along the chain of visited
+/// waypoints, when the vehicle at `p` is within [`BACKOFF_NEAR_M`] of that last one.
+///
+/// The walk goes from waypoint to waypoint by geometry, not by visit order: each step to the
+/// nearest visited waypoint not passed yet, at most [`BACKOFF_MAX_HOP_M`] away and turning by
+/// at most [`BACKOFF_MAX_TURN_RAD`], so round a bend it stays on the chain. (The visit order
+/// jumps: a chain followed from the middle to one end, then from the middle to the other, has
+/// the two ends next to each other in it.) Where no waypoint qualifies it goes straight on.
+/// The path holds the visited waypoints passed on the way, then the sweep point, at the
+/// vehicle's depth. `None`: sweep where the vehicle is (no back-off asked, not at the end of
+/// the visited waypoints, or no other visited waypoint within a hop).
+fn backoff_path(
+    visited: &[[f64; 3]],
+    p: [f64; 3],
+    yaw_rad: f64,
+    backoff_m: f64,
+) -> Option<(Vec<[f64; 3]>, f64)> {
     let last = *visited.last()?;
     if backoff_m <= 0.0 || horizontal_distance(last, p) > BACKOFF_NEAR_M {
         return None;
@@ -177,28 +193,53 @@ fn backoff_path(visited: &[[f64; 3]], p: [f64; 3], backoff_m: f64) -> Option<(Ve
     let mut path = Vec::new();
     let mut at = last;
     let mut left = backoff_m;
-    let mut dir: Option<(f64, f64)> = None;
-    for w in visited.iter().rev().skip(1) {
-        let d = horizontal_distance(at, *w);
-        if d < 1e-6 {
-            continue;
+    // Back is behind the vehicle, which faces the end: the first step turns from there (the
+    // chain's visited links can lie ahead too, when it followed back towards links it had
+    // visited before).
+    let mut dir: (f64, f64) = (-yaw_rad.cos(), -yaw_rad.sin());
+    let mut stepped = false;
+    let mut passed = vec![false; visited.len()];
+    passed[visited.len() - 1] = true;
+    loop {
+        // The nearest waypoint not passed yet, ahead within the hop and the turn.
+        let mut next: Option<(usize, f64, (f64, f64))> = None;
+        for (k, w) in visited.iter().enumerate() {
+            let d = horizontal_distance(at, *w);
+            if passed[k] || d > BACKOFF_MAX_HOP_M {
+                continue;
+            }
+            if d < BACKOFF_TOLERANCE_M {
+                // On top of where the walk is: a duplicate of this waypoint.
+                passed[k] = true;
+                continue;
+            }
+            let u = ((w[0] - at[0]) / d, (w[1] - at[1]) / d);
+            let turn_ok = u.0 * dir.0 + u.1 * dir.1 >= BACKOFF_MAX_TURN_RAD.cos();
+            if turn_ok && next.is_none_or(|(_, dn, _)| d < dn) {
+                next = Some((k, d, u));
+            }
         }
-        let u = ((w[0] - at[0]) / d, (w[1] - at[1]) / d);
-        dir = Some(u);
+        let Some((k, d, u)) = next else { break };
+        passed[k] = true;
+        let w = visited[k];
+        dir = u;
+        stepped = true;
         if d >= left {
             at = [at[0] + left * u.0, at[1] + left * u.1, at[2]];
             left = 0.0;
             break;
         }
-        at = *w;
+        at = w;
         left -= d;
         // A vertex closer than the tolerance to the sweep point adds nothing.
         if left > BACKOFF_TOLERANCE_M {
             path.push([w[0], w[1], p[2]]);
         }
     }
-    let u = dir?;
-    let point = [at[0] + left * u.0, at[1] + left * u.1, p[2]];
+    if !stepped {
+        return None;
+    }
+    let point = [at[0] + left * dir.0, at[1] + left * dir.1, p[2]];
     path.push(point);
     let facing = (last[1] - point[1]).atan2(last[0] - point[0]);
     Some((path, facing))
@@ -263,8 +304,13 @@ impl Leaf for TurnAround {
             };
             let visited = link.visited_waypoints();
             self.start_ned_m = nav.position_ned_m;
-            let (path, yaw0) = backoff_path(&visited, nav.position_ned_m, backoff_m)
-                .unwrap_or((Vec::new(), nav.orientation_rad[2]));
+            let (path, yaw0) = backoff_path(
+                &visited,
+                nav.position_ned_m,
+                nav.orientation_rad[2],
+                backoff_m,
+            )
+            .unwrap_or((Vec::new(), nav.orientation_rad[2]));
             self.backoff_path = path;
             let backing_off = !self.backoff_path.is_empty();
             // NED yaw grows clockwise seen from above: left is a smaller heading. With a step,
@@ -497,12 +543,13 @@ impl Leaf for TurnAround {
 #[cfg(test)]
 mod tests {
     use super::{backoff_path, wrap};
+    use std::f64::consts::PI;
 
     #[test]
     fn backoff_goes_back_along_the_visited_waypoints_facing_the_end() {
         // Visited along +north, the vehicle on the last one.
         let visited: Vec<[f64; 3]> = (0..6).map(|k| [0.5 * k as f64, 0.0, 15.0]).collect();
-        let (path, yaw) = backoff_path(&visited, [2.5, 0.1, 14.0], 1.2).unwrap();
+        let (path, yaw) = backoff_path(&visited, [2.5, 0.1, 14.0], 0.0, 1.2).unwrap();
         // Through the waypoints at 2.0 and 1.5 m north on the way.
         assert_eq!(path.len(), 3, "{path:?}");
         let p = path[2];
@@ -513,15 +560,52 @@ mod tests {
         assert!(yaw.abs() < 1e-9, "faces north, the end: {yaw}");
         // Round a corner: back along the visited path, facing the last waypoint.
         let corner = [[0.0, 1.0, 15.0], [0.0, 0.0, 15.0], [1.0, 0.0, 15.0]];
-        let (path, yaw) = backoff_path(&corner, [1.0, 0.0, 14.0], 1.5).unwrap();
+        let (path, yaw) = backoff_path(&corner, [1.0, 0.0, 14.0], 0.0, 1.5).unwrap();
         assert_eq!(path[0], [0.0, 0.0, 14.0], "round the corner, not across it");
         let p = path[1];
         assert!(p[0].abs() < 1e-9 && (p[1] - 0.5).abs() < 1e-9, "{p:?}");
         assert!((yaw - (-0.5f64).atan2(1.0)).abs() < 1e-9, "{yaw}");
         // Away from the last waypoint, with one waypoint, or with no back-off: none.
-        assert!(backoff_path(&visited, [0.0, 0.0, 14.0], 1.2).is_none());
-        assert!(backoff_path(&visited[..1], [0.0, 0.0, 14.0], 1.2).is_none());
-        assert!(backoff_path(&visited, [2.5, 0.0, 14.0], 0.0).is_none());
+        assert!(backoff_path(&visited, [0.0, 0.0, 14.0], 0.0, 1.2).is_none());
+        assert!(backoff_path(&visited[..1], [0.0, 0.0, 14.0], 0.0, 1.2).is_none());
+        assert!(backoff_path(&visited, [2.5, 0.0, 14.0], 0.0, 0.0).is_none());
+    }
+
+    #[test]
+    fn backoff_follows_the_chain_when_the_visit_order_jumps() {
+        // Followed from the middle (2.0 m north) to the north end, then from the middle to
+        // the south end: the visit order has the north end just before the south part.
+        let mut visited: Vec<[f64; 3]> = (4..=10).map(|k| [0.5 * k as f64, 0.0, 15.0]).collect();
+        visited.extend((0..=3).rev().map(|k| [0.5 * k as f64, 0.0, 15.0]));
+        let (path, yaw) = backoff_path(&visited, [0.05, 0.0, 14.0], PI, 1.5).unwrap();
+        let p = *path.last().unwrap();
+        assert!(
+            (p[0] - 1.5).abs() < 1e-9 && p[1].abs() < 1e-9,
+            "1.5 m back along the chain, not towards the north end: {path:?}"
+        );
+        assert!(
+            path.iter().all(|q| q[1].abs() < 1e-9 && q[0] <= 1.5 + 1e-9),
+            "{path:?}"
+        );
+        assert!(
+            (yaw.abs() - std::f64::consts::PI).abs() < 1e-9,
+            "faces south, the end: {yaw}"
+        );
+        // A gap wider than a hop: straight on from the last waypoint passed.
+        let gap = [[3.0, 0.0, 15.0], [0.5, 0.0, 15.0], [0.0, 0.0, 15.0]];
+        let (path, _) = backoff_path(&gap, [0.0, 0.0, 14.0], PI, 1.5).unwrap();
+        let p = *path.last().unwrap();
+        assert!((p[0] - 1.5).abs() < 1e-9, "{path:?}");
+        // Followed back towards links visited before: the visited links ahead (south) do
+        // not count, the way back is where it came from (north).
+        let mut back: Vec<[f64; 3]> = (0..=2).map(|k| [0.5 * k as f64, 0.0, 15.0]).collect();
+        back.extend((3..=8).rev().map(|k| [0.5 * k as f64, 0.0, 15.0]));
+        let (path, _) = backoff_path(&back, [1.5, 0.0, 14.0], PI, 1.5).unwrap();
+        let p = *path.last().unwrap();
+        assert!((p[0] - 3.0).abs() < 1e-9 && p[1].abs() < 1e-9, "{path:?}");
+        // No other visited waypoint within a hop: sweep where it stands.
+        let far = [[3.0, 0.0, 15.0], [0.0, 0.0, 15.0]];
+        assert!(backoff_path(&far, [0.0, 0.0, 14.0], PI, 1.5).is_none());
     }
 
     #[test]
