@@ -1,6 +1,7 @@
 //! `CenterLastLinkInView`: keep the farthest perceivable link in the middle of the FLS field of
 //! view (paper 2.3, the yaw-rate half of the dual controller). Runs until halted; it only adds
-//! a look-at point to the motion another leaf requests in the same tick.
+//! a look-at point to the motion another leaf requests in the same tick. Fails `bad_input` for a
+//! negative `span_min_range_m` or `span_gap_m`, or a `max_offset_deg` outside [0, 45].
 //!
 //! Beyond the paper: when the farthest link is closer than `lookahead_m` (horizontally) and the
 //! detections around it agree on the chain's direction, the look-at point is carried on along
@@ -203,7 +204,20 @@ impl Leaf for CenterLastLinkInView {
         let axis_radius_m: f64 = ctx.input("axis_radius_m")?;
         let span_min_range_m: f64 = ctx.input("span_min_range_m")?;
         let span_gap_m: f64 = ctx.input("span_gap_m")?;
-        let max_offset_rad = ctx.input::<f64>("max_offset_deg")?.to_radians();
+        let max_offset_deg: f64 = ctx.input("max_offset_deg")?;
+        for (port, v, max) in [
+            ("span_min_range_m", span_min_range_m, f64::MAX),
+            ("span_gap_m", span_gap_m, f64::MAX),
+            ("max_offset_deg", max_offset_deg, 45.0),
+        ] {
+            if !(v.is_finite() && (0.0..=max).contains(&v)) {
+                return Err(ctx.failure(
+                    "bad_input",
+                    format!("{port} must be finite, in [0, {max}], got {v}"),
+                ));
+            }
+        }
+        let max_offset_rad = max_offset_deg.to_radians();
         let mut link = self.link.borrow_mut();
         let Some(w) = link.waypoints().copied() else {
             return Ok(Status::Running);

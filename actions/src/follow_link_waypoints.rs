@@ -4,7 +4,7 @@
 //! The planner decides which waypoint is current and marks it visited when the vehicle is
 //! within its tolerance; this leaf sends the vehicle there at the following speed. When every
 //! waypoint is visited it settles on top of the last one (within 0.1 m) and waits `settle_s`
-//! for new ones, then succeeds (the last waypoint is reached; after 3 `settle_s` at most). Fails `planner_silent` if the planner stops publishing.
+//! for new ones, then succeeds (the last waypoint is reached; after 3 `settle_s` at most). Fails `planner_silent` if the planner stops publishing, `bad_input` for a negative `route_hop_m`.
 //!
 //! Beyond the paper: the way to the current waypoint goes along the chain. A waypoint can be
 //! far from the vehicle (a link confirmed late, in the middle of the chain, or past a bend
@@ -124,6 +124,12 @@ impl Leaf for FollowLinkWaypoints {
         let settle_s: f64 = ctx.input("settle_s")?;
         let timeout_s: f64 = ctx.input("planner_timeout_s")?;
         let route_hop_m: f64 = ctx.input("route_hop_m")?;
+        if !(route_hop_m.is_finite() && route_hop_m >= 0.0) {
+            return Err(ctx.failure(
+                "bad_input",
+                format!("route_hop_m must be finite and >= 0, got {route_hop_m}"),
+            ));
+        }
         let now = ctx.now_s();
         let mut link = self.link.borrow_mut();
         match link.waypoints_age_s() {

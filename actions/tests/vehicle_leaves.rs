@@ -177,6 +177,22 @@ fn following_fails_when_the_planner_goes_silent() {
 }
 
 #[test]
+fn bad_routing_and_look_at_settings_fail_with_bad_input() {
+    for yaml in [
+        "mission: t\nmain:\n  FollowLinkWaypoints: { route_hop_m: -1.0 }\n",
+        "mission: t\nmain:\n  CenterLastLinkInView: { max_offset_deg: 90.0 }\n",
+        "mission: t\nmain:\n  CenterLastLinkInView: { span_gap_m: -0.5 }\n",
+    ] {
+        let (mut t, link) = tree(yaml);
+        link.borrow_mut().on_waypoints(&waypoints(&[[1.0, 0.0]], 0));
+        let r = t.tick(0.0);
+        assert_eq!(r.status, Status::Failure, "{yaml}");
+        let f = r.failure.unwrap();
+        assert_eq!(f.code, "bad_input", "{yaml}");
+    }
+}
+
+#[test]
 fn turn_around_sweeps_left_then_right_and_reports_no_new_links() {
     let (mut t, link) = tree(
         "mission: t\nblackboard: { found: true }\nmain:\n  TurnAround: { angle_deg: 45.0, dwell_s: 1.0, new_links: \"{found}\" }\n",
