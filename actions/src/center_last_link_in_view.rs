@@ -22,9 +22,9 @@
 
 use catena_engine::{Leaf, LeafCtx, LeafKind, LeafResult, PortSpec, PortType, Status};
 
-use std::f64::consts::{FRAC_PI_4, PI};
+use std::f64::consts::FRAC_PI_4;
 
-use crate::vehicle::{horizontal_distance, Shared, RECENT_WINDOW_S};
+use crate::vehicle::{horizontal_distance, wrap_pi, Shared, RECENT_WINDOW_S};
 
 struct CenterLastLinkInView {
     link: Shared,
@@ -76,15 +76,6 @@ pub fn kind(link: Shared) -> LeafKind {
         )
         .with_default(10.0),
     )
-}
-
-fn wrap_pi(a: f64) -> f64 {
-    let w = (a + PI).rem_euclid(2.0 * PI) - PI;
-    if w < -PI {
-        w + 2.0 * PI
-    } else {
-        w
-    }
 }
 
 /// Turns the look-at point `target` about the vehicle so that the bearings of `target` and of

@@ -21,7 +21,9 @@ use std::f64::consts::PI;
 
 use catena_engine::{Halt, Leaf, LeafCtx, LeafKind, LeafResult, PortSpec, PortType, Status};
 
-use crate::vehicle::{horizontal_distance, MotionRequest, Shared, StopOnHalt, RECENT_WINDOW_S};
+use crate::vehicle::{
+    horizontal_distance, wrap_pi, MotionRequest, Shared, StopOnHalt, RECENT_WINDOW_S,
+};
 
 /// A detection farther than this from every waypoint is a link not confirmed yet, m.
 const UNCONFIRMED_M: f64 = 0.3;
@@ -245,14 +247,6 @@ fn backoff_path(
     Some((path, facing))
 }
 
-fn wrap(a: f64) -> f64 {
-    let mut a = (a + PI) % (2.0 * PI);
-    if a < 0.0 {
-        a += 2.0 * PI;
-    }
-    a - PI
-}
-
 impl TurnAround {
     fn set_stage(&mut self, stage: Stage, now: f64) {
         self.stage = stage;
@@ -324,10 +318,10 @@ impl Leaf for TurnAround {
                 .collect();
             // Backed off, look at the end first: the chain most likely goes on straight.
             self.headings_rad = backing_off
-                .then_some(wrap(yaw0))
+                .then_some(wrap_pi(yaw0))
                 .into_iter()
-                .chain(side.iter().map(|a| wrap(yaw0 - a)))
-                .chain(side.iter().map(|a| wrap(yaw0 + a)))
+                .chain(side.iter().map(|a| wrap_pi(yaw0 - a)))
+                .chain(side.iter().map(|a| wrap_pi(yaw0 + a)))
                 .collect();
             // Beyond the paper: when the detected links agree on the chain's direction, look
             // along it too (after a survey crossing, the chain lies abeam, outside a +-45 deg
@@ -335,20 +329,20 @@ impl Leaf for TurnAround {
             // window is +-15 deg wide) or it is the way back to the links already followed.
             let back = direction_of_visited(&visited, nav.position_ned_m);
             if let Some(axis) = link.chain_axis_rad(RECENT_WINDOW_S) {
-                for h in [wrap(axis), wrap(axis + PI)] {
-                    if back.is_some_and(|b| wrap(h - b).abs() < BACK_RAD) {
+                for h in [wrap_pi(axis), wrap_pi(axis + PI)] {
+                    if back.is_some_and(|b| wrap_pi(h - b).abs() < BACK_RAD) {
                         continue;
                     }
                     if self
                         .headings_rad
                         .iter()
-                        .all(|&k| wrap(k - h).abs() > AXIS_COVERED_RAD)
+                        .all(|&k| wrap_pi(k - h).abs() > AXIS_COVERED_RAD)
                     {
                         self.headings_rad.push(h);
                     }
                 }
             }
-            self.headings_rad.push(wrap(yaw0));
+            self.headings_rad.push(wrap_pi(yaw0));
         }
         self.set_stage(Stage::Stopping, ctx.now_s());
         self.running(ctx)
@@ -415,7 +409,7 @@ impl Leaf for TurnAround {
                 let last = k + 1 == self.backoff_path.len();
                 let there = horizontal_distance(position, self.backoff_path[k])
                     <= BACKOFF_TOLERANCE_M
-                    && (!last || wrap(yaw - self.headings_rad[0]).abs() <= tol);
+                    && (!last || wrap_pi(yaw - self.headings_rad[0]).abs() <= tol);
                 if there || timed_out {
                     if timed_out {
                         tracing::warn!(
@@ -442,7 +436,7 @@ impl Leaf for TurnAround {
                 }
             }
             Stage::Turning(i) => {
-                if wrap(yaw - self.headings_rad[i]).abs() <= tol || timed_out {
+                if wrap_pi(yaw - self.headings_rad[i]).abs() <= tol || timed_out {
                     if timed_out {
                         tracing::warn!(
                             node = ctx.path(),
@@ -484,7 +478,7 @@ impl Leaf for TurnAround {
                     Some(c) if extra >= 1.0 => {
                         let bearing = (c[1] - position[1]).atan2(c[0] - position[0]);
                         let side = if extra < 2.0 { -1.0 } else { 1.0 };
-                        Some(wrap(bearing + side * LOOK_AGAIN_RAD))
+                        Some(wrap_pi(bearing + side * LOOK_AGAIN_RAD))
                     }
                     _ => None,
                 };
@@ -542,7 +536,7 @@ impl Leaf for TurnAround {
 
 #[cfg(test)]
 mod tests {
-    use super::{backoff_path, wrap};
+    use super::backoff_path;
     use std::f64::consts::PI;
 
     #[test]
@@ -606,13 +600,5 @@ mod tests {
         // No other visited waypoint within a hop: sweep where it stands.
         let far = [[3.0, 0.0, 15.0], [0.0, 0.0, 15.0]];
         assert!(backoff_path(&far, [0.0, 0.0, 14.0], PI, 1.5).is_none());
-    }
-
-    #[test]
-    fn wrap_keeps_angles_in_minus_pi_pi() {
-        assert!(
-            (wrap(3.0 * std::f64::consts::PI / 2.0) + std::f64::consts::PI / 2.0).abs() < 1e-12
-        );
-        assert!((wrap(-0.1) + 0.1).abs() < 1e-12);
     }
 }

@@ -413,9 +413,23 @@ pub fn horizontal_distance(a: [f64; 3], b: [f64; 3]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
 }
 
+/// The angle `a` (rad) wrapped into [-pi, pi).
+pub fn wrap_pi(a: f64) -> f64 {
+    use std::f64::consts::PI;
+    (a + PI).rem_euclid(2.0 * PI) - PI
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn wrap_keeps_angles_in_minus_pi_pi() {
+        assert!(
+            (wrap_pi(3.0 * std::f64::consts::PI / 2.0) + std::f64::consts::PI / 2.0).abs() < 1e-12
+        );
+        assert!((wrap_pi(-0.1) + 0.1).abs() < 1e-12);
+    }
 
     fn waypoint(x: f64) -> MotionRequest {
         MotionRequest::Waypoint {
