@@ -159,6 +159,7 @@ json_struct!(Dvl {
     velocity_body_m_s,
     velocity_std_m_s,
     altitude_m,
+    beam_altitude_m,
     velocity_valid,
     altitude_valid,
 });
@@ -182,6 +183,7 @@ json_struct!(NavState {
     orientation_rad,
     rate_body_rad_s,
     altitude_m,
+    seabed_altitude_m,
     position_std_m,
     altitude_valid,
     valid,
@@ -268,6 +270,16 @@ json_struct!(Waypoint {
     support,
     visited
 });
+json_struct!(Landmark {
+    position_ne_m,
+    std_m,
+    updates,
+});
+json_struct!(LandmarkMap {
+    header,
+    count,
+    landmarks: counted(count),
+});
 json_struct!(Waypoints {
     header,
     count,
@@ -317,6 +329,7 @@ json_message!(
     Dvl,
     Ahrs,
     Depth,
+    LandmarkMap,
     NavState,
     ControllerGoal,
     ControllerStatus,

@@ -25,6 +25,8 @@ pub const MB_MAX_BEAMS: usize = 480;
 pub const MAX_DETECTIONS: usize = 16;
 /// Maximum waypoints in one [`Waypoints`] message.
 pub const MAX_WAYPOINTS: usize = 128;
+/// Landmarks in one [`LandmarkMap`].
+pub const MAX_LANDMARKS: usize = 64;
 /// Maximum blob hypotheses in one [`BlobHypotheses`] message.
 pub const MAX_BLOBS: usize = 32;
 /// Number of thrusters of the Girona 500-class vehicle.
@@ -253,8 +255,16 @@ pub struct Dvl {
     pub velocity_body_m_s: [f64; 3],
     /// Measurement standard deviation per axis, m/s.
     pub velocity_std_m_s: [f64; 3],
-    /// Altitude above the seabed from the DVL beams, m (valid when `altitude_valid == 1`).
+    /// Altitude of the vehicle origin above the seabed, m (valid when `altitude_valid == 1`):
+    /// the mean of the beams' values below, as a DVL reports it.
     pub altitude_m: f64,
+    /// The same altitude from each beam alone, m: the vertical (world z) extent of the beam's
+    /// slant range to its bottom hit, referred to the vehicle origin like `altitude_m`; 0 when
+    /// the beam has no return. Janus order: beam `k` points at body azimuth 45 + 90 k deg, so
+    /// beams `k` and `k + 2` look opposite ways and their mean is the altitude under the DVL on
+    /// any plane seabed. An object on the seabed (a chain link, a rock) shortens the beams
+    /// that hit it, and only them.
+    pub beam_altitude_m: [f64; 4],
     /// 1 when the velocity is a valid bottom lock, 0 on a dropout.
     pub velocity_valid: u8,
     /// 1 when `altitude_m` holds a valid reading.
@@ -309,8 +319,14 @@ pub struct NavState {
     pub orientation_rad: [f64; 3],
     /// Angular rate in the body frame (p, q, r), rad/s.
     pub rate_body_rad_s: [f64; 3],
-    /// Altitude above the seabed, m (valid when `altitude_valid == 1`).
+    /// Altitude above what the DVL sees below, m (valid when `altitude_valid == 1`): the
+    /// clearance, objects on the seabed included (a chain under the DVL lowers it). The
+    /// controller's altitude hold and minimum-altitude limit act on it.
     pub altitude_m: f64,
+    /// Altitude above the seabed plane itself, m (valid with `altitude_valid`): objects under
+    /// some DVL beams left out (`catena_navigator::filter::seabed_altitude`). What a sonar
+    /// image is projected on; 0 from a navigator that does not compute it.
+    pub seabed_altitude_m: f64,
     /// Standard deviation of the position estimate, m.
     pub position_std_m: [f64; 3],
     pub altitude_valid: u8,
@@ -689,6 +705,50 @@ pub struct Waypoint {
     pub visited: u8,
 }
 
+/// One chain landmark of the navigation filter.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct Landmark {
+    /// Centre `(north, east)` in the world, m, in the frame of the published `nav/state`
+    /// (the filter's estimate minus the correction not yet released to `nav/state`), so that
+    /// a landmark minus the published position is the filter's vehicle-to-link offset.
+    pub position_ne_m: [f64; 2],
+    /// Standard deviation of the centre per axis (covariance diagonal), m.
+    pub std_m: [f64; 2],
+    /// Detections that updated the filter through it.
+    pub updates: u32,
+}
+
+/// The navigation filter's chain landmarks (EKF-SLAM over the link centres, see
+/// `catena_navigator::landmarks`). Service [`crate::services::NAV_LANDMARKS`], published when
+/// the landmarks change and at least every second. Its landmarks move together with the
+/// vehicle estimate on every correction, unlike link detections placed in the world with the
+/// estimate of their own time.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("catena::LandmarkMap")]
+pub struct LandmarkMap {
+    pub header: Header,
+    pub count: u32,
+    pub landmarks: [Landmark; MAX_LANDMARKS],
+}
+
+impl Default for LandmarkMap {
+    fn default() -> Self {
+        Self {
+            header: Header::default(),
+            count: 0,
+            landmarks: [Landmark::default(); MAX_LANDMARKS],
+        }
+    }
+}
+
+impl LandmarkMap {
+    pub fn as_slice(&self) -> &[Landmark] {
+        &self.landmarks[..(self.count as usize).min(MAX_LANDMARKS)]
+    }
+}
+
 /// The planner's ordered link waypoints. Service [`crate::services::WAYPOINTS`], published on
 /// every recomputation and at least at 2 Hz.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
@@ -874,7 +934,8 @@ impl Validate for Dvl {
     fn validate(&self) -> Result<(), InvalidMessage> {
         finite("velocity_body_m_s", &self.velocity_body_m_s)?;
         finite("velocity_std_m_s", &self.velocity_std_m_s)?;
-        finite("altitude_m", &[self.altitude_m])
+        finite("altitude_m", &[self.altitude_m])?;
+        finite("beam_altitude_m", &self.beam_altitude_m)
     }
 }
 impl Validate for Ahrs {
@@ -898,7 +959,7 @@ impl Validate for NavState {
         finite("velocity_body_m_s", &self.velocity_body_m_s)?;
         finite("orientation_rad", &self.orientation_rad)?;
         finite("rate_body_rad_s", &self.rate_body_rad_s)?;
-        finite("altitude_m", &[self.altitude_m])?;
+        finite("altitude_m", &[self.altitude_m, self.seabed_altitude_m])?;
         finite("position_std_m", &self.position_std_m)
     }
 }
@@ -992,6 +1053,16 @@ impl Validate for LinkDetections {
         }
         finite("nav_position_ned_m", &self.nav_position_ned_m)?;
         finite("nav_orientation_rad", &self.nav_orientation_rad)
+    }
+}
+impl Validate for LandmarkMap {
+    fn validate(&self) -> Result<(), InvalidMessage> {
+        count("count", self.count, MAX_LANDMARKS)?;
+        for l in self.as_slice() {
+            finite("position_ne_m", &l.position_ne_m)?;
+            finite("std_m", &l.std_m)?;
+        }
+        Ok(())
     }
 }
 impl Validate for Waypoints {

@@ -38,6 +38,7 @@ impl_message!(
     Ahrs,
     Depth,
     NavState,
+    LandmarkMap,
     ControllerGoal,
     ControllerStatus,
     ThrusterSetpoints,

@@ -409,6 +409,12 @@ impl Recorder {
             services::NAV,
             vec![(nav_pose_ch, nav_pose), (tf, nav_tf)],
         )?);
+        topics.push(json_topic::<LandmarkMap>(
+            node,
+            &mut ch,
+            services::NAV_LANDMARKS,
+            vec![],
+        )?);
         topics.push(json_topic::<LinkDetections>(
             node,
             &mut ch,

@@ -12,6 +12,7 @@
 //! | `sensors/fls` | [`FlsFrameHeader`](crate::msg::FlsFrameHeader) + `[u8]` | sim / ARIS driver | perception |
 //! | `sensors/multibeam` | [`MultibeamScan`](crate::msg::MultibeamScan) | sim / DeltaT driver | perception |
 //! | `nav/state` | [`NavState`](crate::msg::NavState) | navigator | sim (FLS nav stamp), perception, planner, controller, executive |
+//! | `nav/landmarks` | [`LandmarkMap`](crate::msg::LandmarkMap) | navigator | planner, recorder |
 //! | `control/goal` | [`ControllerGoal`](crate::msg::ControllerGoal) | executive | controller |
 //! | `control/status` | [`ControllerStatus`](crate::msg::ControllerStatus) | controller | executive |
 //! | `control/thrusters` | [`ThrusterSetpoints`](crate::msg::ThrusterSetpoints) | controller | sim / thruster driver |
@@ -31,6 +32,7 @@ pub const DEPTH: &str = "sensors/depth";
 pub const FLS: &str = "sensors/fls";
 pub const MULTIBEAM: &str = "sensors/multibeam";
 pub const NAV: &str = "nav/state";
+pub const NAV_LANDMARKS: &str = "nav/landmarks";
 pub const CONTROLLER_GOAL: &str = "control/goal";
 pub const CONTROLLER_STATUS: &str = "control/status";
 pub const THRUSTERS: &str = "control/thrusters";

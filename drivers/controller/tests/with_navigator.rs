@@ -104,6 +104,8 @@ impl Loop {
                 velocity_body_m_s: v,
                 velocity_std_m_s: [0.01; 3],
                 altitude_m: alt,
+                // This plant's DVL reports only the mean.
+                beam_altitude_m: [0.0; 4],
                 velocity_valid: 1,
                 altitude_valid: 1,
             });

@@ -103,6 +103,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 velocity_std_m_s: arr(&m["velocity_std_m_s"]),
                 velocity_valid: m["velocity_valid"].as_u64().unwrap_or(0) as u8,
                 altitude_m: f(&m["altitude_m"]),
+                // Logs from before the per-beam field: the reported mean is used.
+                beam_altitude_m: if m["beam_altitude_m"].is_array() {
+                    arr(&m["beam_altitude_m"])
+                } else {
+                    [0.0; 4]
+                },
                 altitude_valid: m["altitude_valid"].as_u64().unwrap_or(0) as u8,
             }),
             "sensors/ahrs" => inputs.ahrs.push(Ahrs {

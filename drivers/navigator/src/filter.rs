@@ -17,8 +17,11 @@
 //!   position starts at [`NavigatorConfig::initial_position_ne_m`] (a surface GPS fix on the
 //!   real vehicle) with [`NavigatorConfig::initial_position_std_m`]. Before that the published
 //!   state has `valid = 0`.
-//! - Altitude: passed through from the DVL. A valid reading fixes the seabed depth
-//!   (`z + altitude`); for `altitude_timeout_s` after it the altitude is derived from that
+//! - Altitude, two of them. `altitude_m` is the DVL's (the mean of its beams: the clearance
+//!   over whatever lies below, a chain included); `seabed_altitude_m` is the seabed plane's,
+//!   from the beams ([`seabed_altitude`]: the mean of an opposite pair is exact on any plane
+//!   seabed; when the beams disagree, an object shortened those that hit it and the two
+//!   deepest are used). A valid reading fixes both depths (`z + altitude`); for `altitude_timeout_s` after it the altitude is derived from that
 //!   seabed depth and the current depth estimate (flat-seabed hold), then it is flagged invalid.
 //!
 //! Invariant: the state and covariance are always finite; every input goes through
@@ -130,6 +133,13 @@ pub struct NavigatorConfig {
     pub max_measurement_lag_s: f64,
     /// A held altitude is flagged invalid this long after the last valid DVL altitude, s.
     pub altitude_timeout_s: f64,
+    /// Tolerance of the plane test on the DVL beams ([`seabed_altitude`]), m: two
+    /// opposite-beam pairs whose means differ by more disagree (an object on the seabed
+    /// shortened some beams, and only the two deepest are used).
+    pub dvl_beam_pair_gate_m: f64,
+    /// Steepest seabed the DVL beams are averaged on ([`seabed_altitude`]); a larger spread
+    /// of the beams is an object under some of them.
+    pub dvl_max_seabed_slope: f64,
     /// A single prediction longer than this is split into steps of at most this length, s.
     pub max_prediction_step_s: f64,
     /// The estimate is flagged invalid while the newest AHRS reading is older than this, s
@@ -200,6 +210,11 @@ impl Default for NavigatorConfig {
             reset_after_rejections: 10,
             max_measurement_lag_s: 0.5,
             altitude_timeout_s: 2.0,
+            // Each beam range has ~1 cm of noise: two pair means differ by < 3 cm on a plane
+            // seabed; a flat link (0.13 m high) under one beam takes 6 cm off its pair.
+            dvl_beam_pair_gate_m: 0.03,
+            // 5 % (3 deg): harbour floors; the simulated harbour slopes 0.4 %.
+            dvl_max_seabed_slope: 0.05,
             max_prediction_step_s: 0.1,
             ahrs_timeout_s: 1.0,
             // RDI Explorer class DVLs: a few mm/s of bias over a run.
@@ -273,6 +288,8 @@ impl NavigatorConfig {
         positive("dvl_gate_chi2", self.dvl_gate_chi2)?;
         positive("max_measurement_lag_s", self.max_measurement_lag_s)?;
         positive("altitude_timeout_s", self.altitude_timeout_s)?;
+        positive("dvl_beam_pair_gate_m", self.dvl_beam_pair_gate_m)?;
+        positive("dvl_max_seabed_slope", self.dvl_max_seabed_slope)?;
         positive("max_prediction_step_s", self.max_prediction_step_s)?;
         positive("ahrs_timeout_s", self.ahrs_timeout_s)?;
         positive("dvl_bias_std_m_s", self.dvl_bias_std_m_s)?;
@@ -409,8 +426,10 @@ pub struct Navigator {
     first_depth: Option<(f64, f64, u64)>,
     /// Latest valid DVL (velocity, std, stamp) seen before initialisation.
     first_dvl: Option<([f64; 3], [f64; 3], u64)>,
-    /// Seabed depth from the last valid DVL altitude (m) and its stamp.
+    /// Depth of what the DVL saw below, from its last valid altitude (m), and its stamp.
     seabed: Option<(f64, u64)>,
+    /// Depth of the seabed plane from the same reading (objects left out), m.
+    seabed_plane_m: Option<f64>,
     depth_rejections_in_row: u32,
     dvl_rejections_in_row: u32,
     pub(crate) counters: Counters,
@@ -447,6 +466,7 @@ impl Navigator {
             first_depth: None,
             first_dvl: None,
             seabed: None,
+            seabed_plane_m: None,
             depth_rejections_in_row: 0,
             dvl_rejections_in_row: 0,
             counters: Counters::default(),
@@ -647,6 +667,11 @@ impl Navigator {
             return Outcome::Rejected(Rejection::Invalid);
         }
         let out = self.dvl_velocity(m);
+        let plane_m = seabed_altitude(
+            m,
+            self.cfg.dvl_beam_pair_gate_m,
+            self.cfg.dvl_max_seabed_slope,
+        );
         if m.altitude_valid == 1 && m.altitude_m > 0.0 {
             // After the velocity update, so that the held seabed depth uses the newest depth.
             let z = match (self.filter.as_ref(), self.first_depth) {
@@ -656,6 +681,7 @@ impl Navigator {
             };
             if let Some(z) = z {
                 self.seabed = Some((z + m.altitude_m, m.header.stamp_ns));
+                self.seabed_plane_m = Some(z + plane_m.unwrap_or(m.altitude_m));
             }
         }
         out
@@ -869,6 +895,8 @@ impl Navigator {
                 if let Some((seabed_m, t_alt)) = self.seabed {
                     let age_s = stamp_s(f.t_ns.saturating_sub(t_alt));
                     s.altitude_m = (seabed_m - f.x[2]).max(0.0);
+                    s.seabed_altitude_m =
+                        (self.seabed_plane_m.unwrap_or(seabed_m) - f.x[2]).max(0.0);
                     s.altitude_valid = u8::from(age_s <= self.cfg.altitude_timeout_s);
                 }
             }
@@ -884,6 +912,7 @@ impl Navigator {
                 s.position_std_m[1] = self.cfg.initial_position_std_m;
                 if let (Some((seabed_m, _)), Some((z, _, _))) = (self.seabed, self.first_depth) {
                     s.altitude_m = (seabed_m - z).max(0.0);
+                    s.seabed_altitude_m = (self.seabed_plane_m.unwrap_or(seabed_m) - z).max(0.0);
                 }
                 s.valid = 0;
             }
@@ -892,9 +921,103 @@ impl Navigator {
     }
 }
 
+/// Altitude of the vehicle origin above the seabed from one DVL reading, m; `None` when the
+/// reading has none.
+///
+/// On a plane seabed of slope `s` the four Janus beams (30 deg off the vertical) lie within
+/// `1.155 x altitude x s` of each other and the mean of each opposite pair (`k`, `k + 2`) is
+/// the altitude under the DVL. A chain link or a rock shortens only the beams that hit it
+/// (following a chain, one or both rear beams often land on it). So the four are averaged
+/// when they look like a plane no steeper than `max_slope` (the two pair means within
+/// `gate_m`, the spread within `1.155 x altitude x max_slope + gate_m`); otherwise the two
+/// deepest beams are the seabed: exact if they are opposite, off by about
+/// `altitude x slope x 0.41` if they are adjacent. With fewer than two beams (a driver that
+/// reports only the mean) the reported `altitude_m` is used.
+pub fn seabed_altitude(m: &Dvl, gate_m: f64, max_slope: f64) -> Option<f64> {
+    if m.altitude_valid != 1 {
+        return None;
+    }
+    let b = m.beam_altitude_m;
+    let mut deep: Vec<f64> = b.iter().copied().filter(|&x| x > 0.0).collect();
+    deep.sort_by(|x, y| y.total_cmp(x));
+    let alt = if deep.len() == 4 {
+        let mean = 0.25 * deep.iter().sum::<f64>();
+        let pairs_agree = (0.5 * (b[0] + b[2]) - 0.5 * (b[1] + b[3])).abs() <= gate_m;
+        let spread_ok = deep[0] - deep[3] <= 1.155 * mean * max_slope + gate_m;
+        if pairs_agree && spread_ok {
+            mean
+        } else {
+            0.5 * (deep[0] + deep[1])
+        }
+    } else if deep.len() >= 2 {
+        0.5 * (deep[0] + deep[1])
+    } else {
+        m.altitude_m
+    };
+    (alt.is_finite() && alt > 0.0).then_some(alt)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A DVL reading over a plane seabed `z = seabed + sx x + sy y` (world = body, level
+    /// vehicle, DVL at the origin `altitude` above the seabed), beams at 30 deg from the
+    /// vertical; `short[k]` is taken off beam k's vertical range (an object under it).
+    fn beams_over_plane(altitude: f64, sx: f64, sy: f64, short: [f64; 4]) -> Dvl {
+        let t = 30f64.to_radians().tan();
+        let mut b = [0.0; 4];
+        for (k, out) in b.iter_mut().enumerate() {
+            let az = std::f64::consts::FRAC_PI_4 + k as f64 * std::f64::consts::FRAC_PI_2;
+            let (dx, dy) = (t * az.cos(), t * az.sin());
+            // Vertical range h along (dx h, dy h, h) to the plane: h = alt + sx dx h + sy dy h.
+            *out = altitude / (1.0 - sx * dx - sy * dy) - short[k];
+        }
+        Dvl {
+            altitude_m: b.iter().sum::<f64>() / 4.0,
+            beam_altitude_m: b,
+            altitude_valid: 1,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn seabed_altitude_is_exact_on_a_sloping_plane_and_ignores_an_object_under_one_beam() {
+        // 5 % slope: the beams differ by ~6 cm, the opposite pairs agree within 1.5 mm.
+        let m = beams_over_plane(1.0, 0.05, -0.03, [0.0; 4]);
+        let a = seabed_altitude(&m, 0.03, 0.05).expect("altitude");
+        assert!((a - 1.0).abs() < 0.003, "{a}");
+        // A link 0.13 m high under beam 1: the DVL's mean is 3 cm short, the estimate is not.
+        let m = beams_over_plane(1.0, 0.0, 0.0, [0.0, 0.13, 0.0, 0.0]);
+        assert!((m.altitude_m - 0.9675).abs() < 1e-9);
+        let a = seabed_altitude(&m, 0.03, 0.05).expect("altitude");
+        assert!((a - 1.0).abs() < 1e-9, "{a}");
+        // Both rear beams on the chain (one from each pair), 1 % slope: the two front beams.
+        let m = beams_over_plane(1.0, 0.01, 0.0, [0.0, 0.4, 0.45, 0.0]);
+        let a = seabed_altitude(&m, 0.03, 0.05).expect("altitude");
+        assert!((a - 1.0).abs() < 0.006, "{a}");
+    }
+
+    #[test]
+    fn seabed_altitude_falls_back_to_the_reported_mean_and_refuses_invalid_readings() {
+        let only_mean = Dvl {
+            altitude_m: 1.2,
+            altitude_valid: 1,
+            ..Default::default()
+        };
+        assert_eq!(seabed_altitude(&only_mean, 0.03, 0.05), Some(1.2));
+        // One beam: the reported mean.
+        let one = Dvl {
+            beam_altitude_m: [1.1, 0.0, 0.0, 0.0],
+            ..only_mean
+        };
+        assert_eq!(seabed_altitude(&one, 0.03, 0.05), Some(1.2));
+        let invalid = Dvl {
+            altitude_valid: 0,
+            ..only_mean
+        };
+        assert_eq!(seabed_altitude(&invalid, 0.03, 0.05), None);
+    }
 
     #[test]
     fn wrap_keeps_angles_in_half_open_interval() {

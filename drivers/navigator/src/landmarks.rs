@@ -31,7 +31,9 @@
 
 use std::collections::VecDeque;
 
-use catena_bus::msg::{LinkDetections, Validate};
+use catena_bus::msg::{
+    Landmark, LandmarkMap as LandmarkMapMsg, LinkDetections, Validate, MAX_LANDMARKS,
+};
 use nalgebra::{DMatrix, DVector};
 
 use crate::filter::{Innovation, Navigator, NV};
@@ -200,6 +202,33 @@ impl Navigator {
         (0..self.landmarks.meta.len())
             .map(|j| [f.x[NV + 2 * j], f.x[NV + 2 * j + 1]])
             .collect()
+    }
+
+    /// The landmarks as published on `nav/landmarks`: centres in the frame of the published
+    /// estimate (the filter's minus the correction not yet released, so that a landmark minus
+    /// the published position is the filter's vehicle-to-link offset), their standard
+    /// deviations and update counts; at most [`MAX_LANDMARKS`] (the newest ones).
+    pub fn landmark_map(&self) -> LandmarkMapMsg {
+        let mut msg = LandmarkMapMsg::default();
+        let Some(f) = self.filter.as_ref() else {
+            return msg;
+        };
+        let pending = self.landmarks.pending_ne_m();
+        let n = self.landmarks.meta.len();
+        let first = n.saturating_sub(MAX_LANDMARKS);
+        for (k, j) in (first..n).enumerate() {
+            let (i0, i1) = (NV + 2 * j, NV + 2 * j + 1);
+            msg.landmarks[k] = Landmark {
+                position_ne_m: [f.x[i0] - pending[0], f.x[i1] - pending[1]],
+                std_m: [f.p[(i0, i0)].max(0.0).sqrt(), f.p[(i1, i1)].max(0.0).sqrt()],
+                updates: u32::try_from(self.landmarks.meta[j].updates).unwrap_or(u32::MAX),
+            };
+        }
+        msg.count = u32::try_from(n - first).unwrap_or(0);
+        if let Some(stamp) = self.time_ns() {
+            msg.header.stamp_ns = stamp;
+        }
+        msg
     }
 
     /// Link detections of the FLS detector: landmark updates and new landmarks (see the

@@ -5,7 +5,7 @@
 //! prediction), predict to the step time, apply the step's link detections (chain landmarks,
 //! stamped at their ping in the past) and publish the estimate on [`services::NAV`].
 
-use catena_bus::msg::{Ahrs, Depth, Dvl, LinkDetections, NavState};
+use catena_bus::msg::{Ahrs, Depth, Dvl, LandmarkMap, LinkDetections, NavState};
 use catena_bus::{services, BusError, BusNode, ClockSource, NodeConfig, ParamError, Params};
 
 use crate::filter::{ConfigError, Navigator, NavigatorConfig, Outcome};
@@ -89,6 +89,8 @@ pub const PARAMS: &[&str] = &[
     "reset_after_rejections",
     "max_measurement_lag_s",
     "altitude_timeout_s",
+    "dvl_beam_pair_gate_m",
+    "dvl_max_seabed_slope",
     "max_prediction_step_s",
     "ahrs_timeout_s",
     "dvl_bias_std_m_s",
@@ -161,6 +163,8 @@ pub fn config_from_params(p: &Params) -> Result<NavigatorConfig, NavigatorError>
         reset_after_rejections: u32::try_from(reset).unwrap_or(u32::MAX),
         max_measurement_lag_s: p.get_f64("max_measurement_lag_s", d.max_measurement_lag_s)?,
         altitude_timeout_s: p.get_f64("altitude_timeout_s", d.altitude_timeout_s)?,
+        dvl_beam_pair_gate_m: p.get_f64("dvl_beam_pair_gate_m", d.dvl_beam_pair_gate_m)?,
+        dvl_max_seabed_slope: p.get_f64("dvl_max_seabed_slope", d.dvl_max_seabed_slope)?,
         max_prediction_step_s: p.get_f64("max_prediction_step_s", d.max_prediction_step_s)?,
         ahrs_timeout_s: p.get_f64("ahrs_timeout_s", d.ahrs_timeout_s)?,
         dvl_bias_std_m_s: p.get_f64("dvl_bias_std_m_s", d.dvl_bias_std_m_s)?,
@@ -332,7 +336,10 @@ pub fn run_node(cfg: &NodeConfig, params: &Params) -> Result<(), NavigatorError>
     let mut depth_sub = node.subscriber::<Depth>(services::DEPTH)?;
     let mut links_sub = node.subscriber::<LinkDetections>(services::LINK_DETECTIONS)?;
     let mut nav_pub = node.publisher::<NavState>(services::NAV)?;
+    let mut map_pub = node.publisher::<LandmarkMap>(services::NAV_LANDMARKS)?;
     node.ready()?;
+    // The landmark map: when a detection changed it, and at least every second.
+    let mut last_map_ns: Option<u64> = None;
     let warn_interval_s = params.get_f64("warn_interval_s", DEFAULT_WARN_INTERVAL_S)?;
     if !(warn_interval_s.is_finite() && warn_interval_s >= 0.0) {
         return Err(ParamError::Type {
@@ -380,6 +387,12 @@ pub fn run_node(cfg: &NodeConfig, params: &Params) -> Result<(), NavigatorError>
         if due {
             nav_pub.publish(&step, &estimate(&nav))?;
             last_publish_ns = Some(step.time_ns);
+        }
+        let map_changed = report.landmarks.updates > 0 || report.landmarks.added > 0;
+        let map_due = last_map_ns.is_none_or(|t| step.time_ns.saturating_sub(t) >= 1_000_000_000);
+        if nav.is_initialised() && (map_changed || map_due) {
+            map_pub.publish(&step, &nav.landmark_map())?;
+            last_map_ns = Some(step.time_ns);
         }
         let c = nav.counters();
         let status = if nav.is_initialised() {

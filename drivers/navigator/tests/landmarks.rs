@@ -102,6 +102,7 @@ fn follow_with(cfg: NavigatorConfig, seed: u64, false_at: Option<[f64; 2]>) -> O
                 velocity_std_m_s: [0.01; 3],
                 velocity_valid: 1,
                 altitude_m: 1.0,
+                beam_altitude_m: [0.0; 4],
                 altitude_valid: 1,
             });
         }

@@ -119,6 +119,7 @@ impl Sensors {
             ],
             velocity_std_m_s: [s; 3],
             altitude_m: t.seabed_m - t.pos.z + self.n(0.01),
+            beam_altitude_m: [0.0; 4],
             velocity_valid: 1,
             altitude_valid: 1,
         }
@@ -367,6 +368,7 @@ fn initialised_navigator() -> Navigator {
         velocity_body_m_s: [0.2, 0.0, 0.0],
         velocity_std_m_s: [0.01; 3],
         altitude_m: 2.0,
+        beam_altitude_m: [0.0; 4],
         velocity_valid: 1,
         altitude_valid: 1,
     });
@@ -518,6 +520,7 @@ fn depth_outliers_are_gated_and_a_persistent_offset_resets() {
             velocity_body_m_s: [0.2, 0.0, 0.0],
             velocity_std_m_s: [0.01; 3],
             altitude_m: 2.0,
+            beam_altitude_m: [0.0; 4],
             velocity_valid: 1,
             altitude_valid: 1,
         });
@@ -606,6 +609,7 @@ fn altitude_is_held_then_flagged_invalid() {
         velocity_body_m_s: [0.2, 0.0, 0.0],
         velocity_std_m_s: [0.01; 3],
         altitude_m: 0.0,
+        beam_altitude_m: [0.0; 4],
         velocity_valid: 1,
         altitude_valid: 0,
     };
@@ -722,6 +726,7 @@ fn full_thrust_manoeuvres_pass_the_gate() {
                 ],
                 velocity_std_m_s: [0.01; 3],
                 altitude_m: 5.0,
+                beam_altitude_m: [0.0; 4],
                 velocity_valid: 1,
                 altitude_valid: 1,
             });
@@ -741,4 +746,37 @@ fn full_thrust_manoeuvres_pass_the_gate() {
     // Right after an update the velocity is the DVL's, within its noise (1 cm/s; worst of
     // 600 readings) although it changed by 0.27 m/s since the previous one.
     assert!(worst_v < 0.06, "worst velocity error {worst_v:.3} m/s");
+}
+
+#[test]
+fn a_link_under_two_dvl_beams_lowers_the_clearance_and_not_the_seabed_altitude() {
+    let mut nav = initialised_navigator();
+    // Both rear beams on an on-edge link (0.4 m off the seabed), the front ones on the seabed
+    // 1.0 m below the vehicle origin: the DVL's mean is 0.8 m.
+    nav.on_dvl(&Dvl {
+        header: Header {
+            step: 0,
+            stamp_ns: 4_000_000,
+            seq: 0,
+        },
+        velocity_body_m_s: [0.2, 0.0, 0.0],
+        velocity_std_m_s: [0.01; 3],
+        altitude_m: 0.8,
+        beam_altitude_m: [1.0, 0.6, 0.6, 1.0],
+        velocity_valid: 1,
+        altitude_valid: 1,
+    });
+    nav.predict_to(5_000_000);
+    let s = nav.state();
+    assert_eq!(s.altitude_valid, 1);
+    assert!(
+        (s.altitude_m - 0.8).abs() < 0.01,
+        "clearance {}",
+        s.altitude_m
+    );
+    assert!(
+        (s.seabed_altitude_m - 1.0).abs() < 0.01,
+        "seabed {}",
+        s.seabed_altitude_m
+    );
 }

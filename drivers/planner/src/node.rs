@@ -5,7 +5,7 @@
 //! (each non-empty one recomputes the clusters). The waypoints are published when anything
 //! changed, and at least every `publish_period_s` (0.5 s: 2 Hz).
 
-use catena_bus::msg::{LinkDetections, NavState, PlannerCommand, Waypoints};
+use catena_bus::msg::{LandmarkMap, LinkDetections, NavState, PlannerCommand, Waypoints};
 use catena_bus::{services, BusError, BusNode, NodeConfig, ParamError, Params};
 
 use crate::planner::{ConfigError, Planner, PlannerConfig};
@@ -44,6 +44,8 @@ pub const PARAMS: &[&str] = &[
     "detached_min_support",
     "detached_min_views",
     "detached_min_score",
+    "landmark_snap_m",
+    "landmark_snap_min_updates",
     "publish_period_s",
 ];
 
@@ -87,6 +89,12 @@ pub fn config_from_params(p: &Params) -> Result<(PlannerConfig, NodeSettings), P
         )
         .unwrap_or(u32::MAX),
         detached_min_score: p.get_f64("detached_min_score", d.detached_min_score)?,
+        landmark_snap_m: p.get_f64("landmark_snap_m", d.landmark_snap_m)?,
+        landmark_snap_min_updates: u32::try_from(p.get_u64(
+            "landmark_snap_min_updates",
+            u64::from(d.landmark_snap_min_updates),
+        )?)
+        .unwrap_or(u32::MAX),
     };
     cfg.validate()?;
     let publish_period_s = p.get_f64("publish_period_s", 0.5)?;
@@ -118,6 +126,7 @@ pub fn apply_step(
     time_ns: u64,
     commands: &[PlannerCommand],
     nav: Option<&NavState>,
+    landmarks: Option<&LandmarkMap>,
     detections: &[LinkDetections],
 ) -> StepReport {
     let mut r = StepReport::default();
@@ -139,6 +148,19 @@ pub fn apply_step(
             Ok(changed) => r.changed |= changed,
             Err(e) => {
                 tracing::warn!(error = %e, "planner: navigation estimate refused");
+                r.rejected += 1;
+            }
+        }
+    }
+    if let Some(m) = landmarks {
+        match planner.on_landmarks(m) {
+            Ok(true) => {
+                r.recomputed += 1;
+                r.changed = true;
+            }
+            Ok(false) => {}
+            Err(e) => {
+                tracing::warn!(error = %e, "planner: landmark map refused");
                 r.rejected += 1;
             }
         }
@@ -180,6 +202,7 @@ pub fn run_node(cfg: &NodeConfig, params: &Params) -> Result<(), PlannerError> {
     let mut node = BusNode::open(cfg)?;
     let mut det_sub = node.subscriber::<LinkDetections>(services::LINK_DETECTIONS)?;
     let mut nav_sub = node.subscriber::<NavState>(services::NAV)?;
+    let mut map_sub = node.subscriber::<LandmarkMap>(services::NAV_LANDMARKS)?;
     let mut cmd_sub = node.subscriber::<PlannerCommand>(services::PLANNER_COMMAND)?;
     let mut wp_pub = node.publisher::<Waypoints>(services::WAYPOINTS)?;
     node.ready()?;
@@ -195,12 +218,14 @@ pub fn run_node(cfg: &NodeConfig, params: &Params) -> Result<(), PlannerError> {
         };
         let commands = cmd_sub.take(&step);
         let nav = nav_sub.latest(&step);
+        let map = map_sub.latest(&step);
         let detections = det_sub.take(&step);
         let report = apply_step(
             &mut planner,
             step.time_ns,
             &commands,
             nav.as_ref(),
+            map.as_ref(),
             &detections,
         );
         let due = match last_publish_ns {
@@ -280,14 +305,14 @@ mod tests {
                 ..Default::default()
             };
         }
-        let r = apply_step(&mut p, 10, &[], None, &[d]);
+        let r = apply_step(&mut p, 10, &[], None, None, &[d]);
         assert_eq!(r.recomputed, 1);
         assert_eq!(p.waypoints().len(), 1);
         let reset = PlannerCommand {
             header: h(20),
             command: 1,
         };
-        let r = apply_step(&mut p, 20, &[reset], None, &[d]);
+        let r = apply_step(&mut p, 20, &[reset], None, None, &[d]);
         assert!(r.changed);
         // The reset cleared the old detections, then the step's detections came in.
         assert_eq!(p.detections().len(), 3);
@@ -295,7 +320,7 @@ mod tests {
             header: h(30),
             command: 9,
         };
-        let r = apply_step(&mut p, 30, &[bad], None, &[]);
+        let r = apply_step(&mut p, 30, &[bad], None, None, &[]);
         assert_eq!(r.rejected, 1);
         assert!(!r.changed);
     }

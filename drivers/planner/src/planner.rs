@@ -33,8 +33,8 @@
 use std::collections::VecDeque;
 
 use catena_bus::msg::{
-    InvalidMessage, LinkDetections, NavState, PlannerCommand, Validate, Waypoint, Waypoints,
-    MAX_WAYPOINTS,
+    InvalidMessage, LandmarkMap, LinkDetections, NavState, PlannerCommand, Validate, Waypoint,
+    Waypoints, MAX_WAYPOINTS,
 };
 use serde::{Deserialize, Serialize};
 
@@ -80,6 +80,14 @@ pub struct PlannerConfig {
     /// Links score 0.59 on average in the harbour runs (a quarter below 0.54); the link-like
     /// rocks that got past the other checks, 0.41-0.50.
     pub detached_min_score: f64,
+    /// A waypoint takes the position of the navigation filter's landmark (`nav/landmarks`)
+    /// within this distance of its cluster centre, m (0 = never). Detections are placed in the
+    /// world with the navigation estimate of their own time, so a cluster mixes the estimates
+    /// of before and after a landmark correction; the landmark moves with every correction,
+    /// together with the vehicle estimate the controller steers with.
+    pub landmark_snap_m: f64,
+    /// ... a landmark that has updated the filter at least this many times.
+    pub landmark_snap_min_updates: u32,
 }
 
 /// A cluster within this many pitches of a published waypoint continues the chain: it needs
@@ -111,6 +119,9 @@ impl Default for PlannerConfig {
             detached_min_support: 6,
             detached_min_views: 2,
             detached_min_score: 0.5,
+            // Less than half a pitch: a landmark is only ever its own link's.
+            landmark_snap_m: 0.2,
+            landmark_snap_min_updates: 5,
         }
     }
 }
@@ -173,6 +184,18 @@ impl PlannerConfig {
                     problem: format!("expected a finite value >= 0, got {g}"),
                 });
             }
+        }
+        if !(self.landmark_snap_m.is_finite()
+            && (0.0..0.5 * self.link_pitch_m).contains(&self.landmark_snap_m))
+        {
+            return Err(ConfigError::Invalid {
+                field: "landmark_snap_m",
+                problem: format!(
+                    "expected 0 <= value < half the link pitch ({} m), got {}",
+                    0.5 * self.link_pitch_m,
+                    self.landmark_snap_m
+                ),
+            });
         }
         positive("arrival_tolerance_m", self.arrival_tolerance_m)?;
         positive("recent_detection_s", self.recent_detection_s)?;
@@ -408,6 +431,9 @@ pub struct Planner {
     last_detection_ns: u64,
     now_ns: u64,
     recomputations: u64,
+    /// The navigation filter's landmarks usable for snapping (`landmark_snap_min_updates`),
+    /// `(north, east)` m.
+    landmarks: Vec<[f64; 2]>,
 }
 
 impl Planner {
@@ -427,6 +453,7 @@ impl Planner {
             last_detection_ns: 0,
             now_ns: 0,
             recomputations: 0,
+            landmarks: Vec::new(),
         })
     }
 
@@ -535,6 +562,62 @@ impl Planner {
         Ok(true)
     }
 
+    /// Handles the navigation filter's landmark map: the waypoints are recomputed when the
+    /// usable landmarks moved (by more than 1 mm) and there are detections. Returns whether
+    /// a recomputation happened.
+    pub fn on_landmarks(&mut self, m: &LandmarkMap) -> Result<bool, InvalidMessage> {
+        m.validate()?;
+        if self.cfg.landmark_snap_m <= 0.0 {
+            return Ok(false);
+        }
+        let usable: Vec<[f64; 2]> = m
+            .as_slice()
+            .iter()
+            .filter(|l| l.updates >= self.cfg.landmark_snap_min_updates)
+            .map(|l| l.position_ne_m)
+            .collect();
+        let moved = usable.len() != self.landmarks.len()
+            || usable
+                .iter()
+                .zip(&self.landmarks)
+                .any(|(a, b)| (a[0] - b[0]).abs() > 1e-3 || (a[1] - b[1]).abs() > 1e-3);
+        self.landmarks = usable;
+        if moved && !self.detections.is_empty() {
+            self.recompute();
+            return Ok(true);
+        }
+        Ok(false)
+    }
+
+    /// Moves every cluster centre to the usable landmark within `landmark_snap_m` of it,
+    /// one landmark per cluster, nearest pairs first.
+    fn snap_to_landmarks(&self, clusters: &mut [Cluster]) {
+        let r = self.cfg.landmark_snap_m;
+        if r <= 0.0 || self.landmarks.is_empty() {
+            return;
+        }
+        let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
+        for (i, c) in clusters.iter().enumerate() {
+            for (j, l) in self.landmarks.iter().enumerate() {
+                let d = (c.position_ned_m[0] - l[0]).hypot(c.position_ned_m[1] - l[1]);
+                if d <= r {
+                    pairs.push((d, i, j));
+                }
+            }
+        }
+        pairs.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
+        let mut cluster_done = vec![false; clusters.len()];
+        let mut landmark_done = vec![false; self.landmarks.len()];
+        for (_, i, j) in pairs {
+            if !cluster_done[i] && !landmark_done[j] {
+                cluster_done[i] = true;
+                landmark_done[j] = true;
+                clusters[i].position_ned_m[0] = self.landmarks[j][0];
+                clusters[i].position_ned_m[1] = self.landmarks[j][1];
+            }
+        }
+    }
+
     /// Handles a navigation estimate: sorting and arrival. Invalid estimates are ignored.
     /// Returns whether the waypoint order or a visited flag changed.
     pub fn on_nav(&mut self, m: &NavState) -> Result<bool, InvalidMessage> {
@@ -638,6 +721,8 @@ impl Planner {
                 }
             })
             .collect();
+        let mut fresh = fresh;
+        self.snap_to_landmarks(&mut fresh);
         let published: Vec<[f64; 3]> = self.waypoints.iter().map(|w| w.position_ned_m).collect();
         // The next link of the chain (a pitch from a waypoint) needs no more: the vehicle that
         // holds at the last waypoint must still see the chain go on. Nor does the first part

@@ -2,8 +2,8 @@
 //! them with noise, plus isolated outliers.
 
 use catena_bus::msg::{
-    Header, LinkDetection, LinkDetections, NavState, PlannerCommand, Validate, MAX_DETECTIONS,
-    MAX_WAYPOINTS,
+    Header, Landmark, LandmarkMap, LinkDetection, LinkDetections, NavState, PlannerCommand,
+    Validate, MAX_DETECTIONS, MAX_WAYPOINTS,
 };
 use catena_planner::{Command, MeanShift, Planner, PlannerConfig};
 use rand::{Rng, SeedableRng};
@@ -773,4 +773,79 @@ fn a_detached_cluster_with_a_low_detector_score_gives_no_waypoint() {
     };
     assert_eq!(rock_run(0.8), 1);
     assert_eq!(rock_run(0.45), 0);
+}
+
+fn landmark_map(landmarks: &[([f64; 2], u32)]) -> LandmarkMap {
+    let mut m = LandmarkMap::default();
+    for (slot, &(p, updates)) in m.landmarks.iter_mut().zip(landmarks) {
+        *slot = Landmark {
+            position_ne_m: p,
+            std_m: [0.05; 2],
+            updates,
+        };
+    }
+    m.count = landmarks.len() as u32;
+    m
+}
+
+#[test]
+fn waypoints_take_the_position_of_a_nearby_landmark_and_follow_it_when_it_moves() {
+    let mut planner = Planner::new(PlannerConfig::default()).expect("config");
+    // Two links 0.48 m apart, each detected 8 times 4 cm off the landmark the filter holds.
+    let mut pts = Vec::new();
+    for _ in 0..8 {
+        pts.push([10.04, 5.0, SEABED_Z]);
+        pts.push([10.52, 5.0, SEABED_Z]);
+    }
+    feed(&mut planner, &pts, 0);
+    let xs = |p: &Planner| {
+        let mut v: Vec<[f64; 2]> = p
+            .waypoints()
+            .iter()
+            .map(|w| [w.position_ned_m[0], w.position_ned_m[1]])
+            .collect();
+        v.sort_by(|a, b| a[0].total_cmp(&b[0]));
+        v
+    };
+    let before = xs(&planner);
+    assert_eq!(before.len(), 2);
+    assert!((before[0][0] - 10.04).abs() < 1e-6, "{before:?}");
+    // Landmark of the first link (well established), a young one at the second: only the
+    // first waypoint moves.
+    let map = landmark_map(&[([10.0, 5.0], 40), ([10.5, 5.0], 2)]);
+    assert!(planner.on_landmarks(&map).expect("valid"));
+    let snapped = xs(&planner);
+    assert_eq!(snapped[0], [10.0, 5.0]);
+    assert!((snapped[1][0] - 10.52).abs() < 1e-6, "{snapped:?}");
+    // A correction moves the landmark by 3 cm: the waypoint goes with it.
+    let map = landmark_map(&[([10.03, 5.01], 41), ([10.5, 5.0], 2)]);
+    assert!(planner.on_landmarks(&map).expect("valid"));
+    assert_eq!(xs(&planner)[0], [10.03, 5.01]);
+    // Farther than landmark_snap_m (0.2 m) from every cluster: no effect.
+    let map = landmark_map(&[([10.3, 5.3], 50)]);
+    planner.on_landmarks(&map).expect("valid");
+    let far = xs(&planner);
+    assert!((far[0][0] - 10.04).abs() < 1e-6, "{far:?}");
+    // Snapping off: the map is ignored.
+    let mut off = Planner::new(PlannerConfig {
+        landmark_snap_m: 0.0,
+        ..PlannerConfig::default()
+    })
+    .expect("config");
+    feed(&mut off, &pts, 0);
+    assert!(!off
+        .on_landmarks(&landmark_map(&[([10.0, 5.0], 40)]))
+        .expect("valid"));
+    assert!((xs(&off)[0][0] - 10.04).abs() < 1e-6);
+}
+
+#[test]
+fn a_snap_radius_of_half_a_pitch_or_more_is_refused() {
+    let e = Planner::new(PlannerConfig {
+        landmark_snap_m: 0.24,
+        ..PlannerConfig::default()
+    })
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("landmark_snap_m"), "{e}");
 }

@@ -195,14 +195,20 @@ impl DvlSensor {
         let rot = truth.rotation();
         let origin = Vector3::from(truth.position_ned_m) + rot * Vector3::from(c.position_body_m);
         let (sa, ca) = c.beam_angle_rad.sin_cos();
-        let mut vertical = Vec::with_capacity(4);
-        for k in 0..4 {
+        // Altitude of the vehicle origin: the DVL sits `position_body_m` below it.
+        let below = (rot * Vector3::from(c.position_body_m)).z;
+        let mut beams = [0.0; 4];
+        let mut hits = 0usize;
+        let mut alt_sum = 0.0;
+        for (k, beam) in beams.iter_mut().enumerate() {
             let az = std::f64::consts::FRAC_PI_4 + k as f64 * std::f64::consts::FRAC_PI_2;
             let dir_body = Vector3::new(sa * az.cos(), sa * az.sin(), ca);
             let dir = rot * dir_body;
             if let Some(hit) = scene.intersect(&origin, &dir, c.max_range_m) {
                 let r = hit.t + gauss(&mut self.rng, c.range_noise_m);
-                vertical.push(r * dir.z);
+                *beam = (r * dir.z + below).max(f64::MIN_POSITIVE);
+                alt_sum += r * dir.z;
+                hits += 1;
             }
         }
         let dropout = self.rng.gen::<f64>() < c.dropout_probability;
@@ -211,12 +217,10 @@ impl DvlSensor {
             velocity_std_m_s: [c.velocity_noise_m_s; 3],
             ..Default::default()
         };
-        if vertical.len() >= 3 {
-            let alt_dvl = vertical.iter().sum::<f64>() / vertical.len() as f64;
-            // Altitude of the vehicle origin: the DVL sits `position_body_m` below it.
-            let below = (rot * Vector3::from(c.position_body_m)).z;
-            let alt = alt_dvl + below;
-            msg.altitude_m = alt;
+        if hits >= 3 {
+            let alt_dvl = alt_sum / hits as f64;
+            msg.altitude_m = alt_dvl + below;
+            msg.beam_altitude_m = beams;
             msg.altitude_valid = 1;
             if !dropout && alt_dvl >= c.min_altitude_m {
                 let v = truth.velocity_body_m_s;

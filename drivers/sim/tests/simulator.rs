@@ -85,6 +85,15 @@ fn sensor_noise_matches_the_configured_statistics() {
             }
             assert_eq!(d.altitude_valid, 1);
             dalt.push(d.altitude_m - o.truth.altitude_m);
+            // Every beam returns over the open seabed, and the altitude is their mean.
+            let beams = d.beam_altitude_m;
+            assert!(beams.iter().all(|&b| b > 0.0), "{beams:?}");
+            let mean = beams.iter().sum::<f64>() / 4.0;
+            assert!(
+                (mean - d.altitude_m).abs() < 1e-9,
+                "{beams:?} {}",
+                d.altitude_m
+            );
         }
     }
     let (mz, sz) = std_dev(&dz);
