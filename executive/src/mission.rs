@@ -132,7 +132,7 @@ impl MissionHook for TreeHook {
             wall_s,
         )?;
         eprintln!(
-            "report:   links {}/{} detected, {} visited, {} waypoints ({} false), mean waypoint error {}, cross-track rms {}, {:.0} s simulated in {:.0} s ({:.1}x)",
+            "report:   links {}/{} detected, {} visited, {} waypoints ({} false), mean waypoint error {}, cross-track rms {} ({} between turn-arounds, {} in them), {:.0} s simulated in {:.0} s ({:.1}x)",
             report.figures.links_detected,
             report.figures.links_total,
             report.figures.links_visited,
@@ -140,6 +140,8 @@ impl MissionHook for TreeHook {
             report.figures.false_waypoints,
             fmt_m(report.figures.mean_waypoint_error_m),
             fmt_m(report.figures.cross_track_rms_m),
+            fmt_m(report.figures.cross_track_rms_between_turns_m),
+            fmt_m(report.figures.cross_track_rms_turning_m),
             report.sim_time_s,
             report.wall_time_s,
             report.speedup
@@ -174,8 +176,9 @@ impl MissionHook for TreeHook {
             }
         }
         let following = FOLLOWING_PHASES.contains(&phase.as_str());
+        let turning = phase == "turn-around";
         for m in self.truth.take(step) {
-            self.collector.on_truth(&m, following);
+            self.collector.on_truth(&m, following, turning);
         }
         if !step.index.is_multiple_of(self.tick_every) {
             return Ok(ControlFlow::Continue(()));

@@ -23,6 +23,8 @@ pub struct TrackSample {
     pub position_ned_m: [f64; 3],
     /// The mission was in its chain-following phase at this time.
     pub following: bool,
+    /// ... and, of that phase, turning around (stopped, backing off, sweeping).
+    pub turning: bool,
 }
 
 /// One link detection as the vehicle placed it, with the navigation error of that moment.
@@ -103,6 +105,10 @@ pub struct Figures {
     /// (from [`TrackSample::following`]: the first waypoint reached to the end), m.
     pub cross_track_rms_m: Option<f64>,
     pub cross_track_max_m: Option<f64>,
+    /// The same RMS without the turn-arounds (only while going from waypoint to waypoint),
+    /// and the turn-arounds alone, m: where the cross-track error comes from.
+    pub cross_track_rms_between_turns_m: Option<f64>,
+    pub cross_track_rms_turning_m: Option<f64>,
 }
 
 fn dist2(a: [f64; 3], b: [f64; 3]) -> f64 {
@@ -249,14 +255,21 @@ pub fn compute(
         .filter_map(|w| w.error_nav_corrected_m)
         .collect();
 
-    let cross: Vec<f64> = track
-        .iter()
-        .filter(|s| s.following)
-        .filter_map(|s| distance_to_polyline(chain_line, s.position_ned_m))
-        .collect();
-    let cross_track_rms_m = (!cross.is_empty())
-        .then(|| (cross.iter().map(|c| c * c).sum::<f64>() / cross.len() as f64).sqrt());
+    let cross_of = |keep: &dyn Fn(&TrackSample) -> bool| -> Vec<f64> {
+        track
+            .iter()
+            .filter(|s| s.following && keep(s))
+            .filter_map(|s| distance_to_polyline(chain_line, s.position_ned_m))
+            .collect()
+    };
+    let rms = |v: &[f64]| {
+        (!v.is_empty()).then(|| (v.iter().map(|c| c * c).sum::<f64>() / v.len() as f64).sqrt())
+    };
+    let cross = cross_of(&|_| true);
+    let cross_track_rms_m = rms(&cross);
     let cross_track_max_m = cross.iter().copied().max_by(f64::total_cmp);
+    let cross_track_rms_between_turns_m = rms(&cross_of(&|s| !s.turning));
+    let cross_track_rms_turning_m = rms(&cross_of(&|s| s.turning));
 
     Figures {
         links_total: links.len(),
@@ -274,6 +287,8 @@ pub fn compute(
         nav_error_at_detections_max_m: nav_errors.iter().copied().max_by(f64::total_cmp),
         cross_track_rms_m,
         cross_track_max_m,
+        cross_track_rms_between_turns_m,
+        cross_track_rms_turning_m,
     }
 }
 
@@ -327,8 +342,9 @@ mod tests {
         let track: Vec<TrackSample> = (0..=10)
             .map(|i| TrackSample {
                 time_s: i as f64,
-                position_ned_m: [i as f64 * 0.06, 0.1, 14.0],
+                position_ned_m: [i as f64 * 0.06, if i > 6 { 0.3 } else { 0.1 }, 14.0],
                 following: i > 0,
+                turning: i > 6,
             })
             .collect();
         let wps = [[0.0, 0.02, 15.0], [0.5, -0.04, 15.0], [3.0, 0.0, 15.0]];
@@ -343,8 +359,12 @@ mod tests {
         assert!((f.waypoints[0].error_m - 0.02).abs() < 1e-12);
         assert!((f.waypoints[0].error_nav_corrected_m.unwrap() - 0.08).abs() < 1e-12);
         assert_eq!(f.waypoints[2].error_nav_corrected_m, None);
-        assert!((f.cross_track_rms_m.unwrap() - 0.1).abs() < 1e-12);
-        assert!((f.cross_track_max_m.unwrap() - 0.1).abs() < 1e-12);
+        // 6 samples 0.1 m off between turns, 4 turning 0.3 m off.
+        let all = ((6.0 * 0.01 + 4.0 * 0.09) / 10.0f64).sqrt();
+        assert!((f.cross_track_rms_m.unwrap() - all).abs() < 1e-12);
+        assert!((f.cross_track_max_m.unwrap() - 0.3).abs() < 1e-12);
+        assert!((f.cross_track_rms_between_turns_m.unwrap() - 0.1).abs() < 1e-12);
+        assert!((f.cross_track_rms_turning_m.unwrap() - 0.3).abs() < 1e-12);
     }
 
     #[test]

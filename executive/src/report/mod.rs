@@ -77,8 +77,9 @@ impl Collector {
         })
     }
 
-    /// `following`: the mission is in a chain-following phase.
-    pub fn on_truth(&mut self, t: &SimTruth, following: bool) {
+    /// `following`: the mission is in a chain-following phase; `turning`: that phase is a
+    /// turn-around.
+    pub fn on_truth(&mut self, t: &SimTruth, following: bool, turning: bool) {
         // The first truth message that reports a frame is the one of the step it was rendered in.
         self.frame_truth
             .entry(t.fls_frame_index)
@@ -95,6 +96,7 @@ impl Collector {
             time_s,
             position_ned_m: t.position_ned_m,
             following,
+            turning: following && turning,
         });
     }
 
