@@ -953,6 +953,18 @@ impl Validate for Depth {
         finite("depth_m", &[self.depth_m, self.depth_std_m])
     }
 }
+impl NavState {
+    /// The altitude a sonar image is projected with, m: the seabed plane's
+    /// (`seabed_altitude_m`) when the navigator gives it, else the DVL's `altitude_m` (which
+    /// drops over objects on the seabed, such as the chain). Valid with `altitude_valid`.
+    pub fn projection_altitude_m(&self) -> f64 {
+        if self.seabed_altitude_m > 0.0 {
+            self.seabed_altitude_m
+        } else {
+            self.altitude_m
+        }
+    }
+}
 impl Validate for NavState {
     fn validate(&self) -> Result<(), InvalidMessage> {
         finite("position_ned_m", &self.position_ned_m)?;

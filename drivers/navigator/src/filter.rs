@@ -938,9 +938,11 @@ pub fn seabed_altitude(m: &Dvl, gate_m: f64, max_slope: f64) -> Option<f64> {
         return None;
     }
     let b = m.beam_altitude_m;
-    let mut deep: Vec<f64> = b.iter().copied().filter(|&x| x > 0.0).collect();
+    // Beams with a return, deepest first (0 = no return sorts last).
+    let mut deep = b;
     deep.sort_by(|x, y| y.total_cmp(x));
-    let alt = if deep.len() == 4 {
+    let returns = deep.iter().filter(|&&x| x > 0.0).count();
+    let alt = if returns == 4 {
         let mean = 0.25 * deep.iter().sum::<f64>();
         let pairs_agree = (0.5 * (b[0] + b[2]) - 0.5 * (b[1] + b[3])).abs() <= gate_m;
         let spread_ok = deep[0] - deep[3] <= 1.155 * mean * max_slope + gate_m;
@@ -949,7 +951,7 @@ pub fn seabed_altitude(m: &Dvl, gate_m: f64, max_slope: f64) -> Option<f64> {
         } else {
             0.5 * (deep[0] + deep[1])
         }
-    } else if deep.len() >= 2 {
+    } else if returns >= 2 {
         0.5 * (deep[0] + deep[1])
     } else {
         m.altitude_m

@@ -177,13 +177,7 @@ pub fn run_node(cfg: &NodeConfig, params: &Params) -> Result<(), NodeError> {
     let outcome = (|| -> Result<(), NodeError> {
         while let Some(step) = node.next_step()? {
             if let Some(n) = nav.latest(&step) {
-                // The seabed plane's altitude (what the image is projected on) when the
-                // navigator gives it, else the DVL's.
-                let a = if n.seabed_altitude_m > 0.0 {
-                    n.seabed_altitude_m
-                } else {
-                    n.altitude_m
-                };
+                let a = n.projection_altitude_m();
                 if n.altitude_valid == 1 && a.is_finite() {
                     altitude = Some(a);
                 }

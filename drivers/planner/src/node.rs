@@ -5,7 +5,9 @@
 //! (each non-empty one recomputes the clusters). The waypoints are published when anything
 //! changed, and at least every `publish_period_s` (0.5 s: 2 Hz).
 
-use catena_bus::msg::{LandmarkMap, LinkDetections, NavState, PlannerCommand, Waypoints};
+use catena_bus::msg::{
+    InvalidMessage, LandmarkMap, LinkDetections, NavState, PlannerCommand, Waypoints,
+};
 use catena_bus::{services, BusError, BusNode, NodeConfig, ParamError, Params};
 
 use crate::planner::{ConfigError, Planner, PlannerConfig};
@@ -120,6 +122,23 @@ pub struct StepReport {
     pub rejected: u32,
 }
 
+impl StepReport {
+    /// Counts the outcome of an input that may recompute the waypoints.
+    fn count_recompute(&mut self, outcome: Result<bool, InvalidMessage>, what: &str) {
+        match outcome {
+            Ok(true) => {
+                self.recomputed += 1;
+                self.changed = true;
+            }
+            Ok(false) => {}
+            Err(e) => {
+                tracing::warn!(error = %e, "planner: {what} refused");
+                self.rejected += 1;
+            }
+        }
+    }
+}
+
 /// Applies one step's inputs to the planner (commands, newest nav, detections).
 pub fn apply_step(
     planner: &mut Planner,
@@ -153,30 +172,10 @@ pub fn apply_step(
         }
     }
     if let Some(m) = landmarks {
-        match planner.on_landmarks(m) {
-            Ok(true) => {
-                r.recomputed += 1;
-                r.changed = true;
-            }
-            Ok(false) => {}
-            Err(e) => {
-                tracing::warn!(error = %e, "planner: landmark map refused");
-                r.rejected += 1;
-            }
-        }
+        r.count_recompute(planner.on_landmarks(m), "landmark map");
     }
     for d in detections {
-        match planner.on_detections(d) {
-            Ok(true) => {
-                r.recomputed += 1;
-                r.changed = true;
-            }
-            Ok(false) => {}
-            Err(e) => {
-                tracing::warn!(error = %e, "planner: detections refused");
-                r.rejected += 1;
-            }
-        }
+        r.count_recompute(planner.on_detections(d), "detections");
     }
     if r.recomputed > 0 {
         tracing::debug!(

@@ -506,13 +506,7 @@ impl Simulator {
             header.nav_position_ned_m = n.position_ned_m;
             header.nav_orientation_rad = n.orientation_rad;
             header.nav_valid = n.valid;
-            // The altitude the image is projected with: the seabed plane's when the
-            // navigator gives it (the DVL's own altitude drops over the chain).
-            header.nav_altitude_m = if n.seabed_altitude_m > 0.0 {
-                n.seabed_altitude_m
-            } else {
-                n.altitude_m
-            };
+            header.nav_altitude_m = n.projection_altitude_m();
             header.nav_altitude_valid = n.altitude_valid;
         }
         let job = FlsJob {
