@@ -46,6 +46,12 @@ fn run_mission(name: &str, args: &[&str]) -> (bool, Value, PathBuf) {
     });
     let report: Value = serde_json::from_str(&text).expect("report.json is JSON");
     eprintln!("{name}: {}", summary(&report));
+    if report["outcome"] != "success" {
+        // What the processes said last (e.g. why one was lost).
+        let lines: Vec<&str> = stderr.lines().collect();
+        let tail = lines[lines.len().saturating_sub(30)..].join("\n");
+        eprintln!("{name}: last stderr lines:\n{tail}");
+    }
     (output.status.success(), report, out)
 }
 

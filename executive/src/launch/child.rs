@@ -14,6 +14,9 @@ pub(super) struct Child {
     process: std::process::Child,
     started: Instant,
     last_hb: Option<Heartbeat>,
+    /// When the launcher received `last_hb` (monotonic: a step of the wall clock must not
+    /// look like a silent process).
+    last_hb_at: Option<Instant>,
     ready: bool,
     exit: Option<String>,
 }
@@ -48,6 +51,7 @@ impl Child {
             process,
             started: Instant::now(),
             last_hb: None,
+            last_hb_at: None,
             ready: false,
             exit: None,
         })
@@ -77,6 +81,12 @@ impl Child {
             self.ready = true;
         }
         self.last_hb = Some(hb);
+        self.last_hb_at = Some(Instant::now());
+    }
+
+    /// Time since the last heartbeat was received, `None` before the first.
+    pub(super) fn heartbeat_age(&self) -> Option<Duration> {
+        self.last_hb_at.map(|t| t.elapsed())
     }
 
     pub(super) fn last_heartbeat(&self) -> Option<&Heartbeat> {

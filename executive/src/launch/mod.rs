@@ -446,7 +446,6 @@ impl Session {
                 }
             }
         }
-        let now_wall = os::wall_ns();
         for c in &mut self.children {
             if let Some(status) = c.try_exit() {
                 self.lost = true;
@@ -455,8 +454,7 @@ impl Session {
                     detail: status,
                 });
             }
-            if let Some(hb) = c.last_heartbeat() {
-                let age = Duration::from_nanos(now_wall.saturating_sub(hb.header.stamp_ns));
+            if let (Some(hb), Some(age)) = (c.last_heartbeat(), c.heartbeat_age()) {
                 if age > self.cfg.heartbeat_timeout {
                     self.lost = true;
                     return Err(LaunchError::ProcessLost {
