@@ -71,6 +71,9 @@ pub struct RecordSummary {
     pub steps: u64,
 }
 
+/// Pushes the encoded `Cmd::Msg`s of some messages (run on the writer thread).
+type Encoder = Box<dyn FnOnce(&mut Vec<Cmd>) + Send>;
+
 enum Cmd {
     Msg {
         channel: u16,
@@ -79,6 +82,10 @@ enum Cmd {
         publish_time: u64,
         data: Vec<u8>,
     },
+    /// Messages taken in one step, encoded into `Msg`s on the writer thread: JSON and
+    /// Foxglove encoding stay off the lockstep's critical path, and the order is still the
+    /// recorder's (the closure pushes its messages in place).
+    Encode(Encoder),
     Flush,
 }
 
@@ -136,34 +143,52 @@ struct JsonTopic<T: Message + JsonMessage> {
     views: Vec<(u16, View<T>)>,
 }
 
-impl<T: Message + JsonMessage> Topic for JsonTopic<T> {
+impl<T: Message + JsonMessage + Send> Topic for JsonTopic<T> {
     fn record(&mut self, step: &Step, out: &mut Vec<Cmd>) {
-        // `take` orders by (step, stamp, seq); messages of two publishers that tie on all
-        // three are put in the order of their JSON text, so the file never depends on which
-        // publisher's sample arrived first.
-        let mut msgs: Vec<(Header, Vec<u8>, T)> = self
-            .sub
-            .take(step)
-            .into_iter()
-            .map(|m| (*m.header(), m.to_json().to_string().into_bytes(), m))
-            .collect();
-        msgs.sort_by(|a, b| {
-            (a.0.step, a.0.stamp_ns, a.0.seq, &a.1).cmp(&(b.0.step, b.0.stamp_ns, b.0.seq, &b.1))
-        });
-        for (h, json, m) in msgs {
-            let mut push = |channel: u16, data: Vec<u8>| {
-                out.push(Cmd::Msg {
-                    channel,
-                    sequence: h.seq as u32,
-                    log_time: step.time_ns,
-                    publish_time: h.stamp_ns,
-                    data,
-                })
-            };
-            push(self.channel, json);
-            for (ch, view) in &self.views {
-                push(*ch, view(&m));
-            }
+        let msgs: Vec<T> = self.sub.take(step);
+        if msgs.is_empty() {
+            return;
+        }
+        let channel = self.channel;
+        let views = self.views.clone();
+        let log_time = step.time_ns;
+        out.push(Cmd::Encode(Box::new(move |out: &mut Vec<Cmd>| {
+            encode_json_messages(msgs, channel, &views, log_time, out)
+        })));
+    }
+}
+
+/// The `Msg`s of one topic's messages of one step: its JSON, then each view.
+fn encode_json_messages<T: Message + JsonMessage>(
+    msgs: Vec<T>,
+    channel: u16,
+    views: &[(u16, View<T>)],
+    log_time: u64,
+    out: &mut Vec<Cmd>,
+) {
+    // `take` orders by (step, stamp, seq); messages of two publishers that tie on all
+    // three are put in the order of their JSON text, so the file never depends on which
+    // publisher's sample arrived first.
+    let mut msgs: Vec<(Header, Vec<u8>, T)> = msgs
+        .into_iter()
+        .map(|m| (*m.header(), m.to_json().to_string().into_bytes(), m))
+        .collect();
+    msgs.sort_by(|a, b| {
+        (a.0.step, a.0.stamp_ns, a.0.seq, &a.1).cmp(&(b.0.step, b.0.stamp_ns, b.0.seq, &b.1))
+    });
+    for (h, json, m) in msgs {
+        let mut push = |channel: u16, data: Vec<u8>| {
+            out.push(Cmd::Msg {
+                channel,
+                sequence: h.seq as u32,
+                log_time,
+                publish_time: h.stamp_ns,
+                data,
+            })
+        };
+        push(channel, json);
+        for (ch, view) in views {
+            push(*ch, view(&m));
         }
     }
 }
@@ -178,32 +203,43 @@ struct FlsTopic {
 impl Topic for FlsTopic {
     fn record(&mut self, step: &Step, out: &mut Vec<Cmd>) {
         let (hc, ic, tc) = (self.header_channel, self.image_channel, self.tf_channel);
+        let log_time = step.time_ns;
+        // The samples are copied out of shared memory here and encoded on the writer thread.
         self.sub.visit(step, |h, samples| {
-            let hh = h.header;
-            let mut push = |channel: u16, data: Vec<u8>| {
-                out.push(Cmd::Msg {
-                    channel,
-                    sequence: hh.seq as u32,
-                    log_time: step.time_ns,
-                    publish_time: hh.stamp_ns,
-                    data,
-                })
-            };
-            push(hc, h.to_json().to_string().into_bytes());
-            push(
-                ic,
-                foxglove::raw_image_mono8(hh.stamp_ns, "fls", h.num_beams, h.num_samples, samples),
-            );
-            push(
-                tc,
-                foxglove::frame_transform(
-                    hh.stamp_ns,
-                    "vehicle",
-                    "fls",
-                    &h.mounting.position_body_m,
-                    &mounting_rpy(&h.mounting),
-                ),
-            );
+            let (h, samples) = (*h, samples.to_vec());
+            out.push(Cmd::Encode(Box::new(move |out: &mut Vec<Cmd>| {
+                let hh = h.header;
+                let mut push = |channel: u16, data: Vec<u8>| {
+                    out.push(Cmd::Msg {
+                        channel,
+                        sequence: hh.seq as u32,
+                        log_time,
+                        publish_time: hh.stamp_ns,
+                        data,
+                    })
+                };
+                push(hc, h.to_json().to_string().into_bytes());
+                push(
+                    ic,
+                    foxglove::raw_image_mono8(
+                        hh.stamp_ns,
+                        "fls",
+                        h.num_beams,
+                        h.num_samples,
+                        &samples,
+                    ),
+                );
+                push(
+                    tc,
+                    foxglove::frame_transform(
+                        hh.stamp_ns,
+                        "vehicle",
+                        "fls",
+                        &h.mounting.position_body_m,
+                        &mounting_rpy(&h.mounting),
+                    ),
+                );
+            })));
         });
     }
 }
@@ -284,16 +320,17 @@ fn mb_tf(m: &MultibeamScan) -> Vec<u8> {
 pub const TF_TOPIC: &str = "tf";
 
 /// Records every service of a namespace into one MCAP file. Lives on the thread of the
-/// [`BusNode`] it subscribes with; compression and file writes run on a writer thread.
+/// [`BusNode`] it subscribes with; encoding, compression and file writes run on a writer
+/// thread, which gets one batch per step.
 pub struct Recorder {
     topics: Vec<Box<dyn Topic>>,
-    tx: Option<SyncSender<Cmd>>,
-    writer: Option<JoinHandle<Result<(), RecordError>>>,
+    tx: Option<SyncSender<Vec<Cmd>>>,
+    /// Returns the number of messages written.
+    writer: Option<JoinHandle<Result<u64, RecordError>>>,
     path: PathBuf,
     options: RecorderOptions,
     steps: u64,
     messages: u64,
-    batch: Vec<Cmd>,
 }
 
 impl Recorder {
@@ -344,7 +381,7 @@ impl Recorder {
         )?;
         let mut topics: Vec<Box<dyn Topic>> = Vec::new();
 
-        fn json_topic<T: Message + JsonMessage>(
+        fn json_topic<T: Message + JsonMessage + Send>(
             node: &BusNode,
             ch: &mut Channels,
             service: &str,
@@ -464,7 +501,9 @@ impl Recorder {
             vec![],
         )?);
 
-        let (tx, rx) = std::sync::mpsc::sync_channel::<Cmd>(256);
+        // One batch per step: the writer thread wakes once per step, not once per message. At
+        // most 64 steps wait (0.64 s at 100 Hz): what a crash of this process can lose.
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Vec<Cmd>>(64);
         let wpath = path.to_path_buf();
         let handle = std::thread::Builder::new()
             .name("mcap-writer".into())
@@ -481,7 +520,6 @@ impl Recorder {
             options,
             steps: 0,
             messages: 0,
-            batch: Vec::new(),
         })
     }
 
@@ -491,26 +529,24 @@ impl Recorder {
 
     /// Writes every message consumable in `step`. Call once per step, in step order.
     pub fn record(&mut self, step: &Step) -> Result<(), RecordError> {
-        let mut batch = std::mem::take(&mut self.batch);
+        let mut batch = Vec::new();
         for t in &mut self.topics {
             t.record(step, &mut batch);
         }
-        self.messages += batch.len() as u64;
         self.steps += 1;
-        let flush = self.options.flush_every_steps > 0
-            && self.steps.is_multiple_of(self.options.flush_every_steps);
-        for cmd in batch.drain(..) {
-            self.send(cmd)?;
+        if self.options.flush_every_steps > 0
+            && self.steps.is_multiple_of(self.options.flush_every_steps)
+        {
+            batch.push(Cmd::Flush);
         }
-        self.batch = batch;
-        if flush {
-            self.send(Cmd::Flush)?;
+        if batch.is_empty() {
+            return Ok(());
         }
-        Ok(())
+        self.send(batch)
     }
 
-    fn send(&mut self, cmd: Cmd) -> Result<(), RecordError> {
-        let ok = self.tx.as_ref().is_some_and(|tx| tx.send(cmd).is_ok());
+    fn send(&mut self, batch: Vec<Cmd>) -> Result<(), RecordError> {
+        let ok = self.tx.as_ref().is_some_and(|tx| tx.send(batch).is_ok());
         if ok {
             Ok(())
         } else {
@@ -522,11 +558,15 @@ impl Recorder {
         }
     }
 
+    /// Closes the channel and waits for the writer; adds the messages it wrote.
     fn join_writer(&mut self) -> Result<(), RecordError> {
         self.tx = None;
         match self.writer.take() {
             Some(h) => match h.join() {
-                Ok(r) => r,
+                Ok(r) => {
+                    self.messages += r?;
+                    Ok(())
+                }
                 Err(_) => Err(mcap_err(&self.path, "the writer thread panicked")),
             },
             None => Ok(()),
@@ -552,26 +592,18 @@ impl Drop for Recorder {
     }
 }
 
-fn write_loop(mut w: McapWriter, rx: Receiver<Cmd>, path: &Path) -> Result<(), RecordError> {
-    for cmd in rx {
+fn write_loop(mut w: McapWriter, rx: Receiver<Vec<Cmd>>, path: &Path) -> Result<u64, RecordError> {
+    let mut written = 0u64;
+    let mut encoded = Vec::new();
+    for cmd in rx.into_iter().flatten() {
         match cmd {
-            Cmd::Msg {
-                channel,
-                sequence,
-                log_time,
-                publish_time,
-                data,
-            } => w
-                .write_to_known_channel(
-                    &MessageHeader {
-                        channel_id: channel,
-                        sequence,
-                        log_time,
-                        publish_time,
-                    },
-                    &data,
-                )
-                .map_err(|e| mcap_err(path, e))?,
+            Cmd::Msg { .. } => write_msg(&mut w, cmd, path, &mut written)?,
+            Cmd::Encode(f) => {
+                f(&mut encoded);
+                for m in encoded.drain(..) {
+                    write_msg(&mut w, m, path, &mut written)?;
+                }
+            }
             Cmd::Flush => w.flush().map_err(|e| mcap_err(path, e))?,
         }
     }
@@ -584,7 +616,38 @@ fn write_loop(mut w: McapWriter, rx: Receiver<Cmd>, path: &Path) -> Result<(), R
     file.sync_all().map_err(|e| RecordError::Io {
         path: path.to_path_buf(),
         error: e,
-    })
+    })?;
+    Ok(written)
+}
+
+/// Writes a `Cmd::Msg` (other commands are handled by [`write_loop`]).
+fn write_msg(
+    w: &mut McapWriter,
+    cmd: Cmd,
+    path: &Path,
+    written: &mut u64,
+) -> Result<(), RecordError> {
+    if let Cmd::Msg {
+        channel,
+        sequence,
+        log_time,
+        publish_time,
+        data,
+    } = cmd
+    {
+        w.write_to_known_channel(
+            &MessageHeader {
+                channel_id: channel,
+                sequence,
+                log_time,
+                publish_time,
+            },
+            &data,
+        )
+        .map_err(|e| mcap_err(path, e))?;
+        *written += 1;
+    }
+    Ok(())
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -232,6 +232,8 @@ pub struct Matcher {
     pairs: Vec<Vec<Complex32>>,
     work: Vec<Complex32>,
     out: Vec<Complex32>,
+    /// Score map of one template (reused).
+    score: Vec<f32>,
 }
 
 impl Matcher {
@@ -282,6 +284,7 @@ impl Matcher {
             pairs,
             work: Vec::new(),
             out: Vec::new(),
+            score: Vec::new(),
         }
     }
 
@@ -370,7 +373,9 @@ impl Matcher {
                 let vr = rows + 1 - t.rows;
                 let vc = cols + 1 - t.cols;
                 let k = (scale / t.norm) as f32;
-                let mut score = vec![f32::NEG_INFINITY; vr * vc];
+                let score = &mut self.score;
+                score.clear();
+                score.resize(vr * vc, f32::NEG_INFINITY);
                 for u in 0..vr {
                     let row = &self.out[u * pcols..u * pcols + vc];
                     let drow = &den[u * vc..(u + 1) * vc];
@@ -382,7 +387,7 @@ impl Matcher {
                         }
                     }
                 }
-                result[ti] = peaks(&score, vr, vc, opt);
+                result[ti] = peaks(score, vr, vc, opt);
             }
         }
         result
@@ -405,32 +410,38 @@ pub fn peaks(score: &[f32], rows: usize, cols: usize, opt: &MatchOptions) -> Vec
         }
         return out;
     }
-    // Local maxima, strongest first, with greedy separation.
+    // Local maxima (no 8-neighbour strictly higher), strongest first, with greedy separation.
     let mut cand: Vec<(f32, usize)> = Vec::new();
+    let higher = |row: &[f32], c: usize, s: f32| -> bool {
+        row[c.saturating_sub(1)..(c + 2).min(cols)]
+            .iter()
+            .any(|&v| v > s)
+    };
     for r in 0..rows {
-        for c in 0..cols {
-            let s = score[r * cols + c];
-            if !s.is_finite() || (s as f64) < opt.min_score {
+        let cur = &score[r * cols..(r + 1) * cols];
+        let above = (r > 0).then(|| &score[(r - 1) * cols..r * cols]);
+        let below = (r + 1 < rows).then(|| &score[(r + 1) * cols..(r + 2) * cols]);
+        // Most of a score map is below the threshold: skip it a chunk at a time (a max that
+        // vectorises, NaN-blind, then the exact test on the survivors).
+        const CHUNK: usize = 16;
+        for (k, chunk) in cur.chunks(CHUNK).enumerate() {
+            let m = chunk_max(chunk);
+            if (m as f64) < opt.min_score {
                 continue;
             }
-            let mut is_max = true;
-            'n: for dr in -1i64..=1 {
-                for dc in -1i64..=1 {
-                    let rr = r as i64 + dr;
-                    let cc = c as i64 + dc;
-                    if (dr, dc) != (0, 0)
-                        && rr >= 0
-                        && cc >= 0
-                        && (rr as usize) < rows
-                        && (cc as usize) < cols
-                        && score[rr as usize * cols + cc as usize] > s
-                    {
-                        is_max = false;
-                        break 'n;
-                    }
+            for (j, &s) in chunk.iter().enumerate() {
+                let c = k * CHUNK + j;
+                // Also skips NaN and NEG_INFINITY (no score).
+                if !s.is_finite() || (s as f64) < opt.min_score {
+                    continue;
                 }
-            }
-            if is_max {
+                // The centre itself is never strictly higher than `s`.
+                if higher(cur, c, s)
+                    || above.is_some_and(|a| higher(a, c, s))
+                    || below.is_some_and(|b| higher(b, c, s))
+                {
+                    continue;
+                }
                 cand.push((s, r * cols + c));
             }
         }
@@ -450,6 +461,26 @@ pub fn peaks(score: &[f32], rows: usize, cols: usize, opt: &MatchOptions) -> Vec
         }
     }
     out
+}
+
+/// Largest value of `v` (NaN ignored, `NEG_INFINITY` when empty); lane-wise so it vectorises.
+fn chunk_max(v: &[f32]) -> f32 {
+    const L: usize = 8;
+    let mut lanes = [f32::NEG_INFINITY; L];
+    let mut it = v.chunks_exact(L);
+    for c in &mut it {
+        for (m, &x) in lanes.iter_mut().zip(c) {
+            *m = if x > *m { x } else { *m };
+        }
+    }
+    let mut m = it
+        .remainder()
+        .iter()
+        .fold(f32::NEG_INFINITY, |a, &b| if b > a { b } else { a });
+    for x in lanes {
+        m = if x > m { x } else { m };
+    }
+    m
 }
 
 fn refine(score: &[f32], rows: usize, cols: usize, r: usize, c: usize) -> Peak {
@@ -584,6 +615,62 @@ mod tests {
 
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
+
+    /// The local maxima of `peaks` against a plain 8-neighbour scan, on maps with gaps (NaN,
+    /// NEG_INFINITY), plateaus and odd widths (chunk remainders).
+    #[test]
+    fn peaks_finds_the_same_maxima_as_a_plain_scan() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        for (rows, cols) in [(1, 1), (3, 17), (20, 33), (41, 64), (9, 5)] {
+            let score: Vec<f32> = (0..rows * cols)
+                .map(|_| match rng.gen_range(0..20) {
+                    0 => f32::NAN,
+                    1 => f32::NEG_INFINITY,
+                    2 => 0.5, // plateaus
+                    _ => rng.gen_range(-1.0f32..1.0),
+                })
+                .collect();
+            let opt = MatchOptions {
+                peaks: usize::MAX,
+                separation_px: 0.0,
+                min_score: 0.2,
+                ..Default::default()
+            };
+            let mut want = Vec::new();
+            for r in 0..rows {
+                for c in 0..cols {
+                    let s = score[r * cols + c];
+                    if !s.is_finite() || (s as f64) < opt.min_score {
+                        continue;
+                    }
+                    let higher = (-1i64..=1).any(|dr| {
+                        (-1i64..=1).any(|dc| {
+                            let (rr, cc) = (r as i64 + dr, c as i64 + dc);
+                            rr >= 0
+                                && cc >= 0
+                                && (rr as usize) < rows
+                                && (cc as usize) < cols
+                                && score[rr as usize * cols + cc as usize] > s
+                        })
+                    });
+                    if !higher {
+                        want.push((r, c));
+                    }
+                }
+            }
+            // Both sides through the same sub-pixel refinement.
+            let key = |p: &Peak| (p.row.to_bits(), p.col.to_bits());
+            let mut got: Vec<(u64, u64)> =
+                peaks(&score, rows, cols, &opt).iter().map(key).collect();
+            let mut want: Vec<(u64, u64)> = want
+                .into_iter()
+                .map(|(r, c)| key(&refine(&score, rows, cols, r, c)))
+                .collect();
+            got.sort();
+            want.sort();
+            assert_eq!(got, want, "{rows} x {cols}");
+        }
+    }
 
     fn template(rows: usize, cols: usize, data: Vec<f32>) -> Template {
         Template {
