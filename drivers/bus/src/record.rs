@@ -89,6 +89,20 @@ enum Cmd {
     Flush,
 }
 
+impl Cmd {
+    /// A message on `channel` stamped from its header (`publish_time`, sequence) and the step
+    /// it was recorded in (`log_time`, ns).
+    fn msg(channel: u16, h: &Header, log_time: u64, data: Vec<u8>) -> Cmd {
+        Cmd::Msg {
+            channel,
+            sequence: h.seq as u32,
+            log_time,
+            publish_time: h.stamp_ns,
+            data,
+        }
+    }
+}
+
 type McapWriter = mcap::Writer<BufWriter<File>>;
 
 /// Registers schemas and channels up front (ids in table order: deterministic).
@@ -177,15 +191,8 @@ fn encode_json_messages<T: Message + JsonMessage>(
         (a.0.step, a.0.stamp_ns, a.0.seq, &a.1).cmp(&(b.0.step, b.0.stamp_ns, b.0.seq, &b.1))
     });
     for (h, json, m) in msgs {
-        let mut push = |channel: u16, data: Vec<u8>| {
-            out.push(Cmd::Msg {
-                channel,
-                sequence: h.seq as u32,
-                log_time,
-                publish_time: h.stamp_ns,
-                data,
-            })
-        };
+        let mut push =
+            |channel: u16, data: Vec<u8>| out.push(Cmd::msg(channel, &h, log_time, data));
         push(channel, json);
         for (ch, view) in views {
             push(*ch, view(&m));
@@ -209,15 +216,8 @@ impl Topic for FlsTopic {
             let (h, samples) = (*h, samples.to_vec());
             out.push(Cmd::Encode(Box::new(move |out: &mut Vec<Cmd>| {
                 let hh = h.header;
-                let mut push = |channel: u16, data: Vec<u8>| {
-                    out.push(Cmd::Msg {
-                        channel,
-                        sequence: hh.seq as u32,
-                        log_time,
-                        publish_time: hh.stamp_ns,
-                        data,
-                    })
-                };
+                let mut push =
+                    |channel: u16, data: Vec<u8>| out.push(Cmd::msg(channel, &hh, log_time, data));
                 push(hc, h.to_json().to_string().into_bytes());
                 push(
                     ic,
