@@ -426,10 +426,8 @@ pub struct Navigator {
     first_depth: Option<(f64, f64, u64)>,
     /// Latest valid DVL (velocity, std, stamp) seen before initialisation.
     first_dvl: Option<([f64; 3], [f64; 3], u64)>,
-    /// Depth of what the DVL saw below, from its last valid altitude (m), and its stamp.
-    seabed: Option<(f64, u64)>,
-    /// Depth of the seabed plane from the same reading (objects left out), m.
-    seabed_plane_m: Option<f64>,
+    /// What the last valid DVL altitude says lies below.
+    seabed: Option<SeabedFix>,
     depth_rejections_in_row: u32,
     dvl_rejections_in_row: u32,
     pub(crate) counters: Counters,
@@ -466,7 +464,6 @@ impl Navigator {
             first_depth: None,
             first_dvl: None,
             seabed: None,
-            seabed_plane_m: None,
             depth_rejections_in_row: 0,
             dvl_rejections_in_row: 0,
             counters: Counters::default(),
@@ -667,11 +664,6 @@ impl Navigator {
             return Outcome::Rejected(Rejection::Invalid);
         }
         let out = self.dvl_velocity(m);
-        let plane_m = seabed_altitude(
-            m,
-            self.cfg.dvl_beam_pair_gate_m,
-            self.cfg.dvl_max_seabed_slope,
-        );
         if m.altitude_valid == 1 && m.altitude_m > 0.0 {
             // After the velocity update, so that the held seabed depth uses the newest depth.
             let z = match (self.filter.as_ref(), self.first_depth) {
@@ -680,8 +672,17 @@ impl Navigator {
                 _ => None,
             };
             if let Some(z) = z {
-                self.seabed = Some((z + m.altitude_m, m.header.stamp_ns));
-                self.seabed_plane_m = Some(z + plane_m.unwrap_or(m.altitude_m));
+                let plane_m = seabed_altitude(
+                    m,
+                    self.cfg.dvl_beam_pair_gate_m,
+                    self.cfg.dvl_max_seabed_slope,
+                )
+                .unwrap_or(m.altitude_m);
+                self.seabed = Some(SeabedFix {
+                    below_depth_m: z + m.altitude_m,
+                    plane_depth_m: z + plane_m,
+                    stamp_ns: m.header.stamp_ns,
+                });
             }
         }
         out
@@ -892,11 +893,9 @@ impl Navigator {
                     stamp_s(f.t_ns.saturating_sub(o.stamp_ns))
                 });
                 s.valid = u8::from(ahrs_age_s <= self.cfg.ahrs_timeout_s);
-                if let Some((seabed_m, t_alt)) = self.seabed {
-                    let age_s = stamp_s(f.t_ns.saturating_sub(t_alt));
-                    s.altitude_m = (seabed_m - f.x[2]).max(0.0);
-                    s.seabed_altitude_m =
-                        (self.seabed_plane_m.unwrap_or(seabed_m) - f.x[2]).max(0.0);
+                if let Some(fix) = self.seabed {
+                    let age_s = stamp_s(f.t_ns.saturating_sub(fix.stamp_ns));
+                    (s.altitude_m, s.seabed_altitude_m) = fix.altitudes_at(f.x[2]);
                     s.altitude_valid = u8::from(age_s <= self.cfg.altitude_timeout_s);
                 }
             }
@@ -910,14 +909,34 @@ impl Navigator {
                 }
                 s.position_std_m[0] = self.cfg.initial_position_std_m;
                 s.position_std_m[1] = self.cfg.initial_position_std_m;
-                if let (Some((seabed_m, _)), Some((z, _, _))) = (self.seabed, self.first_depth) {
-                    s.altitude_m = (seabed_m - z).max(0.0);
-                    s.seabed_altitude_m = (self.seabed_plane_m.unwrap_or(seabed_m) - z).max(0.0);
+                if let (Some(fix), Some((z, _, _))) = (self.seabed, self.first_depth) {
+                    (s.altitude_m, s.seabed_altitude_m) = fix.altitudes_at(z);
                 }
                 s.valid = 0;
             }
         }
         s
+    }
+}
+
+/// Depths (world z, m) fixed by one valid DVL altitude; later altitudes are these minus the
+/// current depth estimate (the flat-seabed hold).
+#[derive(Debug, Clone, Copy)]
+struct SeabedFix {
+    /// Of what the DVL saw below, objects on the seabed included (`altitude_m`).
+    below_depth_m: f64,
+    /// Of the seabed plane, objects left out ([`seabed_altitude`]).
+    plane_depth_m: f64,
+    stamp_ns: u64,
+}
+
+impl SeabedFix {
+    /// `(altitude_m, seabed_altitude_m)` of a vehicle at depth `z_m`.
+    fn altitudes_at(&self, z_m: f64) -> (f64, f64) {
+        (
+            (self.below_depth_m - z_m).max(0.0),
+            (self.plane_depth_m - z_m).max(0.0),
+        )
     }
 }
 

@@ -687,7 +687,7 @@ impl Planner {
             .map(|d| [d.position_ned_m[0], d.position_ned_m[1]])
             .collect();
         let clustering = self.shift.cluster(&pts);
-        let fresh: Vec<Cluster> = clustering
+        let mut fresh: Vec<Cluster> = clustering
             .clusters
             .iter()
             .filter(|c| c.members.len() >= self.cfg.min_support as usize)
@@ -721,7 +721,6 @@ impl Planner {
                 }
             })
             .collect();
-        let mut fresh = fresh;
         self.snap_to_landmarks(&mut fresh);
         let published: Vec<[f64; 3]> = self.waypoints.iter().map(|w| w.position_ned_m).collect();
         // The next link of the chain (a pitch from a waypoint) needs no more: the vehicle that
