@@ -132,13 +132,14 @@ impl MissionHook for TreeHook {
             wall_s,
         )?;
         eprintln!(
-            "report:   links {}/{} detected, {} visited, {} waypoints ({} false), mean waypoint error {}, cross-track rms {} ({} between turn-arounds, {} in them), {:.0} s simulated in {:.0} s ({:.1}x)",
+            "report:   links {}/{} detected, {} visited, {} waypoints ({} false), mean waypoint error {} ({} at the visits in the vehicle's navigation frame), cross-track rms {} ({} between turn-arounds, {} in them), {:.0} s simulated in {:.0} s ({:.1}x)",
             report.figures.links_detected,
             report.figures.links_total,
             report.figures.links_visited,
             report.figures.waypoints.len(),
             report.figures.false_waypoints,
             fmt_m(report.figures.mean_waypoint_error_m),
+            fmt_m(report.figures.mean_visit_error_nav_frame_m),
             fmt_m(report.figures.cross_track_rms_m),
             fmt_m(report.figures.cross_track_rms_between_turns_m),
             fmt_m(report.figures.cross_track_rms_turning_m),
@@ -162,6 +163,7 @@ impl MissionHook for TreeHook {
             link.set_time(now_s);
             for m in self.nav.take(step) {
                 link.on_nav(&m);
+                self.collector.on_nav(&m);
             }
             for m in self.controller.take(step) {
                 link.on_controller_status(&m);

@@ -51,6 +51,36 @@ impl Detection {
     }
 }
 
+/// The moment the planner marked a waypoint reached, as the evaluation saw it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Visit {
+    /// Bus time of the `planner/waypoints` message that first flagged it visited, s.
+    pub time_s: f64,
+    /// The waypoint then, NED m (in the navigation frame of that moment: the planner keeps
+    /// waypoints that snapped to a landmark moving with the filter's corrections).
+    pub waypoint_ned_m: [f64; 3],
+    /// Navigation estimate minus true vehicle position at that moment, NED m.
+    pub nav_error_ned_m: [f64; 3],
+}
+
+/// A waypoint reached, with its error.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct VisitFigures {
+    pub time_s: f64,
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+    /// Horizontal distance to the nearest true link centre, m.
+    pub error_m: f64,
+    /// Horizontal navigation error at the visit, m.
+    pub nav_error_m: f64,
+    /// Horizontal distance to the nearest true link centre shifted by the navigation error of
+    /// the visit, m: how far the waypoint the vehicle steered to was from the link as its own
+    /// navigation placed the link at that moment. The detector's and the planner's error,
+    /// without the drift that every position of the run shares.
+    pub error_nav_frame_m: f64,
+}
+
 /// Per-link detection figures.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct LinkFigures {
@@ -75,7 +105,9 @@ pub struct WaypointFigures {
     /// Horizontal distance to the nearest true link centre, m.
     pub error_m: f64,
     /// The same after taking out the mean navigation error of the detections within half a
-    /// link of the waypoint (the clustering's own error); `None` without such detections.
+    /// link of the waypoint; `None` without such detections. Only indicative when the
+    /// waypoint took a navigator landmark's position, which moved with later corrections: see
+    /// [`VisitFigures::error_nav_frame_m`] for the well-defined figure.
     pub error_nav_corrected_m: Option<f64>,
 }
 
@@ -97,6 +129,10 @@ pub struct Figures {
     pub false_waypoints: usize,
     pub mean_waypoint_error_m: Option<f64>,
     pub mean_waypoint_error_nav_corrected_m: Option<f64>,
+    /// Every waypoint reached, at the moment it was reached, in visit order.
+    pub visits: Vec<VisitFigures>,
+    /// Mean of [`VisitFigures::error_nav_frame_m`] over the visits, m.
+    pub mean_visit_error_nav_frame_m: Option<f64>,
     /// Horizontal navigation error (estimate minus truth) at the pings of the detections, m:
     /// the part of the waypoint errors that the detector and planner cannot see.
     pub nav_error_at_detections_mean_m: Option<f64>,
@@ -111,7 +147,8 @@ pub struct Figures {
     pub cross_track_rms_turning_m: Option<f64>,
 }
 
-fn dist2(a: [f64; 3], b: [f64; 3]) -> f64 {
+/// Horizontal distance between two NED points, m.
+pub fn horizontal_distance(a: [f64; 3], b: [f64; 3]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
 }
 
@@ -120,14 +157,14 @@ fn nearest(links: &[TrueLink], p: [f64; 3]) -> Option<(usize, f64)> {
     links
         .iter()
         .enumerate()
-        .map(|(i, l)| (i, dist2(l.center_ned_m, p)))
+        .map(|(i, l)| (i, horizontal_distance(l.center_ned_m, p)))
         .min_by(|a, b| a.1.total_cmp(&b.1))
 }
 
 /// Horizontal distance from `p` to the polyline `line` (NED points).
 pub fn distance_to_polyline(line: &[[f64; 3]], p: [f64; 3]) -> Option<f64> {
     if line.len() == 1 {
-        return Some(dist2(line[0], p));
+        return Some(horizontal_distance(line[0], p));
     }
     line.windows(2)
         .map(|w| {
@@ -157,6 +194,7 @@ pub fn compute(
     track: &[TrackSample],
     detections: &[Detection],
     waypoints_ned_m: &[[f64; 3]],
+    visits: &[Visit],
     visit_tolerance_m: f64,
 ) -> Figures {
     // Per link: (detections, sum of errors, corrected detections, sum of corrected errors).
@@ -201,7 +239,7 @@ pub fn compute(
         .filter(|l| {
             track
                 .iter()
-                .any(|s| dist2(s.position_ned_m, l.center_ned_m) <= visit_tolerance_m)
+                .any(|s| horizontal_distance(s.position_ned_m, l.center_ned_m) <= visit_tolerance_m)
         })
         .count();
 
@@ -218,7 +256,7 @@ pub fn compute(
             let (mut n, mut sum) = (0usize, [0.0; 3]);
             for d in detections {
                 if let Some(ne) = d.nav_error_ned_m {
-                    if dist2(d.position_ned_m, w) <= half {
+                    if horizontal_distance(d.position_ned_m, w) <= half {
                         n += 1;
                         (0..3).for_each(|k| sum[k] += ne[k]);
                     }
@@ -255,6 +293,29 @@ pub fn compute(
         .filter_map(|w| w.error_nav_corrected_m)
         .collect();
 
+    let visits: Vec<VisitFigures> = visits
+        .iter()
+        .map(|v| {
+            let w = v.waypoint_ned_m;
+            let e = v.nav_error_ned_m;
+            let in_nav_frame = [w[0] - e[0], w[1] - e[1], w[2] - e[2]];
+            VisitFigures {
+                time_s: v.time_s,
+                x: w[0],
+                y: w[1],
+                z: w[2],
+                error_m: nearest(links, w).map_or(f64::INFINITY, |(_, d)| d),
+                nav_error_m: e[0].hypot(e[1]),
+                error_nav_frame_m: nearest(links, in_nav_frame).map_or(f64::INFINITY, |(_, d)| d),
+            }
+        })
+        .collect();
+    let visit_errors: Vec<f64> = visits
+        .iter()
+        .map(|v| v.error_nav_frame_m)
+        .filter(|e| e.is_finite())
+        .collect();
+
     let cross_of = |keep: &dyn Fn(&TrackSample) -> bool| -> Vec<f64> {
         track
             .iter()
@@ -283,6 +344,8 @@ pub fn compute(
         false_waypoints,
         mean_waypoint_error_m,
         mean_waypoint_error_nav_corrected_m: mean(&corrected_wp),
+        mean_visit_error_nav_frame_m: mean(&visit_errors),
+        visits,
         nav_error_at_detections_mean_m: mean(&nav_errors),
         nav_error_at_detections_max_m: nav_errors.iter().copied().max_by(f64::total_cmp),
         cross_track_rms_m,
@@ -322,7 +385,7 @@ mod tests {
             nav_error_ned_m: nav_error,
         })
         .collect();
-        let f = compute(&links, &[], &[], &dets, &[], 0.3);
+        let f = compute(&links, &[], &[], &dets, &[], &[], 0.3);
         assert_eq!(f.detections, 4);
         assert_eq!(f.false_detections, 1);
         assert_eq!(f.links_detected, 2);
@@ -353,7 +416,22 @@ mod tests {
             position_ned_m: p,
             nav_error_ned_m: Some([0.0, 0.1, 0.0]),
         });
-        let f = compute(&links, &line, &track, &dets, &wps, 0.3);
+        // Reached at 0.02 m from link 0 while the navigation was 0.1 m east: in the vehicle's
+        // frame the link was at (0, 0.1), 0.08 m from the waypoint.
+        let visits = [Visit {
+            time_s: 2.0,
+            waypoint_ned_m: [0.0, 0.02, 15.0],
+            nav_error_ned_m: [0.0, 0.1, 0.0],
+        }];
+        let f = compute(&links, &line, &track, &dets, &wps, &visits, 0.3);
+        assert_eq!(f.visits.len(), 1);
+        assert!((f.visits[0].error_m - 0.02).abs() < 1e-12);
+        assert!((f.visits[0].nav_error_m - 0.1).abs() < 1e-12);
+        assert!((f.visits[0].error_nav_frame_m - 0.08).abs() < 1e-12);
+        assert_eq!(
+            f.mean_visit_error_nav_frame_m,
+            Some(f.visits[0].error_nav_frame_m)
+        );
         assert_eq!(f.links_visited, 2); // the track ends at 0.6 m: link 2 at 1.0 m is not reached
         assert_eq!(f.false_waypoints, 1);
         assert!((f.waypoints[0].error_m - 0.02).abs() < 1e-12);

@@ -11,13 +11,17 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use anyhow::Context;
-use catena_bus::msg::{LinkDetections, SimTruth, Waypoints};
+use catena_bus::msg::{LinkDetections, NavState, SimTruth, Waypoints};
 use catena_sim::truth::GroundTruth;
 use catena_sim::world::World;
 use serde::Serialize;
 
 use canvas::Canvas;
-use metrics::{Detection, Figures, TrackSample, TrueLink};
+use metrics::{Detection, Figures, TrackSample, TrueLink, Visit};
+
+/// Two waypoints of consecutive `planner/waypoints` messages closer than this are one, m
+/// (a recomputation or a landmark correction moves a waypoint by a few cm per message).
+const SAME_WAYPOINT_M: f64 = 0.15;
 
 /// Collects what the report needs while the mission runs.
 pub struct Collector {
@@ -34,6 +38,12 @@ pub struct Collector {
     /// chain, and the cross-track figures start.
     on_chain_since_s: Option<f64>,
     last_waypoints: Option<Waypoints>,
+    /// The latest valid navigation estimate: stamp (ns) and position (NED m).
+    last_nav: Option<(u64, [f64; 3])>,
+    /// Waypoints flagged visited whose navigation error awaits the truth of the nav stamp:
+    /// (bus time s, waypoint, nav stamp ns, nav position).
+    pending_visits: Vec<(f64, [f64; 3], u64, [f64; 3])>,
+    visits: Vec<Visit>,
     failure_message: Option<String>,
     visit_tolerance_m: f64,
 }
@@ -72,6 +82,9 @@ impl Collector {
             frame_truth: BTreeMap::new(),
             on_chain_since_s: None,
             last_waypoints: None,
+            last_nav: None,
+            pending_visits: Vec::new(),
+            visits: Vec::new(),
             failure_message: None,
             visit_tolerance_m,
         })
@@ -80,6 +93,20 @@ impl Collector {
     /// `following`: the mission is in a chain-following phase; `turning`: that phase is a
     /// turn-around.
     pub fn on_truth(&mut self, t: &SimTruth, following: bool, turning: bool) {
+        let stamp_ns = t.header.stamp_ns;
+        let (ready, waiting): (Vec<_>, Vec<_>) = self
+            .pending_visits
+            .drain(..)
+            .partition(|&(_, _, nav_ns, _)| nav_ns <= stamp_ns);
+        self.pending_visits = waiting;
+        for (time_s, waypoint_ned_m, _, nav) in ready {
+            let p = t.position_ned_m;
+            self.visits.push(Visit {
+                time_s,
+                waypoint_ned_m,
+                nav_error_ned_m: [nav[0] - p[0], nav[1] - p[1], nav[2] - p[2]],
+            });
+        }
         // The first truth message that reports a frame is the one of the step it was rendered in.
         self.frame_truth
             .entry(t.fls_frame_index)
@@ -117,9 +144,43 @@ impl Collector {
         }
     }
 
+    pub fn on_nav(&mut self, n: &NavState) {
+        if n.valid == 1 {
+            self.last_nav = Some((n.header.stamp_ns, n.position_ned_m));
+        }
+    }
+
+    /// A visit is a waypoint flagged visited whose nearest waypoint of the previous message
+    /// (within [`SAME_WAYPOINT_M`]) was not: a waypoint born visited where a visited one
+    /// vanished in a recomputation is not a new visit.
     pub fn on_waypoints(&mut self, w: &Waypoints) {
         if self.on_chain_since_s.is_none() && w.as_slice().iter().any(|p| p.visited == 1) {
             self.on_chain_since_s = Some(w.header.stamp_s());
+        }
+        if let (Some(prev), Some((nav_ns, nav))) = (&self.last_waypoints, self.last_nav) {
+            for p in w.as_slice().iter().filter(|p| p.visited == 1) {
+                let before = prev
+                    .as_slice()
+                    .iter()
+                    .map(|q| {
+                        (
+                            q,
+                            metrics::horizontal_distance(q.position_ned_m, p.position_ned_m),
+                        )
+                    })
+                    .filter(|(_, d)| *d <= SAME_WAYPOINT_M)
+                    .min_by(|a, b| a.1.total_cmp(&b.1));
+                if let Some((q, _)) = before {
+                    if q.visited == 0 {
+                        self.pending_visits.push((
+                            w.header.stamp_s(),
+                            p.position_ned_m,
+                            nav_ns,
+                            nav,
+                        ));
+                    }
+                }
+            }
         }
         self.last_waypoints = Some(*w);
     }
@@ -161,6 +222,7 @@ impl Collector {
             &self.track,
             &self.detections,
             &self.waypoints_ned(),
+            &self.visits,
             self.visit_tolerance_m,
         )
     }
