@@ -16,7 +16,7 @@ pub fn kind(link: Shared) -> LeafKind {
         "Watch the trajectory planner; runs while it publishes waypoints, fails planner_silent when it stops",
         move |_| Ok(Box::new(ComputeWaypoints { link: link.clone(), started_s: 0.0 })),
     )
-    .port(PortSpec::input("timeout_s", PortType::F64, "longest silence accepted, s").with_default(5.0))
+    .port(PortSpec::input("timeout_s", PortType::F64, "longest silence accepted, s").with_default(5.0).with_range(0.01, 1e6))
     .port(PortSpec::output("waypoints", PortType::I64, "number of link waypoints"))
 }
 

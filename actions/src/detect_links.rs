@@ -16,7 +16,7 @@ pub fn kind(link: Shared) -> LeafKind {
         "Watch the FLS link detector; runs while it delivers results, fails perception_silent when it stops",
         move |_| Ok(Box::new(DetectLinks { link: link.clone(), started_s: 0.0 })),
     )
-    .port(PortSpec::input("timeout_s", PortType::F64, "longest silence accepted, s").with_default(5.0))
+    .port(PortSpec::input("timeout_s", PortType::F64, "longest silence accepted, s").with_default(5.0).with_range(0.01, 1e6))
     .port(PortSpec::output("links_detected", PortType::I64, "link detections received so far"))
 }
 

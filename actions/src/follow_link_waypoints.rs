@@ -38,12 +38,12 @@ pub fn kind(link: Shared) -> LeafKind {
             }))
         },
     )
-    .port(PortSpec::input("speed_m_s", PortType::F64, "following speed, m/s").with_default(0.1))
-    .port(PortSpec::input("altitude_m", PortType::F64, "altitude above the seabed, m").with_default(1.0))
-    .port(PortSpec::input("tolerance_m", PortType::F64, "arrival tolerance sent to the controller, m").with_default(0.3))
-    .port(PortSpec::input("settle_s", PortType::F64, "hold time at the last waypoint before succeeding, s").with_default(3.0))
-    .port(PortSpec::input("planner_timeout_s", PortType::F64, "fail when the planner is silent this long, s").with_default(5.0))
-    .port(PortSpec::input("route_hop_m", PortType::F64, "go to the current waypoint by the known waypoints when they are at most this far apart, m (0 = straight there)").with_default(1.2))
+    .port(PortSpec::input("speed_m_s", PortType::F64, "following speed, m/s").with_default(0.1).with_range(0.01, 1.0))
+    .port(PortSpec::input("altitude_m", PortType::F64, "altitude above the seabed, m").with_default(1.0).with_range(0.2, 100.0))
+    .port(PortSpec::input("tolerance_m", PortType::F64, "arrival tolerance sent to the controller, m").with_default(0.3).with_range(0.01, 10.0))
+    .port(PortSpec::input("settle_s", PortType::F64, "hold time at the last waypoint before succeeding, s").with_default(3.0).with_range(0.0, 3600.0))
+    .port(PortSpec::input("planner_timeout_s", PortType::F64, "fail when the planner is silent this long, s").with_default(5.0).with_range(0.01, 1e6))
+    .port(PortSpec::input("route_hop_m", PortType::F64, "go to the current waypoint by the known waypoints when they are at most this far apart, m (0 = straight there)").with_default(1.2).with_range(0.0, 1000.0))
     .port(PortSpec::output("current", PortType::I64, "index of the waypoint being approached"))
     .port(PortSpec::output("count", PortType::I64, "number of link waypoints"))
 }

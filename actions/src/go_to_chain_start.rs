@@ -35,12 +35,14 @@ pub fn kind(link: Shared) -> LeafKind {
     )
     .port(
         PortSpec::input("altitude_m", PortType::F64, "altitude above the seabed, m")
-            .with_default(1.0),
+            .with_default(1.0)
+    .with_range(0.2, 100.0),
     )
     .port(
-        PortSpec::input("speed_m_s", PortType::F64, "speed along the line, m/s").with_default(0.3),
+        PortSpec::input("speed_m_s", PortType::F64, "speed along the line, m/s").with_default(0.3)
+    .with_range(0.01, 1.0),
     )
-    .port(PortSpec::input("tolerance_m", PortType::F64, "arrival tolerance, m").with_default(0.3))
+    .port(PortSpec::input("tolerance_m", PortType::F64, "arrival tolerance, m").with_default(0.3).with_range(0.01, 10.0))
     .port(
         PortSpec::input(
             "standoff_m",

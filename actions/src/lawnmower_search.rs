@@ -57,10 +57,10 @@ pub fn kind(link: Shared) -> LeafKind {
         },
     )
     .port(PortSpec::input("area", PortType::Points2, "two opposite corners [[north, east], [north, east]] of the survey box, NED m").required())
-    .port(PortSpec::input("spacing_m", PortType::F64, "distance between survey legs, m").with_default(3.0))
-    .port(PortSpec::input("altitude_m", PortType::F64, "altitude above the seabed, m").with_default(1.0))
-    .port(PortSpec::input("speed_m_s", PortType::F64, "survey speed, m/s").with_default(0.3))
-    .port(PortSpec::input("tolerance_m", PortType::F64, "distance at which a survey waypoint counts as reached, m").with_default(0.5))
+    .port(PortSpec::input("spacing_m", PortType::F64, "distance between survey legs, m").with_default(3.0).with_range(0.1, 100.0))
+    .port(PortSpec::input("altitude_m", PortType::F64, "altitude above the seabed, m").with_default(1.0).with_range(0.2, 100.0))
+    .port(PortSpec::input("speed_m_s", PortType::F64, "survey speed, m/s").with_default(0.3).with_range(0.01, 1.0))
+    .port(PortSpec::input("tolerance_m", PortType::F64, "distance at which a survey waypoint counts as reached, m").with_default(0.5).with_range(0.01, 10.0))
 }
 
 impl LawnmowerSearch {

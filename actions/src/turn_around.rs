@@ -99,7 +99,8 @@ pub fn kind(link: Shared) -> LeafKind {
     )
     .port(
         PortSpec::input("angle_deg", PortType::F64, "rotation to each side, deg")
-            .with_default(45.0),
+            .with_default(45.0)
+    .with_range(0.0, 180.0),
     )
     .port(
         PortSpec::input(

@@ -21,7 +21,11 @@ pub fn kind(link: Shared) -> LeafKind {
             }))
         },
     )
-    .port(PortSpec::input("timeout_s", PortType::F64, "longest wait, s").with_default(30.0))
+    .port(
+        PortSpec::input("timeout_s", PortType::F64, "longest wait, s")
+            .with_default(30.0)
+            .with_range(0.01, 1e6),
+    )
     .port(
         PortSpec::input(
             "need_altitude",

@@ -179,17 +179,33 @@ fn following_fails_when_the_planner_goes_silent() {
 #[test]
 fn bad_routing_and_look_at_settings_fail_with_bad_input() {
     for yaml in [
-        "mission: t\nmain:\n  FollowLinkWaypoints: { route_hop_m: -1.0 }\n",
+        // Written at run time (a literal or an initial value out of range fails at load).
+        "mission: t\nmain:\n  FollowLinkWaypoints: { route_hop_m: \"{hop}\" }\n",
         "mission: t\nmain:\n  CenterLastLinkInView: { max_offset_deg: 90.0 }\n",
         "mission: t\nmain:\n  CenterLastLinkInView: { span_gap_m: -0.5 }\n",
     ] {
         let (mut t, link) = tree(yaml);
+        t.blackboard_mut().set("hop", -1.0);
         link.borrow_mut().on_waypoints(&waypoints(&[[1.0, 0.0]], 0));
         let r = t.tick(0.0);
         assert_eq!(r.status, Status::Failure, "{yaml}");
         let f = r.failure.unwrap();
         assert_eq!(f.code, "bad_input", "{yaml}");
     }
+    let reg = catena_actions::registry_with_link(&Rc::new(RefCell::new(VehicleLink::new())));
+    let e = Mission::from_source(
+        Path::new("test.yaml"),
+        "mission: t\nmain:\n  FollowLinkWaypoints: { route_hop_m: -1.0 }\n",
+        &reg,
+        &LoadOptions::default(),
+    )
+    .err()
+    .expect("caught at load")
+    .to_string();
+    assert!(
+        e.contains("test.yaml:3:39: error: port 'route_hop_m' of FollowLinkWaypoints: -1 is outside 0..=1000"),
+        "{e}"
+    );
 }
 
 #[test]

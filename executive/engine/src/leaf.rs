@@ -75,7 +75,9 @@ impl<'a> LeafCtx<'a> {
     /// `missing_input` if the key holds no value, `bad_input` if it has the wrong type.
     pub fn input<T: FromValue>(&self, name: &str) -> Result<T, Failure> {
         let p = self.port(name)?;
-        p.binding.get(self.bb, name).map_err(|f| f.at(self.path))
+        p.binding
+            .get_within(self.bb, name, p.range)
+            .map_err(|f| f.at(self.path))
     }
 
     /// Reads an optional input: `None` if it is not set or its key holds no value.
@@ -85,7 +87,7 @@ impl<'a> LeafCtx<'a> {
             None => Ok(None),
             Some(_) => p
                 .binding
-                .get(self.bb, name)
+                .get_within(self.bb, name, p.range)
                 .map(Some)
                 .map_err(|f| f.at(self.path)),
         }

@@ -186,6 +186,9 @@ pub struct PortSpec {
     /// An input that names a blackboard key: a bare word `key` means `"{key}"` (like
     /// `CheckBlackboard.key`). Reading it gives the key's value.
     pub key_ref: bool,
+    /// Inclusive bounds of a numeric input, in the port's unit: checked at load for literals
+    /// and for the initial values (`--set`) of the keys it reads, and at every read.
+    pub range: Option<(f64, f64)>,
     /// One line.
     pub doc: String,
 }
@@ -200,6 +203,7 @@ impl PortSpec {
             default: None,
             required: true,
             key_ref: false,
+            range: None,
             doc: doc.to_string(),
         }
     }
@@ -233,6 +237,16 @@ impl PortSpec {
         self.required = false;
         self
     }
+    /// Bounds a numeric input to `min..=max` (see [`PortSpec::range`]).
+    pub fn with_range(mut self, min: f64, max: f64) -> Self {
+        self.range = Some((min, max));
+        self
+    }
+    /// Checks a value for this port: its type, then its range.
+    pub fn check(&self, v: &Value) -> Result<(), String> {
+        self.ty.check(v)?;
+        check_range(self.range, v)
+    }
     /// Makes the port optional without a default (`ctx.opt_input` returns `None`).
     pub fn optional(mut self) -> Self {
         self.required = false;
@@ -246,6 +260,16 @@ impl PortSpec {
     /// Whether a bare word (not `"{key}"`) in this port names a key.
     pub fn takes_bare_key(&self) -> bool {
         self.key_ref || self.dir.writes()
+    }
+}
+
+/// `Ok` when `range` is `None`, `v` is not a number, or `v` lies within it.
+pub fn check_range(range: Option<(f64, f64)>, v: &Value) -> Result<(), String> {
+    match (range, v.as_f64()) {
+        (Some((lo, hi)), Some(x)) if !(lo..=hi).contains(&x) => {
+            Err(format!("{x} is outside {lo}..={hi}"))
+        }
+        _ => Ok(()),
     }
 }
 
@@ -295,18 +319,30 @@ impl Binding {
 
     /// Reads and converts; the failure says which port and key.
     pub fn get<T: FromValue>(&self, bb: &Blackboard, port: &str) -> Result<T, Failure> {
+        self.get_within(bb, port, None)
+    }
+
+    /// [`Binding::get`], and a number outside `range` is a `bad_input` failure.
+    pub fn get_within<T: FromValue>(
+        &self,
+        bb: &Blackboard,
+        port: &str,
+        range: Option<(f64, f64)>,
+    ) -> Result<T, Failure> {
         match self.value(bb) {
-            Some(v) => T::from_value(v).map_err(|e| {
-                Failure::new(
-                    "bad_input",
-                    match self {
-                        Binding::Key { key, .. } => {
-                            format!("port '{port}' (blackboard '{key}'): {e}")
-                        }
-                        _ => format!("port '{port}': {e}"),
-                    },
-                )
-            }),
+            Some(v) => check_range(range, v)
+                .and_then(|()| T::from_value(v))
+                .map_err(|e| {
+                    Failure::new(
+                        "bad_input",
+                        match self {
+                            Binding::Key { key, .. } => {
+                                format!("port '{port}' (blackboard '{key}'): {e}")
+                            }
+                            _ => format!("port '{port}': {e}"),
+                        },
+                    )
+                }),
             None => Err(self.missing(port)),
         }
     }
@@ -336,6 +372,8 @@ pub struct BoundPort {
     pub name: Arc<str>,
     pub dir: PortDir,
     pub ty: PortType,
+    /// See [`PortSpec::range`].
+    pub range: Option<(f64, f64)>,
     pub binding: Binding,
 }
 

@@ -104,7 +104,41 @@ fn registry(link: &Shared) -> Registry {
         .port(PortSpec::output("legs", PortType::F64, "legs driven")),
     )
     .unwrap();
+    r.register(
+        LeafKind::action("Cruise", "reads a bounded speed", |_| Ok(Box::new(Cruise)))
+            .port(PortSpec::input("speed_m_s", PortType::F64, "m/s").with_range(0.01, 1.0)),
+    )
+    .unwrap();
     r
+}
+
+struct Cruise;
+impl Leaf for Cruise {
+    fn start(&mut self, ctx: &mut LeafCtx<'_>) -> LeafResult {
+        let _: f64 = ctx.input("speed_m_s")?;
+        Ok(Status::Success)
+    }
+}
+
+#[test]
+fn a_value_out_of_its_port_range_at_run_time_is_bad_input() {
+    let reg = registry(&Rc::default());
+    let mut t = build(
+        "main: { Cruise: { speed_m_s: \"{v}\" } }",
+        &reg,
+        Mocks::new(),
+    );
+    t.blackboard_mut().set("v", 0.5);
+    assert_eq!(t.tick(0.0).status, Status::Success);
+    t.blackboard_mut().set("v", 2.0);
+    let f = t.tick(1.0).failure.expect("out of range");
+    assert_eq!(f.code.as_ref(), "bad_input");
+    assert!(
+        f.message
+            .contains("port 'speed_m_s' (blackboard 'v'): 2 is outside 0.01..=1"),
+        "{}",
+        f.message
+    );
 }
 
 fn build(yaml: &str, reg: &Registry, mocks: Mocks) -> Tree {

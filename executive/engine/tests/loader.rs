@@ -22,6 +22,14 @@ fn registry() -> Registry {
         .unwrap();
     r.register(k("AlwaysSuccess")).unwrap();
     r.register(
+        k("Follow").port(
+            PortSpec::input("speed_m_s", PortType::F64, "m/s")
+                .with_default(0.1)
+                .with_range(0.01, 1.0),
+        ),
+    )
+    .unwrap();
+    r.register(
         k("CheckBlackboard")
             .port(PortSpec::input_key("key", "key"))
             .port(
@@ -434,4 +442,40 @@ fn an_override_of_an_unused_key_is_a_warning() {
     .unwrap();
     let w: Vec<String> = m.warnings().iter().map(|d| d.to_string()).collect();
     assert_eq!(w, ["m.yaml:1:1: warning: initial value for 'altitud_m' given, but the mission does not use this key (did you mean 'altitude_m'?)"]);
+}
+
+#[test]
+fn a_number_out_of_its_port_range_fails_at_load_however_it_gets_there() {
+    // A literal.
+    let e = one_error("main: { Follow: { speed_m_s: 3 } }");
+    assert_eq!(
+        e,
+        "m.yaml:1:30: error: port 'speed_m_s' of Follow: 3 is outside 0.01..=1"
+    );
+    // The initial value of the key it reads (a `--set`).
+    let read = "blackboard: { v: 0.1 }\nmain: { Follow: { speed_m_s: \"{v}\" } }";
+    let with = |v: f64| {
+        let opts = LoadOptions::with_overrides(vec![("v".into(), v.into())]);
+        Mission::from_source(Path::new("m.yaml"), read, &registry(), &opts)
+    };
+    assert!(with(0.3).is_ok());
+    let e = with(-1.0).err().expect("out of range").to_string();
+    assert!(
+        e.contains("blackboard key 'v' starts as -1.0, but port 'speed_m_s' takes 0.01..=1"),
+        "{e}"
+    );
+    // Through a subtree port's default, two subtrees deep: the leaf's range bounds both ports.
+    let nested = "blackboard: { v: 5 }\nmain: Outer\nsubtrees:\n  Outer: { ports: { s: { type: f64, default: \"{v}\" } }, main: { Inner: { t: \"{s}\" } } }\n  Inner: { ports: { t: f64 }, main: { Follow: { speed_m_s: \"{t}\" } } }";
+    let e = one_error(nested);
+    assert!(
+        e.contains("blackboard key 'v' starts as 5, but port 's' takes 0.01..=1"),
+        "{e}"
+    );
+    assert!(load(&nested.replace("v: 5", "v: 0.2")).is_ok());
+    // A literal given to the subtree port.
+    let e = one_error("main: { Inner: { t: 2 } }\nsubtrees:\n  Inner: { ports: { t: f64 }, main: { Follow: { speed_m_s: \"{t}\" } } }");
+    assert!(
+        e.contains("port 't' of subtree Inner: 2 is outside 0.01..=1"),
+        "{e}"
+    );
 }

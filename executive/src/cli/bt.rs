@@ -263,6 +263,7 @@ pub fn nodes(a: NodesArgs) -> anyhow::Result<ExitCode> {
                         "type": p.ty.name(),
                         "required": p.required && p.default.is_none(),
                         "default": p.default,
+                        "range": p.range.map(|(lo, hi)| [lo, hi]),
                         "doc": p.doc,
                     })).collect::<Vec<_>>(),
                 })
@@ -289,7 +290,11 @@ pub fn nodes(a: NodesArgs) -> anyhow::Result<ExitCode> {
                 (None, true) => " (required)".to_string(),
                 (None, false) => " (optional)".to_string(),
             };
-            println!("    {dir} {}: {}{req}  {}", p.name, p.ty, p.doc);
+            let range = p
+                .range
+                .map(|(lo, hi)| format!(" in {lo}..={hi}"))
+                .unwrap_or_default();
+            println!("    {dir} {}: {}{req}{range}  {}", p.name, p.ty, p.doc);
         }
     }
     Ok(ExitCode::SUCCESS)

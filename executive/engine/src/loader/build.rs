@@ -139,6 +139,7 @@ impl Builder<'_> {
                 name: Arc::from(s.name.as_str()),
                 dir: s.dir,
                 ty: s.ty,
+                range: s.range,
                 binding,
             });
         }
@@ -158,6 +159,7 @@ impl Builder<'_> {
                 name: Arc::from(spec.name.as_str()),
                 dir: spec.dir,
                 ty: spec.ty,
+                range: None,
                 binding,
             });
         }

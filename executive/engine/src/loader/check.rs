@@ -87,6 +87,9 @@ pub(crate) struct Checker<'a> {
     pub own_nodes: BTreeMap<Option<String>, u64>,
     /// Where main's root is written.
     pub main_span: Option<Span>,
+    /// The range each subtree port must keep, from the ports inside that read it (see
+    /// [`Checker::infer_subtree_ranges`]), by (subtree, port).
+    pub subtree_ranges: BTreeMap<(String, String), (f64, f64)>,
 }
 
 struct TreeCtx<'s> {
@@ -109,6 +112,65 @@ impl<'a> Checker<'a> {
         v.extend(self.subtrees.keys().cloned());
         v.extend(self.mock_targets.iter().cloned());
         v
+    }
+
+    /// Bounds subtree ports by the ranges of the ports that read them inside (`speed_m_s:
+    /// "{speed_m_s}"` of a leaf bounded to 0.01..=1 bounds the subtree's `speed_m_s` alike,
+    /// and through it the key its default names): intersected over every reader, through
+    /// nested subtrees, so that a `--set` out of range fails at load, not when the leaf first
+    /// runs.
+    pub fn infer_subtree_ranges(&mut self) {
+        fn visit(
+            c: &Checker<'_>,
+            st: &SubtreeAst,
+            node: &NodeAst,
+            out: &mut BTreeMap<(String, String), (f64, f64)>,
+        ) {
+            let specs: Vec<PortSpec> = match lookup(c.registry, c.subtrees, c.mock_targets, node) {
+                Some(KindRef::Builtin(b)) => b.ports.clone(),
+                Some(KindRef::Leaf(l)) => l.ports().to_vec(),
+                Some(KindRef::Subtree(inner)) => inner
+                    .ports
+                    .iter()
+                    .map(|p| {
+                        let mut spec = p.spec.clone();
+                        let key = (inner.name.clone(), spec.name.clone());
+                        spec.range = spec.range.or(c.subtree_ranges.get(&key).copied());
+                        spec
+                    })
+                    .collect(),
+                _ => Vec::new(),
+            };
+            for spec in specs.iter().filter(|s| s.dir.reads()) {
+                let (Some(r), Some(p)) = (spec.range, node.param(&spec.name)) else {
+                    continue;
+                };
+                let Ok(Some(k)) = key_of(Some(spec), &p.value) else {
+                    continue;
+                };
+                if st.port(&k).is_some() {
+                    let e = out.entry((st.name.clone(), k)).or_insert(r);
+                    *e = (e.0.max(r.0), e.1.min(r.1));
+                }
+            }
+            for ch in &node.children {
+                visit(c, st, ch, out);
+            }
+        }
+        // Each pass carries ranges one subtree level up; nesting is bounded by the number of
+        // subtrees (recursion is reported elsewhere).
+        for _ in 0..=self.subtrees.len() {
+            let mut out = BTreeMap::new();
+            for st in self.subtrees.values() {
+                if let Some(m) = &st.main {
+                    visit(self, st, m, &mut out);
+                }
+            }
+            if out == self.subtree_ranges {
+                break;
+            }
+            self.subtree_ranges = out;
+        }
     }
 
     /// Checks one tree: `label` None for main, Some(subtree name) for a subtree.
@@ -171,8 +233,14 @@ impl<'a> Checker<'a> {
                 if let Some(u) = self.uses.get_mut(&t.label) {
                     u.push((s.name.clone(), node.kind_span.clone()));
                 }
+                let specs = s.ports.iter().map(|p| {
+                    let mut spec = p.spec.clone();
+                    let key = (s.name.clone(), spec.name.clone());
+                    spec.range = spec.range.or(self.subtree_ranges.get(&key).copied());
+                    spec
+                });
                 (
-                    Some(s.ports.iter().map(|p| p.spec.clone()).collect()),
+                    Some(specs.collect()),
                     Category::SubTree,
                     format!("subtree {}", s.name),
                 )
@@ -226,6 +294,21 @@ impl<'a> Checker<'a> {
                         self.err(&node.kind_span, msg);
                     }
                 }
+                // A port left out reads the key its default names ("{key}"), with the port's
+                // type: a `--set` of that key with the wrong type is caught here.
+                for s in specs {
+                    if !s.dir.reads() || node.param(&s.name).is_some() {
+                        continue;
+                    }
+                    let key = s
+                        .default
+                        .as_ref()
+                        .and_then(|d| d.as_str())
+                        .and_then(parse_key_ref);
+                    if let Some(k) = key {
+                        self.note_read(k, &node.kind_span, &s.ty, s.range, t, &s.name);
+                    }
+                }
                 if let Some(KindRef::Builtin(b)) = &kref {
                     if let Some(check) = b.check {
                         let lits: Vec<(&str, Option<Value>)> = specs
@@ -259,7 +342,7 @@ impl<'a> Checker<'a> {
                 // read and written.
                 for p in &node.params {
                     if let Ok(Some(k)) = key_of(None, &p.value) {
-                        self.note_read(&k, &p.value.span, &PortType::Any, t, "");
+                        self.note_read(&k, &p.value.span, &PortType::Any, None, t, "");
                         self.note_write(&k, t);
                     }
                 }
@@ -348,7 +431,7 @@ impl<'a> Checker<'a> {
                         let bare = syn.cmp.is_none();
                         for k in syn.keys() {
                             let ty = if bare { PortType::Bool } else { PortType::Any };
-                            self.note_read(k, &v.span, &ty, t, &p.name);
+                            self.note_read(k, &v.span, &ty, None, t, &p.name);
                         }
                     }
                     Err(e) => self.err(&v.span, format!("port '{}' of {label}: {e}", p.name)),
@@ -368,7 +451,7 @@ impl<'a> Checker<'a> {
             Err(e) => self.err(&v.span, format!("port '{}' of {label}: {e}", p.name)),
             Ok(Some(k)) => {
                 if spec.dir.reads() {
-                    self.note_read(&k, &v.span, &spec.ty, t, &p.name);
+                    self.note_read(&k, &v.span, &spec.ty, spec.range, t, &p.name);
                 }
                 if spec.dir.writes() {
                     self.note_write(&k, t);
@@ -384,14 +467,22 @@ impl<'a> Checker<'a> {
                             v.describe()
                         ),
                     );
-                } else if let Err(e) = spec.ty.check(&v.to_value()) {
+                } else if let Err(e) = spec.check(&v.to_value()) {
                     self.err(&v.span, format!("port '{}' of {label}: {e}", p.name));
                 }
             }
         }
     }
 
-    fn note_read(&mut self, k: &str, span: &Span, ty: &PortType, t: &TreeCtx<'_>, port: &str) {
+    fn note_read(
+        &mut self,
+        k: &str,
+        span: &Span,
+        ty: &PortType,
+        range: Option<(f64, f64)>,
+        t: &TreeCtx<'_>,
+        port: &str,
+    ) {
         if let Some(p) = t.scope.and_then(|s| s.port(k)) {
             if !p.spec.ty.compatible_with(ty) {
                 let msg = format!(
@@ -407,6 +498,12 @@ impl<'a> Checker<'a> {
                 let msg = format!(
                     "blackboard key '{k}' starts as {} {init}, but port '{port}' expects {ty}",
                     init.type_name()
+                );
+                self.err(span, msg);
+            } else if let (Some((lo, hi)), Err(_)) = (range, crate::ports::check_range(range, init))
+            {
+                let msg = format!(
+                    "blackboard key '{k}' starts as {init}, but port '{port}' takes {lo}..={hi}"
                 );
                 self.err(span, msg);
             }

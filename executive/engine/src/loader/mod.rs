@@ -263,7 +263,9 @@ impl Mission {
             leaf_kinds: BTreeMap::new(),
             own_nodes: BTreeMap::new(),
             main_span: docs[0].main.as_ref().map(|m| m.kind_span.clone()),
+            subtree_ranges: BTreeMap::new(),
         };
+        checker.infer_subtree_ranges();
         if let Some(main) = &docs[0].main {
             checker.check_tree(main, None, None);
         }
