@@ -51,12 +51,14 @@ pub fn load_mission(
 }
 
 /// Loads and checks a mission file (with `--set` overrides) without building it, printing
-/// its warnings; every load error comes back located.
+/// its warnings; every load error comes back located. An override of a key the mission does
+/// not use is an error here.
 pub fn check_mission(path: &Path, overrides: Vec<(String, Value)>) -> anyhow::Result<Mission> {
     let registry = catena_actions::standard_registry();
     let opts = LoadOptions {
         overrides,
         external_keys: EXTERNAL_KEYS.iter().map(|s| s.to_string()).collect(),
+        strict_overrides: true,
         ..Default::default()
     };
     let mission = Mission::load(path, &registry, &opts).map_err(|e| anyhow::anyhow!("{e}"))?;

@@ -150,4 +150,32 @@ fn run_refuses_a_misspelt_node_parameter_before_starting_anything() {
         );
         assert!(!out.exists(), "{set}: nothing written");
     }
+    // Mission values: a misspelt key, a wrong type, a number out of its port's range.
+    for (set, says) in [
+        (
+            "follow_sped_m_s=0.3",
+            "does not use this key (did you mean 'follow_speed_m_s'?)",
+        ),
+        (
+            "follow_speed_m_s=fast",
+            "blackboard key 'follow_speed_m_s' starts as string fast, but port 'speed_m_s' expects f64",
+        ),
+        (
+            "follow_speed_m_s=3",
+            "blackboard key 'follow_speed_m_s' starts as 3, but port 'speed_m_s' takes 0.01..=1",
+        ),
+    ] {
+        let o = catena(&[
+            "run",
+            "trees/horizontal.yaml",
+            "--set",
+            set,
+            "--out",
+            &out_s,
+        ]);
+        assert_eq!(o.status.code(), Some(1), "{set}");
+        let err = text(&o.stderr);
+        assert!(err.contains("trees/horizontal.yaml:") && err.contains(says), "{set}: {err}");
+        assert!(!out.exists(), "{set}: nothing written");
+    }
 }

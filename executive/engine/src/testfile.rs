@@ -494,6 +494,7 @@ pub fn run_test_source(path: &Path, text: &str, registry: &Registry) -> TestOutc
         overrides: overrides.clone(),
         mocks,
         external_keys: sets.values().flatten().map(|(k, _)| k.clone()).collect(),
+        strict_overrides: false,
     };
     let mission = match &tree_file {
         Some((f, _)) => {

@@ -31,6 +31,9 @@ pub struct LoadOptions {
     pub mocks: Mocks,
     /// Keys written from outside the tree (by the launcher), so reading them is no warning.
     pub external_keys: Vec<String>,
+    /// An override of a key the mission never uses is an error, not a warning (`catena run`:
+    /// a misspelt `--set` must not run the mission with the value it meant to change).
+    pub strict_overrides: bool,
 }
 
 impl LoadOptions {
@@ -291,7 +294,12 @@ impl Mission {
         let mut unused_overrides = Vec::new();
         for (k, _) in &opts.overrides {
             if !used.contains(k.as_str()) {
-                unused_overrides.push(Diagnostic::warning(
+                let diagnostic = if opts.strict_overrides {
+                    Diagnostic::error
+                } else {
+                    Diagnostic::warning
+                };
+                unused_overrides.push(diagnostic(
                     &Span::file_start(&docs[0].file),
                     format!(
                         "initial value for '{k}' given, but the mission does not use this key{}",
