@@ -128,11 +128,17 @@ fn run_refuses_a_misspelt_node_parameter_before_starting_anything() {
     let out = std::env::temp_dir().join(format!("catena-typo-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
     let out_s = out.display().to_string();
-    for (set, named) in [
-        ("navigator.landmark_stdx=0.1", "'landmark_stdx'"),
-        ("sim.fls_drop=2", "fls_drop"),
-        ("perception.det.grouping.imags=2", "imags"),
-        ("planner.bandwith_m=0.3", "'bandwith_m'"),
+    let node = "error: node '";
+    let mission = "trees/horizontal.yaml:";
+    for (set, says, names) in [
+        ("navigator.landmark_stdx=0.1", node, "'landmark_stdx'"),
+        ("sim.fls_drop=2", node, "fls_drop"),
+        ("perception.det.grouping.imags=2", node, "imags"),
+        ("planner.bandwith_m=0.3", node, "'bandwith_m'"),
+        // Mission values: a misspelt key, a wrong type, a number out of its port's range.
+        ("follow_sped_m_s=0.3", mission, "does not use this key (did you mean 'follow_speed_m_s'?)"),
+        ("follow_speed_m_s=fast", mission, "blackboard key 'follow_speed_m_s' starts as string fast, but port 'speed_m_s' expects f64"),
+        ("follow_speed_m_s=3", mission, "blackboard key 'follow_speed_m_s' starts as 3, but port 'speed_m_s' takes 0.01..=1"),
     ] {
         let o = catena(&[
             "run",
@@ -144,38 +150,7 @@ fn run_refuses_a_misspelt_node_parameter_before_starting_anything() {
         ]);
         assert_eq!(o.status.code(), Some(1), "{set}");
         let err = text(&o.stderr);
-        assert!(
-            err.contains("error: node '") && err.contains(named),
-            "{set}: {err}"
-        );
-        assert!(!out.exists(), "{set}: nothing written");
-    }
-    // Mission values: a misspelt key, a wrong type, a number out of its port's range.
-    for (set, says) in [
-        (
-            "follow_sped_m_s=0.3",
-            "does not use this key (did you mean 'follow_speed_m_s'?)",
-        ),
-        (
-            "follow_speed_m_s=fast",
-            "blackboard key 'follow_speed_m_s' starts as string fast, but port 'speed_m_s' expects f64",
-        ),
-        (
-            "follow_speed_m_s=3",
-            "blackboard key 'follow_speed_m_s' starts as 3, but port 'speed_m_s' takes 0.01..=1",
-        ),
-    ] {
-        let o = catena(&[
-            "run",
-            "trees/horizontal.yaml",
-            "--set",
-            set,
-            "--out",
-            &out_s,
-        ]);
-        assert_eq!(o.status.code(), Some(1), "{set}");
-        let err = text(&o.stderr);
-        assert!(err.contains("trees/horizontal.yaml:") && err.contains(says), "{set}: {err}");
+        assert!(err.contains(says) && err.contains(names), "{set}: {err}");
         assert!(!out.exists(), "{set}: nothing written");
     }
 }
