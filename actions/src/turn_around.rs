@@ -8,7 +8,17 @@
 //! is over, writing `new_links`: true as soon as the planner holds a waypoint not yet visited
 //! (it then stops turning early), false when the whole sweep found nothing. Fails `nav_unavailable` if there is no navigation estimate.
 //!
-//! With `backoff_m` > 0, a turn-around that starts on the last waypoint visited first backs
+//! With `backoff_m` > 0 and a single waypoint visited (the first link reached), the sweep on
+//! the spot comes first; when it saw links that gave no waypoint, and no new waypoint came,
+//! the vehicle backs straight off the way it came and sweeps again from there. Main job, seed
+//! 7: the vehicle reached the chain's first link heading 70 deg across the chain; from on top
+//! of it links 1-3 lay in the near blind zone, links 4 and 6 showed for a moment, and the
+//! mission ended with 1 of 13 links visited (13 of 13 with the second sweep). A sweep that saw
+//! nothing at all ends there, as before: backing off leaves the chain (seed 2 and the
+//! 20 %-drop run backed off that way, and their cross-track RMS went from 0.05 and 0.12 m to
+//! 0.56 and 0.63 m).
+//!
+//! With `backoff_m` > 0 and more waypoints visited, a turn-around that starts on the last one first backs
 //! off that far along the chain, over the links already followed, still facing the end, and
 //! sweeps from there. The FLS sees the seabed only from ~1.8 m ahead of the vehicle: from on
 //! top of the last link, the chain's continuation (the next links, or the links just past a
@@ -77,6 +87,14 @@ struct TurnAround {
     headings_rad: Vec<f64>,
     /// While dwelling longer: the heading that looks again at unconfirmed links.
     look_again_rad: Option<f64>,
+    /// With a single waypoint visited: the straight back-off path and the heading facing the
+    /// link, for a second sweep from there when the sweep on the spot finds nothing.
+    second_look: Option<(Vec<[f64; 3]>, f64)>,
+    /// The sweep saw links that are no waypoint yet.
+    saw_unconfirmed: bool,
+    /// The sweep's half-angle and step, rad.
+    angle_rad: f64,
+    step_rad: Option<f64>,
     stop: StopOnHalt,
 }
 
@@ -92,6 +110,10 @@ pub fn kind(link: Shared) -> LeafKind {
                 start_ned_m: [0.0; 3],
                 backoff_path: Vec::new(),
                 look_again_rad: None,
+                second_look: None,
+                saw_unconfirmed: false,
+                angle_rad: 0.0,
+                step_rad: None,
                 headings_rad: Vec::new(),
                 stop: StopOnHalt::default(),
             }))
@@ -180,9 +202,14 @@ fn direction_of_visited(visited: &[[f64; 3]], p: [f64; 3]) -> Option<f64> {
 /// at most [`BACKOFF_MAX_TURN_RAD`], so round a bend it stays on the chain. (The visit order
 /// jumps: a chain followed from the middle to one end, then from the middle to the other, has
 /// the two ends next to each other in it.) Where no waypoint qualifies it goes straight on.
+/// With a single waypoint visited (the first link reached, seen alone on the way in) it backs
+/// straight off behind the vehicle, the way it came: the chain's direction is unknown, and
+/// from on top of the link the links next to it lie in the near blind zone whichever way the
+/// chain goes. [`TurnAround`] takes that path only for a second sweep, when the sweep on the
+/// spot found nothing.
 /// The path holds the visited waypoints passed on the way, then the sweep point, at the
 /// vehicle's depth. `None`: sweep where the vehicle is (no back-off asked, not at the end of
-/// the visited waypoints, or no other visited waypoint within a hop).
+/// the visited waypoints, or no other visited waypoint within a hop of the last one).
 fn backoff_path(
     visited: &[[f64; 3]],
     p: [f64; 3],
@@ -239,7 +266,7 @@ fn backoff_path(
             path.push([w[0], w[1], p[2]]);
         }
     }
-    if !stepped {
+    if !stepped && visited.len() > 1 {
         return None;
     }
     let point = [at[0] + left * dir.0, at[1] + left * dir.1, p[2]];
@@ -249,6 +276,52 @@ fn backoff_path(
 }
 
 impl TurnAround {
+    /// The sweep's headings from the sweep point, facing `yaw0` (the end of the chain when
+    /// backed off): left then right in steps out to the half-angle, along the chain's axis
+    /// when the detections agree on it, and back to `yaw0`.
+    fn sweep_headings(&self, link: &crate::vehicle::VehicleLink, yaw0: f64) -> Vec<f64> {
+        let (angle, step) = (self.angle_rad, self.step_rad);
+        let backing_off = !self.backoff_path.is_empty();
+        let p = self.sweep_point();
+        let visited = link.visited_waypoints();
+        // NED yaw grows clockwise seen from above: left is a smaller heading. With a step,
+        // each side is swept in steps out to the full angle (left, then right).
+        let steps = match step {
+            Some(st) if st > 0.0 && st < angle => (angle / st).ceil() as usize,
+            _ => 1,
+        };
+        let side: Vec<f64> = (1..=steps)
+            .map(|k| angle * k as f64 / steps as f64)
+            .collect();
+        // Backed off, look at the end first: the chain most likely goes on straight.
+        let mut headings: Vec<f64> = backing_off
+            .then_some(wrap_pi(yaw0))
+            .into_iter()
+            .chain(side.iter().map(|a| wrap_pi(yaw0 - a)))
+            .chain(side.iter().map(|a| wrap_pi(yaw0 + a)))
+            .collect();
+        // Beyond the paper: when the detected links agree on the chain's direction, look
+        // along it too (after a survey crossing, the chain lies abeam, outside a +-45 deg
+        // sweep), unless a sweep heading already does (within AXIS_COVERED_RAD: the ARIS
+        // window is +-15 deg wide) or it is the way back to the links already followed.
+        let back = direction_of_visited(&visited, p);
+        if let Some(axis) = link.chain_axis_rad(RECENT_WINDOW_S) {
+            for h in [wrap_pi(axis), wrap_pi(axis + PI)] {
+                if back.is_some_and(|b| wrap_pi(h - b).abs() < BACK_RAD) {
+                    continue;
+                }
+                if headings
+                    .iter()
+                    .all(|&k| wrap_pi(k - h).abs() > AXIS_COVERED_RAD)
+                {
+                    headings.push(h);
+                }
+            }
+        }
+        headings.push(wrap_pi(yaw0));
+        headings
+    }
+
     fn set_stage(&mut self, stage: Stage, now: f64) {
         self.stage = stage;
         self.stage_since_s = now;
@@ -299,51 +372,28 @@ impl Leaf for TurnAround {
             };
             let visited = link.visited_waypoints();
             self.start_ned_m = nav.position_ned_m;
-            let (path, yaw0) = backoff_path(
+            let path = backoff_path(
                 &visited,
                 nav.position_ned_m,
                 nav.orientation_rad[2],
                 backoff_m,
-            )
-            .unwrap_or((Vec::new(), nav.orientation_rad[2]));
-            self.backoff_path = path;
-            let backing_off = !self.backoff_path.is_empty();
-            // NED yaw grows clockwise seen from above: left is a smaller heading. With a step,
-            // each side is swept in steps out to the full angle (left, then right).
-            let steps = match step {
-                Some(st) if st > 0.0 && st < angle => (angle / st).ceil() as usize,
-                _ => 1,
-            };
-            let side: Vec<f64> = (1..=steps)
-                .map(|k| angle * k as f64 / steps as f64)
-                .collect();
-            // Backed off, look at the end first: the chain most likely goes on straight.
-            self.headings_rad = backing_off
-                .then_some(wrap_pi(yaw0))
-                .into_iter()
-                .chain(side.iter().map(|a| wrap_pi(yaw0 - a)))
-                .chain(side.iter().map(|a| wrap_pi(yaw0 + a)))
-                .collect();
-            // Beyond the paper: when the detected links agree on the chain's direction, look
-            // along it too (after a survey crossing, the chain lies abeam, outside a +-45 deg
-            // sweep), unless a sweep heading already does (within AXIS_COVERED_RAD: the ARIS
-            // window is +-15 deg wide) or it is the way back to the links already followed.
-            let back = direction_of_visited(&visited, nav.position_ned_m);
-            if let Some(axis) = link.chain_axis_rad(RECENT_WINDOW_S) {
-                for h in [wrap_pi(axis), wrap_pi(axis + PI)] {
-                    if back.is_some_and(|b| wrap_pi(h - b).abs() < BACK_RAD) {
-                        continue;
-                    }
-                    if self
-                        .headings_rad
-                        .iter()
-                        .all(|&k| wrap_pi(k - h).abs() > AXIS_COVERED_RAD)
-                    {
-                        self.headings_rad.push(h);
-                    }
+            );
+            // The first link reached, alone: sweep on the spot first (the links next to it may
+            // lie beyond the near blind zone already), and back off only if that finds nothing.
+            self.second_look = None;
+            let (path, yaw0) = match path {
+                Some(p) if visited.len() == 1 => {
+                    self.second_look = Some(p);
+                    (Vec::new(), nav.orientation_rad[2])
                 }
-            }
-            self.headings_rad.push(wrap_pi(yaw0));
+                Some(p) => p,
+                None => (Vec::new(), nav.orientation_rad[2]),
+            };
+            self.backoff_path = path;
+            self.saw_unconfirmed = false;
+            self.angle_rad = angle;
+            self.step_rad = step;
+            self.headings_rad = self.sweep_headings(&link, yaw0);
         }
         self.set_stage(Stage::Stopping, ctx.now_s());
         self.running(ctx)
@@ -468,6 +518,7 @@ impl Leaf for TurnAround {
                     }
                     (n > 0).then(|| [sum[0] / n as f64, sum[1] / n as f64])
                 };
+                self.saw_unconfirmed |= unconfirmed.is_some();
                 let longest = dwell_s
                     * if unconfirmed.is_some() {
                         MAX_DWELLS
@@ -486,6 +537,14 @@ impl Leaf for TurnAround {
                 if now - since >= longest {
                     self.look_again_rad = None;
                     if i + 1 == self.headings_rad.len() {
+                        let second_look = self.second_look.take().filter(|_| self.saw_unconfirmed);
+                        if let Some((path, yaw0)) = second_look {
+                            self.backoff_path = path;
+                            let headings = self.sweep_headings(&self.link.borrow(), yaw0);
+                            self.headings_rad = headings;
+                            self.set_stage(Stage::BackingOff(0), now);
+                            return Ok(Status::Running);
+                        }
                         ctx.output("new_links", false)?;
                         return Ok(Status::Success);
                     }
@@ -560,10 +619,18 @@ mod tests {
         let p = path[1];
         assert!(p[0].abs() < 1e-9 && (p[1] - 0.5).abs() < 1e-9, "{p:?}");
         assert!((yaw - (-0.5f64).atan2(1.0)).abs() < 1e-9, "{yaw}");
-        // Away from the last waypoint, with one waypoint, or with no back-off: none.
+        // Away from the last waypoint, or with no back-off: none.
         assert!(backoff_path(&visited, [0.0, 0.0, 14.0], 0.0, 1.2).is_none());
-        assert!(backoff_path(&visited[..1], [0.0, 0.0, 14.0], 0.0, 1.2).is_none());
         assert!(backoff_path(&visited, [2.5, 0.0, 14.0], 0.0, 0.0).is_none());
+        // One waypoint: straight back behind the vehicle (heading east: west of it), facing it.
+        let (path, yaw) = backoff_path(&visited[..1], [0.1, 0.0, 14.0], PI / 2.0, 1.2).unwrap();
+        assert_eq!(path.len(), 1, "{path:?}");
+        let p = path[0];
+        assert!(
+            p[0].abs() < 1e-9 && (p[1] + 1.2).abs() < 1e-9 && p[2] == 14.0,
+            "{p:?}"
+        );
+        assert!((yaw - PI / 2.0).abs() < 1e-9, "{yaw}");
     }
 
     #[test]

@@ -512,17 +512,30 @@ fn turn_around_looks_longer_where_unconfirmed_links_show() {
 /// `new_waypoint_after` goals, when the planner publishes a new waypoint; and the leaf's
 /// `new_links`.
 fn backoff_goals(new_waypoint_after: Option<usize>) -> (Vec<(f64, f64, i64)>, Option<bool>) {
+    let visited = vec![[0.0, 0.0], [0.0, 0.5], [0.0, 1.0], [0.0, 1.5]];
+    backoff_goals_from(visited, new_waypoint_after, None)
+}
+
+/// [`backoff_goals`] with these waypoints visited (the vehicle on the last, heading east),
+/// and a link detected 2.5 m east of the last one, no waypoint, on every tick while the leaf
+/// is at goal `detect_at` (1 = the first).
+fn backoff_goals_from(
+    mut visited: Vec<[f64; 2]>,
+    new_waypoint_after: Option<usize>,
+    detect_at: Option<usize>,
+) -> (Vec<(f64, f64, i64)>, Option<bool>) {
     let (mut t, link) = tree(
         "mission: t\nmain:\n  Sequence:\n    children:\n      - TurnAround: { angle_deg: 30.0, step_deg: 15.0, backoff_m: 1.5, dwell_s: 0.5, new_links: \"{found}\" }\n",
     );
-    let mut visited = vec![[0.0, 0.0], [0.0, 0.5], [0.0, 1.0], [0.0, 1.5]];
     let east = 90f64.to_radians();
+    let n = visited.len() as u32;
+    let last = visited[visited.len() - 1];
     {
         let mut l = link.borrow_mut();
         l.set_time(1.0);
-        l.on_nav(&nav(0.0, 1.5, east));
+        l.on_nav(&nav(last[0], last[1], east));
         l.on_controller_status(&still());
-        l.on_waypoints(&waypoints(&visited, 4));
+        l.on_waypoints(&waypoints(&visited, n));
     }
     let mut goals: Vec<(f64, f64, i64)> = Vec::new();
     let mut time = 1.0;
@@ -531,6 +544,14 @@ fn backoff_goals(new_waypoint_after: Option<usize>) -> (Vec<(f64, f64, i64)>, Op
         link.borrow_mut().set_time(time);
         if t.tick(time).status != Status::Running {
             break;
+        }
+        if detect_at.is_some() && detect_at == Some(goals.len()) {
+            let mut d = LinkDetections {
+                count: 1,
+                ..Default::default()
+            };
+            d.detections[0].center_world_ned_m = [last[0], last[1] + 2.5, 15.0];
+            link.borrow_mut().on_detections(&d);
         }
         let Some(g) = link.borrow_mut().take_outbox().goal else {
             continue;
@@ -549,7 +570,7 @@ fn backoff_goals(new_waypoint_after: Option<usize>) -> (Vec<(f64, f64, i64)>, Op
                 .on_nav(&nav(g.pose[0], g.pose[1], g.pose[3]));
             if new_waypoint_after == Some(goals.len()) {
                 visited.push([0.0, 3.0]);
-                link.borrow_mut().on_waypoints(&waypoints(&visited, 4));
+                link.borrow_mut().on_waypoints(&waypoints(&visited, n));
             }
         }
     }
@@ -587,5 +608,45 @@ fn turn_around_that_backed_off_comes_back_the_same_way_when_it_finds_links() {
     let (goals, found) = backoff_goals(Some(3));
     let back = [(0.0, 0.5, 90), (0.0, 1.0, 90), (0.0, 1.5, 90)];
     assert_eq!(goals, [&BACK_OFF[..], &back[..]].concat());
+    assert_eq!(found, Some(true));
+}
+
+#[test]
+fn turn_around_at_the_only_waypoint_sweeps_on_the_spot_then_from_backed_off() {
+    // The first link reached, alone: the chain's direction is unknown. Sweep on the spot
+    // first; nothing at all in view: done.
+    let (goals, found) = backoff_goals_from(vec![[0.0, 1.5]], None, None);
+    let on_the_spot = [
+        (0.0, 1.5, 75),
+        (0.0, 1.5, 60),
+        (0.0, 1.5, 105),
+        (0.0, 1.5, 120),
+        (0.0, 1.5, 90),
+    ];
+    assert_eq!(goals, on_the_spot);
+    assert_eq!(found, Some(false));
+    // A link seen that gave no waypoint (the sweep looks longer there): back straight off
+    // the way the vehicle came (west), and sweep again from there, facing the link (east).
+    let (goals, found) = backoff_goals_from(vec![[0.0, 1.5]], None, Some(1));
+    let k = goals
+        .iter()
+        .position(|g| *g == (0.0, 0.0, 90))
+        .expect("backed off to 1.5 m west");
+    assert!(
+        goals[..k].iter().all(|g| (g.0, g.1) == (0.0, 1.5)),
+        "{goals:?}"
+    );
+    let after: Vec<i64> = goals[k..].iter().map(|g| g.2).collect();
+    assert!(
+        goals[k..].iter().all(|g| (g.0, g.1) == (0.0, 0.0)),
+        "{goals:?}"
+    );
+    // (Then along the axis of the detected link, north-south, and back to facing it.)
+    assert_eq!(after[..5], [90, 75, 60, 105, 120], "{goals:?}");
+    assert_eq!(after.last(), Some(&90), "{goals:?}");
+    assert_eq!(found, Some(false));
+    // A new waypoint during the sweep on the spot ends it there, with no back-off.
+    let (goals, found) = backoff_goals_from(vec![[0.0, 1.5]], Some(2), Some(1));
+    assert!(goals.iter().all(|g| (g.0, g.1) == (0.0, 1.5)), "{goals:?}");
     assert_eq!(found, Some(true));
 }
