@@ -204,7 +204,7 @@ fn twenty_percent_of_fls_frames_dropped_still_succeeds() {
 // `cargo test -p catena --test horizontal_mission -- --ignored`.
 
 #[test]
-#[ignore = "mean waypoint error <= 5 cm not met: the landmark map carries the navigation error of the first sighting (dead reckoning, 0.1-0.2 m; report: nav_error_at_detections_mean_m); seeds 1-3 give 0.148, 0.165 and 0.153 m"]
+#[ignore = "mean waypoint error <= 5 cm not met: the landmark map carries the navigation error of the first sighting (dead reckoning, 0.1-0.26 m; report: nav_error_at_detections_mean_m); seeds 1-3 give 0.148, 0.165 and 0.153 m, and 0.059, 0.061 and 0.069 m in the vehicle's own frame at the visits (mean_visit_error_nav_frame_m)"]
 fn the_main_job_meets_the_papers_targets() {
     let _g = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let (ok, r, dir) = run_mission("targets", &[]);
@@ -214,7 +214,7 @@ fn the_main_job_meets_the_papers_targets() {
 }
 
 #[test]
-#[ignore = "not met yet: the corner links and the links past the bend are found on some seeds only (14, 13 and 15 of 17 visited on seeds 1-3, no false waypoint), cross-track RMS 0.18-0.24 m (see the issue note)"]
+#[ignore = "not met yet: the corner links and the links past the bend are found on some seeds only (15, 13 and 14 of 17 visited on seeds 1-3; seed 1 has one false waypoint 0.64 m past the chain's end), cross-track RMS 0.18-0.20 m (see the issue note)"]
 fn a_sharp_bend_is_followed_through_turn_arounds() {
     let _g = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let (ok, r, dir) = run_mission("bend", &["--world", "harbor-horizontal-bend"]);
