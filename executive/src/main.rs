@@ -66,7 +66,14 @@ fn main() -> ExitCode {
     match result {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            // Load errors come located and already say `file:line:col: error: ...`.
+            let msg = format!("{e:#}");
+            let located = msg.lines().next().is_some_and(|l| l.contains(": error: "));
+            if located {
+                eprintln!("{msg}");
+            } else {
+                eprintln!("error: {msg}");
+            }
             ExitCode::FAILURE
         }
     }

@@ -151,6 +151,8 @@ fn run_refuses_a_misspelt_node_parameter_before_starting_anything() {
         assert_eq!(o.status.code(), Some(1), "{set}");
         let err = text(&o.stderr);
         assert!(err.contains(says) && err.contains(names), "{set}: {err}");
+        // Located once, not `error: trees/...: error: ...`.
+        assert!(!err.contains("error: trees/"), "{set}: {err}");
         assert!(!out.exists(), "{set}: nothing written");
     }
 }
