@@ -124,12 +124,6 @@ impl Leaf for FollowLinkWaypoints {
         let settle_s: f64 = ctx.input("settle_s")?;
         let timeout_s: f64 = ctx.input("planner_timeout_s")?;
         let route_hop_m: f64 = ctx.input("route_hop_m")?;
-        if !(route_hop_m.is_finite() && route_hop_m >= 0.0) {
-            return Err(ctx.failure(
-                "bad_input",
-                format!("route_hop_m must be finite and >= 0, got {route_hop_m}"),
-            ));
-        }
         let now = ctx.now_s();
         let mut link = self.link.borrow_mut();
         match link.waypoints_age_s() {

@@ -49,7 +49,8 @@ pub fn kind(link: Shared) -> LeafKind {
             PortType::F64,
             "stop this far short of the first waypoint, on the chain, facing it (0: on top of it), m",
         )
-        .with_default(0.0),
+        .with_default(0.0)
+        .with_range(0.0, 10.0),
     )
 }
 
@@ -74,12 +75,6 @@ fn standoff_point(first: [f64; 3], second: Option<[f64; 3]>, standoff_m: f64) ->
 impl Leaf for GoToChainStart {
     fn start(&mut self, ctx: &mut LeafCtx<'_>) -> LeafResult {
         let standoff_m: f64 = ctx.input("standoff_m")?;
-        if !(standoff_m.is_finite() && (0.0..=10.0).contains(&standoff_m)) {
-            return Err(ctx.failure(
-                "bad_input",
-                format!("standoff_m must be in [0, 10] m, got {standoff_m}"),
-            ));
-        }
         // The planner lists visited waypoints first, in the order they were visited.
         let visited = self.link.borrow().visited_waypoints();
         let (first, second) = (visited.first().copied(), visited.get(1).copied());

@@ -115,12 +115,6 @@ impl Leaf for LawnmowerSearch {
                 format!("area needs two corners, got {}", area.len()),
             ));
         }
-        if !spacing_m.is_finite() || spacing_m <= 0.0 {
-            return Err(ctx.failure(
-                "bad_input",
-                format!("spacing_m must be > 0, got {spacing_m}"),
-            ));
-        }
         let from = {
             let link = self.link.borrow();
             match link.nav() {

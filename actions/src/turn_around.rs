@@ -122,7 +122,7 @@ pub fn kind(link: Shared) -> LeafKind {
     .port(
         PortSpec::input("angle_deg", PortType::F64, "rotation to each side, deg")
             .with_default(45.0)
-    .with_range(0.0, 180.0),
+            .with_range(0.0, 180.0),
     )
     .port(
         PortSpec::input(
@@ -146,7 +146,8 @@ pub fn kind(link: Shared) -> LeafKind {
             PortType::F64,
             "on the last waypoint visited, first back off this far along the chain, facing the end (0 = sweep where it stands, the paper's turn-around), m",
         )
-        .with_default(0.0),
+        .with_default(0.0)
+        .with_range(0.0, 5.0),
     )
     .port(
         PortSpec::input(
@@ -350,12 +351,6 @@ impl Leaf for TurnAround {
         let angle = ctx.input::<f64>("angle_deg")?.to_radians();
         let step = ctx.opt_input::<f64>("step_deg")?.map(f64::to_radians);
         let backoff_m: f64 = ctx.input("backoff_m")?;
-        if !(backoff_m.is_finite() && (0.0..=5.0).contains(&backoff_m)) {
-            return Err(ctx.failure(
-                "bad_input",
-                format!("backoff_m must be in [0, 5] m, got {backoff_m}"),
-            ));
-        }
         if !(angle.is_finite() && angle > 0.0 && angle <= PI) {
             return Err(ctx.failure(
                 "bad_input",

@@ -93,20 +93,20 @@ impl Collector {
     /// `following`: the mission is in a chain-following phase; `turning`: that phase is a
     /// turn-around.
     pub fn on_truth(&mut self, t: &SimTruth, following: bool, turning: bool) {
-        let stamp_ns = t.header.stamp_ns;
-        let (ready, waiting): (Vec<_>, Vec<_>) = self
-            .pending_visits
-            .drain(..)
-            .partition(|&(_, _, nav_ns, _)| nav_ns <= stamp_ns);
-        self.pending_visits = waiting;
-        for (time_s, waypoint_ned_m, _, nav) in ready {
-            let p = t.position_ned_m;
-            self.visits.push(Visit {
-                time_s,
-                waypoint_ned_m,
-                nav_error_ned_m: [nav[0] - p[0], nav[1] - p[1], nav[2] - p[2]],
+        let (stamp_ns, p) = (t.header.stamp_ns, t.position_ned_m);
+        let visits = &mut self.visits;
+        self.pending_visits
+            .retain(|&(time_s, waypoint_ned_m, nav_ns, nav)| {
+                let ready = nav_ns <= stamp_ns;
+                if ready {
+                    visits.push(Visit {
+                        time_s,
+                        waypoint_ned_m,
+                        nav_error_ned_m: [nav[0] - p[0], nav[1] - p[1], nav[2] - p[2]],
+                    });
+                }
+                !ready
             });
-        }
         // The first truth message that reports a frame is the one of the step it was rendered in.
         self.frame_truth
             .entry(t.fls_frame_index)

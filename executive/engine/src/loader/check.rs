@@ -129,16 +129,7 @@ impl<'a> Checker<'a> {
             let specs: Vec<PortSpec> = match lookup(c.registry, c.subtrees, c.mock_targets, node) {
                 Some(KindRef::Builtin(b)) => b.ports.clone(),
                 Some(KindRef::Leaf(l)) => l.ports().to_vec(),
-                Some(KindRef::Subtree(inner)) => inner
-                    .ports
-                    .iter()
-                    .map(|p| {
-                        let mut spec = p.spec.clone();
-                        let key = (inner.name.clone(), spec.name.clone());
-                        spec.range = spec.range.or(c.subtree_ranges.get(&key).copied());
-                        spec
-                    })
-                    .collect(),
+                Some(KindRef::Subtree(inner)) => c.subtree_specs(inner),
                 _ => Vec::new(),
             };
             for spec in specs.iter().filter(|s| s.dir.reads()) {
@@ -171,6 +162,19 @@ impl<'a> Checker<'a> {
             }
             self.subtree_ranges = out;
         }
+    }
+
+    /// A subtree's port specs, each bounded by its inferred range unless it declares one.
+    fn subtree_specs(&self, st: &SubtreeAst) -> Vec<PortSpec> {
+        st.ports
+            .iter()
+            .map(|p| {
+                let mut spec = p.spec.clone();
+                let key = (st.name.clone(), spec.name.clone());
+                spec.range = spec.range.or(self.subtree_ranges.get(&key).copied());
+                spec
+            })
+            .collect()
     }
 
     /// Checks one tree: `label` None for main, Some(subtree name) for a subtree.
@@ -233,14 +237,8 @@ impl<'a> Checker<'a> {
                 if let Some(u) = self.uses.get_mut(&t.label) {
                     u.push((s.name.clone(), node.kind_span.clone()));
                 }
-                let specs = s.ports.iter().map(|p| {
-                    let mut spec = p.spec.clone();
-                    let key = (s.name.clone(), spec.name.clone());
-                    spec.range = spec.range.or(self.subtree_ranges.get(&key).copied());
-                    spec
-                });
                 (
-                    Some(specs.collect()),
+                    Some(self.subtree_specs(s)),
                     Category::SubTree,
                     format!("subtree {}", s.name),
                 )
