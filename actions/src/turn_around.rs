@@ -2,7 +2,12 @@
 //! the last waypoint is reached and no link is in view).
 //!
 //! When the recent link detections agree on the chain's direction, it also looks along the
-//! chain both ways, except back towards the waypoints already visited. At a heading where
+//! chain both ways, except back towards the waypoints already visited. With no recent
+//! detections, the direction is that of the last visited link's own detections, however old
+//! (the vehicle remembers [`crate::vehicle::LINK_MEMORY_S`] of them): bend world, seeds 4 and
+//! 6, the first link was reached from a survey leg square to the chain, 30-35 s after it was
+//! last seen; the sweep (+-90 deg about that heading) missed the chain's two directions and the
+//! mission ended with 3 and 9 of 17 links visited (7 and 17 with this). At a heading where
 //! links show that are no waypoint yet, it looks up to three times as long, so that the
 //! planner gets the detections it needs to confirm them. Always succeeds once the look-around
 //! is over, writing `new_links`: true as soon as the planner holds a waypoint not yet visited
@@ -32,7 +37,7 @@ use std::f64::consts::PI;
 use catena_engine::{Halt, Leaf, LeafCtx, LeafKind, LeafResult, PortSpec, PortType, Status};
 
 use crate::vehicle::{
-    horizontal_distance, wrap_pi, MotionRequest, Shared, StopOnHalt, RECENT_WINDOW_S,
+    horizontal_distance, wrap_pi, MotionRequest, Shared, StopOnHalt, LINK_MEMORY_S, RECENT_WINDOW_S,
 };
 
 /// A detection farther than this from every waypoint is a link not confirmed yet, m.
@@ -43,6 +48,10 @@ const UNCONFIRMED_M: f64 = 0.3;
 /// apart count), and the links stay well inside the ARIS window (+-15 deg).
 const MAX_DWELLS: f64 = 3.0;
 const LOOK_AGAIN_RAD: f64 = 0.105;
+
+/// The detections within this of the last visited waypoint are its link's own, m (less than
+/// half a pitch).
+const OWN_LINK_RADIUS_M: f64 = 0.25;
 
 /// A sweep heading this close to the chain's axis counts as looking along it, rad (5 deg).
 const AXIS_COVERED_RAD: f64 = 0.087;
@@ -306,7 +315,14 @@ impl TurnAround {
         // sweep), unless a sweep heading already does (within AXIS_COVERED_RAD: the ARIS
         // window is +-15 deg wide) or it is the way back to the links already followed.
         let back = direction_of_visited(&visited, p);
-        if let Some(axis) = link.chain_axis_rad(RECENT_WINDOW_S) {
+        // No recent detections to agree on it: the orientation of the last visited link, as
+        // detected whenever it was (the first link reached, after a survey crossing, was seen
+        // for the last time more than RECENT_WINDOW_S before the vehicle got on top of it).
+        let axis = link.chain_axis_rad(RECENT_WINDOW_S).or_else(|| {
+            let last = *visited.last()?;
+            link.chain_axis_near_rad(LINK_MEMORY_S, Some((last, OWN_LINK_RADIUS_M)))
+        });
+        if let Some(axis) = axis {
             for h in [wrap_pi(axis), wrap_pi(axis + PI)] {
                 if back.is_some_and(|b| wrap_pi(h - b).abs() < BACK_RAD) {
                     continue;

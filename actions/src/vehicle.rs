@@ -18,8 +18,13 @@ use catena_bus::msg::{
     Waypoints, YawMode,
 };
 
-/// How long detections are remembered for [`VehicleLink::recent_links`], s.
+/// The window of "recent" detections for [`VehicleLink::recent_links`], s.
 pub const RECENT_WINDOW_S: f64 = 30.0;
+/// Detections are remembered this long (for the chain's direction at a link visited a while
+/// ago, [`VehicleLink::chain_axis_near_rad`]), s ...
+pub const LINK_MEMORY_S: f64 = 600.0;
+/// ... and at most this many (the newest).
+const LINK_MEMORY_MAX: usize = 4000;
 
 /// Link orientations within this of each other agree on the chain's axis, rad (15 deg).
 pub const AXIS_AGREEMENT_RAD: f64 = 0.26;
@@ -72,7 +77,7 @@ pub struct VehicleLink {
     detection_messages: u64,
     /// Number of individual link detections received.
     links_detected: u64,
-    /// Link detections of the last [`RECENT_WINDOW_S`]: (bus time s, world position NED m,
+    /// Link detections of the last [`LINK_MEMORY_S`]: (bus time s, world position NED m,
     /// orientation of the link's long axis in the world, rad modulo pi).
     recent_links: VecDeque<(f64, [f64; 3], f64)>,
     motion: Option<MotionRequest>,
@@ -124,7 +129,7 @@ impl VehicleLink {
             }
         }
         while let Some(&(t, _, _)) = self.recent_links.front() {
-            if self.now_s - t > RECENT_WINDOW_S {
+            if self.now_s - t > LINK_MEMORY_S || self.recent_links.len() > LINK_MEMORY_MAX {
                 self.recent_links.pop_front();
             } else {
                 break;
@@ -183,7 +188,7 @@ impl VehicleLink {
     }
 
     /// World positions (NED m) of the link detections received in the last `window_s`
-    /// (at most [`RECENT_WINDOW_S`]).
+    /// (at most [`LINK_MEMORY_S`]).
     pub fn recent_links(&self, window_s: f64) -> impl Iterator<Item = [f64; 3]> + '_ {
         let now = self.now_s;
         self.recent_links

@@ -51,8 +51,18 @@ fn waypoints(points: &[[f64; 2]], current: u32) -> Waypoints {
 /// vehicle at the origin turning at once to every heading asked, and returns the headings asked
 /// in turn, in whole degrees.
 fn sweep_headings_deg(t: &mut Tree, link: &Shared, max_ticks: usize) -> Vec<i64> {
+    sweep_headings_deg_from(t, link, 1.0, max_ticks)
+}
+
+/// As [`sweep_headings_deg`], from `start_s`.
+fn sweep_headings_deg_from(
+    t: &mut Tree,
+    link: &Shared,
+    start_s: f64,
+    max_ticks: usize,
+) -> Vec<i64> {
     let mut headings: Vec<f64> = Vec::new();
-    let mut time = 1.0;
+    let mut time = start_s;
     for _ in 0..max_ticks {
         time += 0.5;
         link.borrow_mut().set_time(time);
@@ -318,6 +328,45 @@ fn turn_around_also_looks_along_the_detected_chain_axis() {
         vec![-45, 45, 70, -110, 0],
         "left, right, along the chain both ways, back"
     );
+}
+
+#[test]
+fn turn_around_takes_the_axis_from_the_visited_links_own_old_detections() {
+    // The first link reached after a survey crossing: its detections are older than the
+    // recent window (30 s) when the turn-around starts; their orientation still gives the axis.
+    let (mut t, link) =
+        tree("mission: t\nmain:\n  TurnAround: { angle_deg: 45.0, dwell_s: 0.5 }\n");
+    let axis = 70f64.to_radians();
+    {
+        let mut l = link.borrow_mut();
+        l.set_time(1.0);
+        l.on_detections(&detections_with_orientations(&[
+            ([0.05, 0.0], axis + 0.03),
+            ([-0.05, 0.05], axis - 0.03),
+            // Another link 2 m away, across: not the visited link's own.
+            ([2.0, 0.0], 0.0),
+        ]));
+        l.set_time(60.0);
+        l.on_nav(&nav(0.0, 0.0, 0.0));
+        l.on_controller_status(&still());
+        l.on_waypoints(&waypoints(&[[0.0, 0.0]], 1));
+    }
+    assert_eq!(
+        sweep_headings_deg_from(&mut t, &link, 60.0, 60),
+        vec![-45, 45, 70, -110, 0],
+        "along the link's axis both ways"
+    );
+    // Without them (forgotten after LINK_MEMORY_S), only the paper's left and right.
+    let (mut t, link) =
+        tree("mission: t\nmain:\n  TurnAround: { angle_deg: 45.0, dwell_s: 0.5 }\n");
+    {
+        let mut l = link.borrow_mut();
+        l.set_time(1.0);
+        l.on_nav(&nav(0.0, 0.0, 0.0));
+        l.on_controller_status(&still());
+        l.on_waypoints(&waypoints(&[[0.0, 0.0]], 1));
+    }
+    assert_eq!(sweep_headings_deg(&mut t, &link, 60), vec![-45, 45, 0]);
 }
 
 fn detections_with_orientations(points: &[([f64; 2], f64)]) -> LinkDetections {
