@@ -214,7 +214,7 @@ fn the_main_job_meets_the_papers_targets() {
 }
 
 #[test]
-#[ignore = "not met yet: the corner links and the links past the bend are found on some seeds only (15, 13 and 14 of 17 visited on seeds 1-3; seed 1 has one false waypoint 0.64 m past the chain's end), cross-track RMS 0.18-0.20 m (see the issue note)"]
+#[ignore = "not met yet: 15, 13, 14, 14, 5 and 17 of the 17 links visited on seeds 1-6 (two missed on the default seed 1), false waypoints 0, 3, 0, 2, 1, 0 (all but one of them the navigation drift, 0.3-0.6 m on seeds 2 and 4), cross-track RMS 0.19-0.76 m; seed 5 crosses the chain square three times in the survey without a detection and finds it only at its far end (see the issue note)"]
 fn a_sharp_bend_is_followed_through_turn_arounds() {
     let _g = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let (ok, r, dir) = run_mission("bend", &["--world", "harbor-horizontal-bend"]);

@@ -19,12 +19,31 @@
 //! `max_offset_deg` from the farthest link, which stays in view. Only across a gap: while the
 //! waypoints in view and the farthest link are one chain in hops of `span_gap_m`, the look-at
 //! is the paper's.
+//!
+//! Across such a gap, when the chain bends in it, the chain's straight continuation past the
+//! last waypoint visited counts as one of those waypoints: the point `lookahead_m` ahead of the
+//! vehicle on the line through that waypoint along its links' orientation (see
+//! [`continuation_point`]). Bend world, seed 3: from the third link a turn-around sweep saw the
+//! link just past the 70 deg corner, 3.4 m away; heading for it with the sonar on it, the five
+//! links before the corner stayed on the inside of the chord, outside the fan, and were never
+//! detected. Bend seeds 1-6: 14, 13, 14, 7, 5 and 17 of 17 links visited without it, 15, 13,
+//! 14, 14, 5 and 17 with it; the straight chain's runs are the same (its farthest link lies
+//! within 12 deg of the continuation).
 
 use catena_engine::{Leaf, LeafCtx, LeafKind, LeafResult, PortSpec, PortType, Status};
 
 use std::f64::consts::FRAC_PI_4;
 
-use crate::vehicle::{horizontal_distance, wrap_pi, Shared, RECENT_WINDOW_S};
+use crate::vehicle::{horizontal_distance, wrap_pi, Shared, LINK_MEMORY_S, RECENT_WINDOW_S};
+
+/// The links detected within this of the last visited waypoint give its orientation, m (less
+/// than half a pitch: that link's own detections).
+const OWN_LINK_RADIUS_M: f64 = 0.25;
+/// A visited waypoint within this of the last one is its neighbour on the chain, m.
+const NEIGHBOUR_M: f64 = 1.0;
+/// The continuation counts only when the farthest link lies at least this far off it, seen
+/// from the last visited waypoint, rad (12 deg; the chain bends in the gap).
+const BEND_MIN_RAD: f64 = 0.21;
 
 struct CenterLastLinkInView {
     link: Shared,
@@ -142,6 +161,55 @@ pub fn span_look_at(
     ]
 }
 
+/// The chain's straight continuation past the last visited waypoint `last` (NED m), whose
+/// links lie along `axis_rad` (modulo pi): the point `lookahead_m` beyond the vehicle's
+/// projection on that line. It points away from the visited waypoints next to `last` (within
+/// [`NEIGHBOUR_M`]), or, with none, towards `farthest`; `None` when neither says which way.
+pub fn continuation_point(
+    vehicle_ned_m: [f64; 3],
+    last_ned_m: [f64; 3],
+    axis_rad: f64,
+    visited: &[[f64; 3]],
+    farthest_ned_m: [f64; 3],
+    lookahead_m: f64,
+) -> Option<[f64; 3]> {
+    let (ux, uy) = (axis_rad.cos(), axis_rad.sin());
+    let along = |p: [f64; 3]| (p[0] - last_ned_m[0]) * ux + (p[1] - last_ned_m[1]) * uy;
+    let behind: f64 = visited
+        .iter()
+        .filter(|v| {
+            let d = horizontal_distance(**v, last_ned_m);
+            d > 0.05 && d <= NEIGHBOUR_M
+        })
+        .map(|v| along(*v))
+        .sum();
+    let sign = if behind.abs() > 1e-6 {
+        -behind.signum()
+    } else {
+        let a = along(farthest_ned_m);
+        if a.abs() < 1e-6 {
+            return None;
+        }
+        a.signum()
+    };
+    // The farthest link straight on (a gap on a straight chain): the paper's look-at sees the
+    // links in between already.
+    let (fx, fy) = (
+        farthest_ned_m[0] - last_ned_m[0],
+        farthest_ned_m[1] - last_ned_m[1],
+    );
+    let off_axis = wrap_pi(fy.atan2(fx) - (sign * uy).atan2(sign * ux)).abs();
+    if off_axis < BEND_MIN_RAD {
+        return None;
+    }
+    let t = sign * ((sign * along(vehicle_ned_m)).max(0.0) + lookahead_m);
+    Some([
+        last_ned_m[0] + t * ux,
+        last_ned_m[1] + t * uy,
+        farthest_ned_m[2],
+    ])
+}
+
 /// The look-at point: `farthest` (NED m), carried along the chain direction `axis_rad`
 /// (modulo pi) until it is `lookahead_m` from `vehicle` horizontally, on the side of the axis
 /// that points away from the vehicle. `farthest` itself when it is already that far, or when
@@ -228,11 +296,25 @@ impl Leaf for CenterLastLinkInView {
                     axis,
                     lookahead_m,
                 );
+                let visited = link.visited_waypoints();
+                let continuation = visited.last().and_then(|&last| {
+                    let axis =
+                        link.chain_axis_near_rad(LINK_MEMORY_S, Some((last, OWN_LINK_RADIUS_M)))?;
+                    continuation_point(
+                        nav.position_ned_m,
+                        last,
+                        axis,
+                        &visited,
+                        w.farthest_ned_m,
+                        lookahead_m,
+                    )
+                });
                 let unvisited = w
                     .as_slice()
                     .iter()
                     .filter(|p| p.visited == 0)
-                    .map(|p| p.position_ned_m);
+                    .map(|p| p.position_ned_m)
+                    .chain(continuation);
                 span_look_at(
                     nav.position_ned_m,
                     ahead,
@@ -252,8 +334,8 @@ impl Leaf for CenterLastLinkInView {
 
 #[cfg(test)]
 mod tests {
-    use super::{look_ahead_point, span_look_at};
-    use std::f64::consts::FRAC_PI_2;
+    use super::{continuation_point, look_ahead_point, span_look_at};
+    use std::f64::consts::{FRAC_PI_2, PI};
 
     fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
         ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
@@ -329,6 +411,37 @@ mod tests {
         let chain = [[2.0, 0.4, 10.0], [2.5, 0.2, 10.0]];
         let p = span_look_at(v, far, far, chain, 1.5, 1.2, 15f64.to_radians());
         assert!(dist(p, far) < 1e-12, "{p:?}");
+    }
+
+    #[test]
+    fn the_continuation_goes_on_past_the_last_link_away_from_the_visited_ones() {
+        let last = [0.0, 0.0, 15.0];
+        let visited = [[-0.5, 0.0, 15.0], last];
+        // Chain along north; the farthest link past a bend to the east, 2.8 m away.
+        let far = [2.0, 2.0, 15.2];
+        let p = continuation_point([0.3, 0.2, 14.0], last, 0.0, &visited, far, 2.0);
+        let p = p.expect("a continuation");
+        assert!(dist(p, [2.3, 0.0, 0.0]) < 1e-9 && p[2] == 15.2, "{p:?}");
+        // The axis given the other way round (modulo pi): the same point.
+        let q = continuation_point([0.3, 0.2, 14.0], last, PI, &visited, far, 2.0).unwrap();
+        assert!(dist(p, q) < 1e-9, "{q:?}");
+        // The farthest link straight on (a gap on a straight chain): none.
+        let straight = [3.0, 0.1, 15.0];
+        assert_eq!(
+            continuation_point([0.3, 0.2, 14.0], last, 0.0, &visited, straight, 2.0),
+            None
+        );
+        // No visited neighbour: towards the farthest link's side of the axis (here south);
+        // the vehicle not past the last link that way, the point is lookahead_m from it.
+        let south = [-3.0, -1.5, 15.0];
+        let p = continuation_point([0.3, 0.2, 14.0], last, 0.0, &[last], south, 2.0).unwrap();
+        assert!(dist(p, [-2.0, 0.0, 0.0]) < 1e-9, "{p:?}");
+        // ... and none when the farthest link is square to the axis.
+        let abeam = [0.0, 2.0, 15.0];
+        assert_eq!(
+            continuation_point([0.3, 0.2, 14.0], last, 0.0, &[last], abeam, 2.0),
+            None
+        );
     }
 
     #[test]
