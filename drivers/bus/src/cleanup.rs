@@ -9,7 +9,7 @@ use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, SystemTime};
 
-use iceoryx2::node::{Node, NodeState};
+use iceoryx2::node::{Node, NodeState, NodeView};
 use iceoryx2::prelude::*;
 
 use crate::error::BusError;
@@ -113,6 +113,12 @@ pub fn clean_namespace(namespace: &str) -> Result<CleanupReport, BusError> {
     let listed = Node::<ipc::Service>::list(&config, |state| {
         match state {
             NodeState::Alive(_) => report.alive_nodes += 1,
+            // A node killed before it wrote its details (its config among them): iceoryx2's
+            // cleanup would fall back to the global config, not this namespace's (and warn
+            // that no config file was loaded); the sweep below removes its files.
+            NodeState::Dead(dead) if dead.details().is_none() => {
+                tracing::debug!("namespace {namespace}: dead node without details");
+            }
             NodeState::Dead(dead) => match dead.try_remove_stale_resources() {
                 Ok(()) => report.dead_nodes_removed += 1,
                 Err(e) => {
