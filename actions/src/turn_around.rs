@@ -4,10 +4,10 @@
 //! When the recent link detections agree on the chain's direction, it also looks along the
 //! chain both ways, except back towards the waypoints already visited. With no recent
 //! detections, the direction is that of the last visited link's own detections, however old
-//! (the vehicle remembers [`crate::vehicle::LINK_MEMORY_S`] of them): bend world, seeds 4 and
-//! 6, the first link was reached from a survey leg square to the chain, 30-35 s after it was
-//! last seen; the sweep (+-90 deg about that heading) missed the chain's two directions and the
-//! mission ended with 3 and 9 of 17 links visited (7 and 17 with this). At a heading where
+//! (the vehicle remembers [`crate::vehicle::LINK_MEMORY_S`] of them): bend world, seed 4, the
+//! first link was reached from a survey leg square to the chain, ~35 s after it was last seen;
+//! the sweep (+-90 deg about that heading) missed the chain's two directions and the mission
+//! ended with 3 of 17 links visited (7 with this; seed 6: 9 and 17). At a heading where
 //! links show that are no waypoint yet, it looks up to three times as long, so that the
 //! planner gets the detections it needs to confirm them. Always succeeds once the look-around
 //! is over, writing `new_links`: true as soon as the planner holds a waypoint not yet visited
