@@ -34,11 +34,7 @@ use catena_engine::{Leaf, LeafCtx, LeafKind, LeafResult, PortSpec, PortType, Sta
 
 use std::f64::consts::FRAC_PI_4;
 
-use crate::vehicle::{horizontal_distance, wrap_pi, Shared, LINK_MEMORY_S, RECENT_WINDOW_S};
-
-/// The links detected within this of the last visited waypoint give its orientation, m (less
-/// than half a pitch: that link's own detections).
-const OWN_LINK_RADIUS_M: f64 = 0.25;
+use crate::vehicle::{horizontal_distance, wrap_pi, Shared, RECENT_WINDOW_S};
 /// A visited waypoint within this of the last one is its neighbour on the chain, m.
 const NEIGHBOUR_M: f64 = 1.0;
 /// The continuation counts only when the farthest link lies at least this far off it, seen
@@ -296,10 +292,8 @@ impl Leaf for CenterLastLinkInView {
                     axis,
                     lookahead_m,
                 );
-                let visited = link.visited_waypoints();
-                let continuation = visited.last().and_then(|&last| {
-                    let axis =
-                        link.chain_axis_near_rad(LINK_MEMORY_S, Some((last, OWN_LINK_RADIUS_M)))?;
+                let continuation = link.last_visited_link_axis().and_then(|(last, axis)| {
+                    let visited = link.visited_waypoints();
                     continuation_point(
                         nav.position_ned_m,
                         last,

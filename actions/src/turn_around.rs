@@ -37,7 +37,7 @@ use std::f64::consts::PI;
 use catena_engine::{Halt, Leaf, LeafCtx, LeafKind, LeafResult, PortSpec, PortType, Status};
 
 use crate::vehicle::{
-    horizontal_distance, wrap_pi, MotionRequest, Shared, StopOnHalt, LINK_MEMORY_S, RECENT_WINDOW_S,
+    horizontal_distance, wrap_pi, MotionRequest, Shared, StopOnHalt, RECENT_WINDOW_S,
 };
 
 /// A detection farther than this from every waypoint is a link not confirmed yet, m.
@@ -48,10 +48,6 @@ const UNCONFIRMED_M: f64 = 0.3;
 /// apart count), and the links stay well inside the ARIS window (+-15 deg).
 const MAX_DWELLS: f64 = 3.0;
 const LOOK_AGAIN_RAD: f64 = 0.105;
-
-/// The detections within this of the last visited waypoint are its link's own, m (less than
-/// half a pitch).
-const OWN_LINK_RADIUS_M: f64 = 0.25;
 
 /// A sweep heading this close to the chain's axis counts as looking along it, rad (5 deg).
 const AXIS_COVERED_RAD: f64 = 0.087;
@@ -318,10 +314,9 @@ impl TurnAround {
         // No recent detections to agree on it: the orientation of the last visited link, as
         // detected whenever it was (the first link reached, after a survey crossing, was seen
         // for the last time more than RECENT_WINDOW_S before the vehicle got on top of it).
-        let axis = link.chain_axis_rad(RECENT_WINDOW_S).or_else(|| {
-            let last = *visited.last()?;
-            link.chain_axis_near_rad(LINK_MEMORY_S, Some((last, OWN_LINK_RADIUS_M)))
-        });
+        let axis = link
+            .chain_axis_rad(RECENT_WINDOW_S)
+            .or_else(|| link.last_visited_link_axis().map(|(_, a)| a));
         if let Some(axis) = axis {
             for h in [wrap_pi(axis), wrap_pi(axis + PI)] {
                 if back.is_some_and(|b| wrap_pi(h - b).abs() < BACK_RAD) {

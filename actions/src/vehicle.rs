@@ -25,6 +25,9 @@ pub const RECENT_WINDOW_S: f64 = 30.0;
 pub const LINK_MEMORY_S: f64 = 600.0;
 /// ... and at most this many (the newest).
 const LINK_MEMORY_MAX: usize = 4000;
+/// The detections within this of a visited waypoint are its link's own, m (less than half a
+/// pitch).
+const OWN_LINK_RADIUS_M: f64 = 0.25;
 
 /// Link orientations within this of each other agree on the chain's axis, rad (15 deg).
 pub const AXIS_AGREEMENT_RAD: f64 = 0.26;
@@ -246,6 +249,15 @@ impl VehicleLink {
             return None;
         }
         Some(0.5 * s.atan2(c))
+    }
+
+    /// The last visited waypoint (NED m) and the chain's axis there (rad, modulo pi): the
+    /// orientation of that link's own detections (within [`OWN_LINK_RADIUS_M`]), however old,
+    /// as long as they are remembered ([`LINK_MEMORY_S`]).
+    pub fn last_visited_link_axis(&self) -> Option<([f64; 3], f64)> {
+        let last = *self.visited_waypoints().last()?;
+        let axis = self.chain_axis_near_rad(LINK_MEMORY_S, Some((last, OWN_LINK_RADIUS_M)))?;
+        Some((last, axis))
     }
 
     /// Individual link detections received so far.
