@@ -15,13 +15,17 @@
 //!
 //! With `backoff_m` > 0 and a single waypoint visited (the first link reached), the sweep on
 //! the spot comes first; when it saw links that gave no waypoint, and no new waypoint came,
-//! the vehicle backs straight off the way it came and sweeps again from there. Main job, seed
-//! 7: the vehicle reached the chain's first link heading 70 deg across the chain; from on top
-//! of it links 1-3 lay in the near blind zone, links 4 and 6 showed for a moment, and the
-//! mission ended with 1 of 13 links visited (13 of 13 with the second sweep). A sweep that saw
-//! nothing at all ends there, as before: backing off leaves the chain (seed 2 and the
-//! 20 %-drop run backed off that way, and their cross-track RMS went from 0.05 and 0.12 m to
-//! 0.56 and 0.63 m).
+//! the vehicle backs off `backoff_m` from the link, away from the links it saw (along the
+//! link's own axis when that points their way), facing them, and sweeps again from there.
+//! Main job, seed 7: the vehicle reached the chain's end link heading 70 deg across the chain;
+//! from on top of it links 1-3 lay in the near blind zone, links 4 and 6 showed for a moment,
+//! and the mission ended with 1 of 13 links visited (13 of 13 with the second sweep). Backing
+//! off the way it came, the second sweep stood 2 m off the chain and confirmed nothing in
+//! 80 s (cross-track RMS 0.89 m); backing off along the chain, the links seen come into the
+//! middle of the window and stay there while the vehicle backs off (RMS 0.35 m). A sweep
+//! that saw nothing at all ends there, as before: backing off leaves the chain (seed 2 and
+//! the 20 %-drop run backed off that way, and their cross-track RMS went from 0.05 and 0.12 m
+//! to 0.56 and 0.63 m).
 //!
 //! With `backoff_m` > 0 and more waypoints visited, a turn-around that starts on the last one first backs
 //! off that far along the chain, over the links already followed, still facing the end, and
@@ -48,6 +52,10 @@ const UNCONFIRMED_M: f64 = 0.3;
 /// apart count), and the links stay well inside the ARIS window (+-15 deg).
 const MAX_DWELLS: f64 = 3.0;
 const LOOK_AGAIN_RAD: f64 = 0.105;
+
+/// The second look backs off along the first link's axis when the links seen lie within this
+/// of it, seen from the link, rad (30 deg); otherwise straight away from them.
+const TOWARD_SEEN_RAD: f64 = 0.52;
 
 /// A sweep heading this close to the chain's axis counts as looking along it, rad (5 deg).
 const AXIS_COVERED_RAD: f64 = 0.087;
@@ -93,12 +101,17 @@ struct TurnAround {
     /// While dwelling longer: the heading that looks again at unconfirmed links.
     look_again_rad: Option<f64>,
     /// With a single waypoint visited: the straight back-off path and the heading facing the
-    /// link, for a second sweep from there when the sweep on the spot finds nothing.
+    /// link, for a second sweep when the sweep on the spot finds nothing (taken only when
+    /// [`TurnAround::toward_unconfirmed`] gives no path).
     second_look: Option<(Vec<[f64; 3]>, f64)>,
-    /// The sweep saw links that are no waypoint yet.
+    /// The sweep saw links that are no waypoint yet: the sum of the mean positions seen at
+    /// each dwell (NED m, x y) and their count.
     saw_unconfirmed: bool,
+    unconfirmed_sum: ([f64; 2], usize),
     /// The sweep's half-angle and step, rad.
     angle_rad: f64,
+    /// The `backoff_m` port, m.
+    backoff_m: f64,
     step_rad: Option<f64>,
     stop: StopOnHalt,
 }
@@ -117,7 +130,9 @@ pub fn kind(link: Shared) -> LeafKind {
                 look_again_rad: None,
                 second_look: None,
                 saw_unconfirmed: false,
+                unconfirmed_sum: ([0.0; 2], 0),
                 angle_rad: 0.0,
+                backoff_m: 0.0,
                 step_rad: None,
                 headings_rad: Vec::new(),
                 stop: StopOnHalt::default(),
@@ -212,7 +227,8 @@ fn direction_of_visited(visited: &[[f64; 3]], p: [f64; 3]) -> Option<f64> {
 /// straight off behind the vehicle, the way it came: the chain's direction is unknown, and
 /// from on top of the link the links next to it lie in the near blind zone whichever way the
 /// chain goes. [`TurnAround`] takes that path only for a second sweep, when the sweep on the
-/// spot found nothing.
+/// spot found nothing, and only when the links it saw give no better direction
+/// ([`TurnAround::toward_unconfirmed`]).
 /// The path holds the visited waypoints passed on the way, then the sweep point, at the
 /// vehicle's depth. `None`: sweep where the vehicle is (no back-off asked, not at the end of
 /// the visited waypoints, or no other visited waypoint within a hop of the last one).
@@ -334,6 +350,45 @@ impl TurnAround {
         headings
     }
 
+    /// The second look's back-off (the first link reached, alone), when the sweep on the spot
+    /// saw links that gave no waypoint: straight away from them, along the link's own axis
+    /// when that points their way (within [`TOWARD_SEEN_RAD`]), `backoff_m` from the link,
+    /// facing it. From there the links seen lie 2-4 m ahead, mid-window, and they stay in view
+    /// while the vehicle backs off, from viewpoints farther apart than the planner's 0.2 m
+    /// (`VIEW_SEPARATION_M`), so the planner can confirm them. (Backing off the way it came
+    /// instead leaves the chain: main job, seed 7, the vehicle came to the chain's end link
+    /// square to the chain, backed off 2 m off the chain, and the sweep from there confirmed
+    /// nothing.) `None`: nothing seen, or seen within 0.5 m of the link, or no link to back
+    /// off from.
+    fn toward_unconfirmed(&self, z_m: f64) -> Option<(Vec<[f64; 3]>, f64)> {
+        let (sum, n) = self.unconfirmed_sum;
+        if n == 0 || self.backoff_m <= 0.0 {
+            return None;
+        }
+        let seen = [sum[0] / n as f64, sum[1] / n as f64];
+        let link = self.link.borrow();
+        let last = *link.visited_waypoints().last()?;
+        let (dx, dy) = (seen[0] - last[0], seen[1] - last[1]);
+        if dx.hypot(dy) < 0.5 {
+            return None;
+        }
+        let toward_seen = dy.atan2(dx);
+        let dir = match link.last_visited_link_axis() {
+            Some((_, axis)) => [axis, axis + PI]
+                .into_iter()
+                .map(wrap_pi)
+                .find(|a| wrap_pi(a - toward_seen).abs() <= TOWARD_SEEN_RAD)
+                .unwrap_or(toward_seen),
+            None => toward_seen,
+        };
+        let point = [
+            last[0] - self.backoff_m * dir.cos(),
+            last[1] - self.backoff_m * dir.sin(),
+            z_m,
+        ];
+        Some((vec![point], dir))
+    }
+
     fn set_stage(&mut self, stage: Stage, now: f64) {
         self.stage = stage;
         self.stage_since_s = now;
@@ -397,7 +452,9 @@ impl Leaf for TurnAround {
             };
             self.backoff_path = path;
             self.saw_unconfirmed = false;
+            self.unconfirmed_sum = ([0.0; 2], 0);
             self.angle_rad = angle;
+            self.backoff_m = backoff_m;
             self.step_rad = step;
             self.headings_rad = self.sweep_headings(&link, yaw0);
         }
@@ -525,6 +582,12 @@ impl Leaf for TurnAround {
                     (n > 0).then(|| [sum[0] / n as f64, sum[1] / n as f64])
                 };
                 self.saw_unconfirmed |= unconfirmed.is_some();
+                if let Some(c) = unconfirmed {
+                    let (sum, n) = &mut self.unconfirmed_sum;
+                    sum[0] += c[0];
+                    sum[1] += c[1];
+                    *n += 1;
+                }
                 let longest = dwell_s
                     * if unconfirmed.is_some() {
                         MAX_DWELLS
@@ -545,6 +608,8 @@ impl Leaf for TurnAround {
                     if i + 1 == self.headings_rad.len() {
                         let second_look = self.second_look.take().filter(|_| self.saw_unconfirmed);
                         if let Some((path, yaw0)) = second_look {
+                            let (path, yaw0) =
+                                self.toward_unconfirmed(position[2]).unwrap_or((path, yaw0));
                             self.backoff_path = path;
                             let headings = self.sweep_headings(&self.link.borrow(), yaw0);
                             self.headings_rad = headings;

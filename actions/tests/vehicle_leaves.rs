@@ -562,7 +562,7 @@ fn turn_around_looks_longer_where_unconfirmed_links_show() {
 /// `new_links`.
 fn backoff_goals(new_waypoint_after: Option<usize>) -> (Vec<(f64, f64, i64)>, Option<bool>) {
     let visited = vec![[0.0, 0.0], [0.0, 0.5], [0.0, 1.0], [0.0, 1.5]];
-    backoff_goals_from(visited, new_waypoint_after, None)
+    backoff_goals_from(visited, new_waypoint_after, None, [0.0, 2.5])
 }
 
 /// [`backoff_goals`] with these waypoints visited (the vehicle on the last, heading east),
@@ -572,6 +572,7 @@ fn backoff_goals_from(
     mut visited: Vec<[f64; 2]>,
     new_waypoint_after: Option<usize>,
     detect_at: Option<usize>,
+    seen_from_last_m: [f64; 2],
 ) -> (Vec<(f64, f64, i64)>, Option<bool>) {
     let (mut t, link) = tree(
         "mission: t\nmain:\n  Sequence:\n    children:\n      - TurnAround: { angle_deg: 30.0, step_deg: 15.0, backoff_m: 1.5, dwell_s: 0.5, new_links: \"{found}\" }\n",
@@ -599,7 +600,11 @@ fn backoff_goals_from(
                 count: 1,
                 ..Default::default()
             };
-            d.detections[0].center_world_ned_m = [last[0], last[1] + 2.5, 15.0];
+            d.detections[0].center_world_ned_m = [
+                last[0] + seen_from_last_m[0],
+                last[1] + seen_from_last_m[1],
+                15.0,
+            ];
             link.borrow_mut().on_detections(&d);
         }
         let Some(g) = link.borrow_mut().take_outbox().goal else {
@@ -664,7 +669,7 @@ fn turn_around_that_backed_off_comes_back_the_same_way_when_it_finds_links() {
 fn turn_around_at_the_only_waypoint_sweeps_on_the_spot_then_from_backed_off() {
     // The first link reached, alone: the chain's direction is unknown. Sweep on the spot
     // first; nothing at all in view: done.
-    let (goals, found) = backoff_goals_from(vec![[0.0, 1.5]], None, None);
+    let (goals, found) = backoff_goals_from(vec![[0.0, 1.5]], None, None, [0.0, 2.5]);
     let on_the_spot = [
         (0.0, 1.5, 75),
         (0.0, 1.5, 60),
@@ -674,9 +679,10 @@ fn turn_around_at_the_only_waypoint_sweeps_on_the_spot_then_from_backed_off() {
     ];
     assert_eq!(goals, on_the_spot);
     assert_eq!(found, Some(false));
-    // A link seen that gave no waypoint (the sweep looks longer there): back straight off
-    // the way the vehicle came (west), and sweep again from there, facing the link (east).
-    let (goals, found) = backoff_goals_from(vec![[0.0, 1.5]], None, Some(1));
+    // A link seen that gave no waypoint (the sweep looks longer there), ahead of the vehicle:
+    // back straight off away from it (west, the way the vehicle came), and sweep again from
+    // there, facing the link (east).
+    let (goals, found) = backoff_goals_from(vec![[0.0, 1.5]], None, Some(1), [0.0, 2.5]);
     let k = goals
         .iter()
         .position(|g| *g == (0.0, 0.0, 90))
@@ -694,8 +700,20 @@ fn turn_around_at_the_only_waypoint_sweeps_on_the_spot_then_from_backed_off() {
     assert_eq!(after[..5], [90, 75, 60, 105, 120], "{goals:?}");
     assert_eq!(after.last(), Some(&90), "{goals:?}");
     assert_eq!(found, Some(false));
+    // Seen north of the link, the vehicle heading east: the back-off goes south of the link
+    // (away from what it saw, not the way it came), facing north.
+    let (goals, found) = backoff_goals_from(vec![[0.0, 1.5]], None, Some(1), [2.5, 0.0]);
+    let k = goals
+        .iter()
+        .position(|g| *g == (-1.5, 1.5, 0))
+        .expect("backed off to 1.5 m south, facing north");
+    assert!(
+        goals[..k].iter().all(|g| (g.0, g.1) == (0.0, 1.5)),
+        "{goals:?}"
+    );
+    assert_eq!(found, Some(false));
     // A new waypoint during the sweep on the spot ends it there, with no back-off.
-    let (goals, found) = backoff_goals_from(vec![[0.0, 1.5]], Some(2), Some(1));
+    let (goals, found) = backoff_goals_from(vec![[0.0, 1.5]], Some(2), Some(1), [0.0, 2.5]);
     assert!(goals.iter().all(|g| (g.0, g.1) == (0.0, 1.5)), "{goals:?}");
     assert_eq!(found, Some(true));
 }
