@@ -200,6 +200,17 @@ fn twenty_percent_of_fls_frames_dropped_still_succeeds() {
     let _ = std::fs::remove_dir_all(dir);
 }
 
+#[test]
+fn a_sharp_bend_is_followed_through_turn_arounds() {
+    // The bent world (17 links, a 70 deg corner), the default seed: every link visited, across
+    // the gap of undetected links at the corner too (FollowLinkWaypoints goes by the corner).
+    let _g = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let (ok, r, dir) = run_mission("bend", &["--world", "harbor-horizontal-bend"]);
+    assert!(ok, "{}", summary(&r));
+    assert_followed_the_whole_chain(&r);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
 // The paper's targets (issue 6) not met: run them with
 // `cargo test -p catena --test horizontal_mission -- --ignored`.
 
@@ -210,15 +221,5 @@ fn the_main_job_meets_the_papers_targets() {
     let (ok, r, dir) = run_mission("targets", &[]);
     assert!(ok);
     assert_followed(&r);
-    let _ = std::fs::remove_dir_all(dir);
-}
-
-#[test]
-#[ignore = "not met yet: 15, 13, 14, 14, 5 and 17 of the 17 links visited on seeds 1-6 (two missed on the default seed 1), false waypoints 0, 3, 0, 2, 1, 0 (all but one of them the navigation drift, 0.3-0.6 m on seeds 2 and 4), cross-track RMS 0.19-0.76 m; seed 5 crosses the chain square three times in the survey without a detection and finds it only at its far end (see the issue note)"]
-fn a_sharp_bend_is_followed_through_turn_arounds() {
-    let _g = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
-    let (ok, r, dir) = run_mission("bend", &["--world", "harbor-horizontal-bend"]);
-    assert!(ok);
-    assert_followed_the_whole_chain(&r);
     let _ = std::fs::remove_dir_all(dir);
 }

@@ -12,6 +12,13 @@
 //! inside of a bend. The vehicle goes by the known waypoints (visited or not): the shortest
 //! path to it where a hop longer than `route_hop_m` (a gap of undetected links) counts double,
 //! so that it keeps to the chain it knows and crosses the shortest gaps.
+//!
+//! Across a gap where the chain bends (the links' own detected orientations on the two sides
+//! differ by [`CORNER_MIN_RAD`] or more), the way goes by the corner: the point where the two
+//! straight stretches, each along its links' axis, meet ([`corner_between`]). A chain lies in
+//! straight stretches between bends, and the links at a bend are the hardest to detect (bend
+//! world, seed 1: the corner link and its neighbours were never detected, and the straight
+//! hop across the gap passed 0.4 m inside the corner, missing them).
 
 use catena_engine::{Halt, Leaf, LeafCtx, LeafKind, LeafResult, PortSpec, PortType, Status};
 
@@ -23,7 +30,61 @@ const SETTLE_TOLERANCE_M: f64 = 0.1;
 struct FollowLinkWaypoints {
     link: Shared,
     all_visited_since_s: Option<f64>,
+    /// The gap being crossed: its far side (NED m), the corner on the way (if the chain bends
+    /// there) and whether the vehicle has reached it.
+    gap: Option<GapCrossing>,
     stop: StopOnHalt,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct GapCrossing {
+    to: [f64; 3],
+    corner: Option<[f64; 3]>,
+    corner_reached: bool,
+}
+
+/// The two sides of a gap count as a bend when their axes differ by this, rad (25 deg: the
+/// links of a straight, slack chain lie within about 10 deg of its line).
+pub const CORNER_MIN_RAD: f64 = 0.44;
+/// A corner closer than this to the straight hop is not worth the detour, m.
+const CORNER_MIN_DETOUR_M: f64 = 0.15;
+/// The gap crossed is the same while its far side moves less than this, m.
+const GAP_SAME_M: f64 = 0.3;
+
+/// The corner of a chain that bends across a gap: where the line through `v` along `axis_v`
+/// meets the line through `w` along `axis_w` (NED m, x y; axes in rad, modulo pi). `None`
+/// when the axes differ by less than [`CORNER_MIN_RAD`], or the meeting point is not between
+/// the two sides (farther from either than they are from each other, or behind either of
+/// them), or it lies within [`CORNER_MIN_DETOUR_M`] of the straight hop.
+pub fn corner_between(v: [f64; 2], axis_v: f64, w: [f64; 2], axis_w: f64) -> Option<[f64; 2]> {
+    let d = (axis_w - axis_v).rem_euclid(std::f64::consts::PI);
+    let bend = d.min(std::f64::consts::PI - d);
+    if bend < CORNER_MIN_RAD {
+        return None;
+    }
+    let (u1, u2) = ((axis_v.cos(), axis_v.sin()), (axis_w.cos(), axis_w.sin()));
+    // v + s u1 = w + t u2.
+    let det = u1.0 * (-u2.1) - u1.1 * (-u2.0);
+    if det.abs() < 1e-9 {
+        return None;
+    }
+    let (bx, by) = (w[0] - v[0], w[1] - v[1]);
+    let s = (bx * (-u2.1) - by * (-u2.0)) / det;
+    let x = [v[0] + s * u1.0, v[1] + s * u1.1];
+    let gap = bx.hypot(by);
+    let from_v = (x[0] - v[0], x[1] - v[1]);
+    let from_w = (x[0] - w[0], x[1] - w[1]);
+    let ahead_of_v = from_v.0 * bx + from_v.1 * by > 0.0;
+    let ahead_of_w = -(from_w.0 * bx + from_w.1 * by) > 0.0;
+    if !(ahead_of_v && ahead_of_w)
+        || from_v.0.hypot(from_v.1) > gap
+        || from_w.0.hypot(from_w.1) > gap
+    {
+        return None;
+    }
+    // Distance of the corner from the hop v-w.
+    let detour = (from_v.0 * by - from_v.1 * bx).abs() / gap.max(1e-9);
+    (detour >= CORNER_MIN_DETOUR_M).then_some(x)
 }
 
 pub fn kind(link: Shared) -> LeafKind {
@@ -34,6 +95,7 @@ pub fn kind(link: Shared) -> LeafKind {
             Ok(Box::new(FollowLinkWaypoints {
                 link: link.clone(),
                 all_visited_since_s: None,
+                gap: None,
                 stop: StopOnHalt::default(),
             }))
         },
@@ -111,9 +173,70 @@ pub fn next_on_route(
         .unwrap_or(target)
 }
 
+impl FollowLinkWaypoints {
+    /// The point to head for instead of `goal` when the vehicle at `p` crosses a gap (`goal`
+    /// more than `hop_m` away) where the chain bends: the corner, until the vehicle has been
+    /// within `reached_m` of it. The near side of the gap is the last visited waypoint, when
+    /// the vehicle is within `hop_m` of it as the crossing starts.
+    fn by_the_corner(
+        &mut self,
+        link: &crate::vehicle::VehicleLink,
+        p: [f64; 3],
+        goal: [f64; 3],
+        hop_m: f64,
+        reached_m: f64,
+    ) -> [f64; 3] {
+        if hop_m <= 0.0 || horizontal_distance(p, goal) <= hop_m {
+            self.gap = None;
+            return goal;
+        }
+        let same = self
+            .gap
+            .is_some_and(|g| horizontal_distance(g.to, goal) <= GAP_SAME_M);
+        if !same {
+            let corner = link
+                .last_visited_link_axis()
+                .filter(|(v, _)| horizontal_distance(*v, p) <= hop_m)
+                .and_then(|(v, axis_v)| {
+                    let axis_w = link.link_axis_at(goal)?;
+                    corner_between([v[0], v[1]], axis_v, [goal[0], goal[1]], axis_w)
+                })
+                .map(|x| [x[0], x[1], goal[2]]);
+            if let Some(x) = corner {
+                tracing::debug!(
+                    ?x,
+                    ?goal,
+                    "FollowLinkWaypoints: across the gap by the corner"
+                );
+            }
+            self.gap = Some(GapCrossing {
+                to: goal,
+                corner,
+                corner_reached: false,
+            });
+        }
+        let Some(g) = self.gap.as_mut() else {
+            return goal;
+        };
+        g.to = goal;
+        match g.corner {
+            Some(x) if !g.corner_reached => {
+                if horizontal_distance(p, x) <= reached_m {
+                    g.corner_reached = true;
+                    goal
+                } else {
+                    x
+                }
+            }
+            _ => goal,
+        }
+    }
+}
+
 impl Leaf for FollowLinkWaypoints {
     fn start(&mut self, ctx: &mut LeafCtx<'_>) -> LeafResult {
         self.all_visited_since_s = None;
+        self.gap = None;
         self.running(ctx)
     }
 
@@ -125,7 +248,8 @@ impl Leaf for FollowLinkWaypoints {
         let timeout_s: f64 = ctx.input("planner_timeout_s")?;
         let route_hop_m: f64 = ctx.input("route_hop_m")?;
         let now = ctx.now_s();
-        let mut link = self.link.borrow_mut();
+        let shared = self.link.clone();
+        let mut link = shared.borrow_mut();
         match link.waypoints_age_s() {
             Some(age) if age <= timeout_s => {}
             Some(age) => {
@@ -148,8 +272,11 @@ impl Leaf for FollowLinkWaypoints {
             self.all_visited_since_s = None;
             let w = wps.waypoints[wps.current as usize].position_ned_m;
             let known: Vec<[f64; 3]> = wps.as_slice().iter().map(|p| p.position_ned_m).collect();
-            let goal = match link.nav() {
-                Some(nav) => next_on_route(nav.position_ned_m, w, &known, route_hop_m, tolerance_m),
+            let goal = match link.nav().map(|n| n.position_ned_m) {
+                Some(p) => {
+                    let goal = next_on_route(p, w, &known, route_hop_m, tolerance_m);
+                    self.by_the_corner(&link, p, goal, route_hop_m, tolerance_m)
+                }
                 None => w,
             };
             link.request_motion(MotionRequest::Waypoint {
@@ -190,13 +317,31 @@ impl Leaf for FollowLinkWaypoints {
 
     fn halt(&mut self, ctx: &mut LeafCtx<'_>) -> Halt {
         self.all_visited_since_s = None;
+        self.gap = None;
         self.stop.halt(&mut self.link.borrow_mut(), ctx.path())
     }
 }
 
 #[cfg(test)]
 mod tests {
-    use super::next_on_route;
+    use super::{corner_between, next_on_route};
+
+    #[test]
+    fn the_corner_is_where_the_two_straight_stretches_meet() {
+        use std::f64::consts::FRAC_PI_2;
+        // East along x = 0 up to a corner at (0, 2), then north: the near side at (0, 1)
+        // (axis east), the far side at (1, 2) (axis north, given as the opposite direction:
+        // axes are modulo pi).
+        let x = corner_between([0.0, 1.0], FRAC_PI_2, [1.0, 2.0], std::f64::consts::PI)
+            .expect("a corner");
+        assert!(x[0].abs() < 1e-9 && (x[1] - 2.0).abs() < 1e-9, "{x:?}");
+        // A straight chain (the axes within 25 deg): none.
+        assert!(corner_between([0.0, 0.0], 0.0, [2.0, 0.3], 0.3).is_none());
+        // The lines meet behind the near side, away from the far one: none.
+        assert!(corner_between([0.0, 0.0], FRAC_PI_2, [2.0, 1.0], FRAC_PI_2 / 2.0).is_none());
+        // The corner next to the hop (the far side just past it): not worth the detour.
+        assert!(corner_between([0.0, 1.0], FRAC_PI_2, [0.1, 2.0], 0.0).is_none());
+    }
 
     #[test]
     fn a_far_waypoint_is_reached_along_the_chain_round_a_bend() {

@@ -256,8 +256,14 @@ impl VehicleLink {
     /// as long as they are remembered ([`LINK_MEMORY_S`]).
     pub fn last_visited_link_axis(&self) -> Option<([f64; 3], f64)> {
         let last = *self.visited_waypoints().last()?;
-        let axis = self.chain_axis_near_rad(LINK_MEMORY_S, Some((last, OWN_LINK_RADIUS_M)))?;
-        Some((last, axis))
+        Some((last, self.link_axis_at(last)?))
+    }
+
+    /// The chain's axis at the link waypoint `p` (NED m; rad, modulo pi): the orientation of
+    /// that link's own detections (within [`OWN_LINK_RADIUS_M`]), however old, as long as
+    /// they are remembered ([`LINK_MEMORY_S`]).
+    pub fn link_axis_at(&self, p: [f64; 3]) -> Option<f64> {
+        self.chain_axis_near_rad(LINK_MEMORY_S, Some((p, OWN_LINK_RADIUS_M)))
     }
 
     /// Individual link detections received so far.
