@@ -176,8 +176,11 @@ pub fn next_on_route(
 impl FollowLinkWaypoints {
     /// The point to head for instead of `goal` when the vehicle at `p` crosses a gap (`goal`
     /// more than `hop_m` away) where the chain bends: the corner, until the vehicle has been
-    /// within `reached_m` of it. The near side of the gap is the last visited waypoint, when
-    /// the vehicle is within `hop_m` of it as the crossing starts.
+    /// within `reached_m` of it, or within `hop_m` of the far side. The near side of the gap is
+    /// the last visited waypoint, when the vehicle is within `hop_m` of it as the crossing
+    /// starts. (A bend is an arc inside the corner of its two straight stretches: keeping on to
+    /// the corner point within 0.1 m, even within a hop of the far side, overshot it and lost
+    /// links on bend seeds 1-3: 17, 17, 15 -> 15, 15, 11 visited.)
     fn by_the_corner(
         &mut self,
         link: &crate::vehicle::VehicleLink,

@@ -187,6 +187,57 @@ fn following_fails_when_the_planner_goes_silent() {
 }
 
 #[test]
+fn following_crosses_a_gap_at_a_bend_by_the_corner() {
+    // Visited (0, 0), its link along east; the next waypoint (1, 1.5), past a gap of 1.8 m,
+    // its link along north: the two stretches meet at (0, 1.5), 1 m from the far side.
+    let (mut t, link) = tree("mission: t\nmain:\n  FollowLinkWaypoints: {}\n");
+    let east = 90f64.to_radians();
+    let goal_at = |t: &mut Tree, time: f64, p: [f64; 2]| {
+        let mut l = link.borrow_mut();
+        l.set_time(time);
+        l.on_nav(&nav(p[0], p[1], east));
+        l.on_waypoints(&waypoints(&[[0.0, 0.0], [1.0, 1.5]], 1));
+        drop(l);
+        assert_eq!(t.tick(time).status, Status::Running);
+        let g = link.borrow_mut().take_outbox().goal.unwrap();
+        ([g.pose[0], g.pose[1]], g.tolerance_m)
+    };
+    link.borrow_mut()
+        .on_detections(&detections_with_orientations(&[
+            ([0.02, 0.0], east),
+            ([-0.02, 0.01], east + 0.03),
+            ([1.0, 1.52], 0.0),
+            ([1.01, 1.5], 0.02),
+        ]));
+    let (g, _) = goal_at(&mut t, 1.0, [0.0, 0.0]);
+    assert!(
+        g[0].abs() < 0.05 && (g[1] - 1.5).abs() < 0.05,
+        "the corner: {g:?}"
+    );
+    // Within a hop of the far side: the far side (a bend is an arc inside the corner of its
+    // two straight stretches; heading on to the corner point overshoots it).
+    let (g, _) = goal_at(&mut t, 2.0, [0.0, 1.0]);
+    assert_eq!(g, [1.0, 1.5]);
+    // A straight chain across the same gap: straight there.
+    let (mut t2, link2) = tree("mission: t\nmain:\n  FollowLinkWaypoints: {}\n");
+    {
+        let mut l = link2.borrow_mut();
+        l.set_time(1.0);
+        l.on_detections(&detections_with_orientations(&[
+            ([0.0, 0.0], 0.98),
+            ([0.01, 0.0], 0.98),
+            ([1.0, 1.5], 0.98),
+            ([1.0, 1.51], 0.98),
+        ]));
+        l.on_nav(&nav(0.0, 0.0, east));
+        l.on_waypoints(&waypoints(&[[0.0, 0.0], [1.0, 1.5]], 1));
+    }
+    assert_eq!(t2.tick(1.0).status, Status::Running);
+    let g = link2.borrow_mut().take_outbox().goal.unwrap();
+    assert_eq!([g.pose[0], g.pose[1]], [1.0, 1.5]);
+}
+
+#[test]
 fn bad_routing_and_look_at_settings_fail_with_bad_input() {
     for yaml in [
         // Written at run time (a literal or an initial value out of range fails at load).
