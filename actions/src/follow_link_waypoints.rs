@@ -22,7 +22,7 @@
 
 use catena_engine::{Halt, Leaf, LeafCtx, LeafKind, LeafResult, PortSpec, PortType, Status};
 
-use crate::vehicle::{horizontal_distance, MotionRequest, Shared, StopOnHalt};
+use crate::vehicle::{horizontal_distance, wrap_pi, MotionRequest, Shared, StopOnHalt};
 
 /// The vehicle settles within this of the last waypoint before succeeding, m.
 const SETTLE_TOLERANCE_M: f64 = 0.1;
@@ -57,25 +57,21 @@ const GAP_SAME_M: f64 = 0.3;
 /// the two sides (farther from either than they are from each other, or behind either of
 /// them), or it lies within [`CORNER_MIN_DETOUR_M`] of the straight hop.
 pub fn corner_between(v: [f64; 2], axis_v: f64, w: [f64; 2], axis_w: f64) -> Option<[f64; 2]> {
-    let d = (axis_w - axis_v).rem_euclid(std::f64::consts::PI);
-    let bend = d.min(std::f64::consts::PI - d);
-    if bend < CORNER_MIN_RAD {
+    // Axes are modulo pi: doubled, their difference wraps like a direction's.
+    if 0.5 * wrap_pi(2.0 * (axis_w - axis_v)).abs() < CORNER_MIN_RAD {
         return None;
     }
+    let cross = |a: (f64, f64), b: (f64, f64)| a.0 * b.1 - a.1 * b.0;
     let (u1, u2) = ((axis_v.cos(), axis_v.sin()), (axis_w.cos(), axis_w.sin()));
-    // v + s u1 = w + t u2.
-    let det = u1.0 * (-u2.1) - u1.1 * (-u2.0);
-    if det.abs() < 1e-9 {
-        return None;
-    }
-    let (bx, by) = (w[0] - v[0], w[1] - v[1]);
-    let s = (bx * (-u2.1) - by * (-u2.0)) / det;
+    let b = (w[0] - v[0], w[1] - v[1]);
+    // v + s u1 = w + t u2 (the lines are not parallel: the axes differ by CORNER_MIN_RAD).
+    let s = cross(b, u2) / cross(u1, u2);
     let x = [v[0] + s * u1.0, v[1] + s * u1.1];
-    let gap = bx.hypot(by);
+    let gap = b.0.hypot(b.1);
     let from_v = (x[0] - v[0], x[1] - v[1]);
     let from_w = (x[0] - w[0], x[1] - w[1]);
-    let ahead_of_v = from_v.0 * bx + from_v.1 * by > 0.0;
-    let ahead_of_w = -(from_w.0 * bx + from_w.1 * by) > 0.0;
+    let ahead_of_v = from_v.0 * b.0 + from_v.1 * b.1 > 0.0;
+    let ahead_of_w = from_w.0 * b.0 + from_w.1 * b.1 < 0.0;
     if !(ahead_of_v && ahead_of_w)
         || from_v.0.hypot(from_v.1) > gap
         || from_w.0.hypot(from_w.1) > gap
@@ -83,7 +79,7 @@ pub fn corner_between(v: [f64; 2], axis_v: f64, w: [f64; 2], axis_w: f64) -> Opt
         return None;
     }
     // Distance of the corner from the hop v-w.
-    let detour = (from_v.0 * by - from_v.1 * bx).abs() / gap.max(1e-9);
+    let detour = cross(from_v, b).abs() / gap.max(1e-9);
     (detour >= CORNER_MIN_DETOUR_M).then_some(x)
 }
 

@@ -104,9 +104,8 @@ struct TurnAround {
     /// link, for a second sweep when the sweep on the spot finds nothing (taken only when
     /// [`TurnAround::toward_unconfirmed`] gives no path).
     second_look: Option<(Vec<[f64; 3]>, f64)>,
-    /// The sweep saw links that are no waypoint yet: the sum of the mean positions seen at
-    /// each dwell (NED m, x y) and their count.
-    saw_unconfirmed: bool,
+    /// Links that are no waypoint yet seen by the sweep: the sum of their mean positions at
+    /// each dwell that saw some (NED m, x y), and the number of those dwells.
     unconfirmed_sum: ([f64; 2], usize),
     /// The sweep's half-angle and step, rad.
     angle_rad: f64,
@@ -129,7 +128,6 @@ pub fn kind(link: Shared) -> LeafKind {
                 backoff_path: Vec::new(),
                 look_again_rad: None,
                 second_look: None,
-                saw_unconfirmed: false,
                 unconfirmed_sum: ([0.0; 2], 0),
                 angle_rad: 0.0,
                 backoff_m: 0.0,
@@ -451,7 +449,6 @@ impl Leaf for TurnAround {
                 None => (Vec::new(), nav.orientation_rad[2]),
             };
             self.backoff_path = path;
-            self.saw_unconfirmed = false;
             self.unconfirmed_sum = ([0.0; 2], 0);
             self.angle_rad = angle;
             self.backoff_m = backoff_m;
@@ -581,7 +578,6 @@ impl Leaf for TurnAround {
                     }
                     (n > 0).then(|| [sum[0] / n as f64, sum[1] / n as f64])
                 };
-                self.saw_unconfirmed |= unconfirmed.is_some();
                 if let Some(c) = unconfirmed {
                     let (sum, n) = &mut self.unconfirmed_sum;
                     sum[0] += c[0];
@@ -606,7 +602,10 @@ impl Leaf for TurnAround {
                 if now - since >= longest {
                     self.look_again_rad = None;
                     if i + 1 == self.headings_rad.len() {
-                        let second_look = self.second_look.take().filter(|_| self.saw_unconfirmed);
+                        let second_look = self
+                            .second_look
+                            .take()
+                            .filter(|_| self.unconfirmed_sum.1 > 0);
                         if let Some((path, yaw0)) = second_look {
                             let (path, yaw0) =
                                 self.toward_unconfirmed(position[2]).unwrap_or((path, yaw0));

@@ -251,9 +251,7 @@ impl VehicleLink {
         Some(0.5 * s.atan2(c))
     }
 
-    /// The last visited waypoint (NED m) and the chain's axis there (rad, modulo pi): the
-    /// orientation of that link's own detections (within [`OWN_LINK_RADIUS_M`]), however old,
-    /// as long as they are remembered ([`LINK_MEMORY_S`]).
+    /// The last visited waypoint (NED m) and the chain's axis there ([`Self::link_axis_at`]).
     pub fn last_visited_link_axis(&self) -> Option<([f64; 3], f64)> {
         let last = *self.visited_waypoints().last()?;
         Some((last, self.link_axis_at(last)?))
