@@ -274,6 +274,7 @@ json_struct!(Landmark {
     position_ne_m,
     std_m,
     updates,
+    id,
 });
 json_struct!(LandmarkMap {
     header,

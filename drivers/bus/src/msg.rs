@@ -717,6 +717,10 @@ pub struct Landmark {
     pub std_m: [f64; 2],
     /// Detections that updated the filter through it.
     pub updates: u32,
+    /// Identity of the landmark: given when it enters the filter, never reused by the same
+    /// navigator, so that a listener can tell how each landmark moved between two maps
+    /// (positions and order change as landmarks are corrected and dropped).
+    pub id: u32,
 }
 
 /// The navigation filter's chain landmarks (EKF-SLAM over the link centres, see

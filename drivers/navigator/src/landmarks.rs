@@ -45,6 +45,8 @@ pub(crate) struct LandmarkMeta {
     last_seen_ns: u64,
     /// Detections that updated the state through it.
     updates: u64,
+    /// Published identity ([`catena_bus::msg::Landmark::id`]).
+    id: u32,
 }
 
 /// Detections that may be a new landmark.
@@ -68,6 +70,8 @@ impl Candidate {
 #[derive(Debug, Clone, Default)]
 pub(crate) struct LandmarkMap {
     meta: Vec<LandmarkMeta>,
+    /// Identity of the next landmark.
+    next_id: u32,
     candidates: Vec<Candidate>,
     /// `(filter time ns, horizontal position minus the landmark corrections so far, |yaw
     /// rate| rad/s)`, oldest first: differences of the position are the dead-reckoned
@@ -222,6 +226,7 @@ impl Navigator {
                 position_ne_m: [f.x[i0] - pending[0], f.x[i1] - pending[1]],
                 std_m: [f.p[(i0, i0)].max(0.0).sqrt(), f.p[(i1, i1)].max(0.0).sqrt()],
                 updates: u32::try_from(self.landmarks.meta[j].updates).unwrap_or(u32::MAX),
+                id: self.landmarks.meta[j].id,
             };
         }
         msg.count = u32::try_from(n - first).unwrap_or(0);
@@ -481,9 +486,12 @@ impl Navigator {
         }
         f.x = x;
         f.p = p;
+        let id = self.landmarks.next_id;
+        self.landmarks.next_id = id.wrapping_add(1);
         self.landmarks.meta.push(LandmarkMeta {
             last_seen_ns: t_ns,
             updates: 0,
+            id,
         });
         tracing::debug!(
             north_m = world[0],

@@ -48,6 +48,9 @@ struct Outcome {
     max_jump_m: f64,
     landmarks: usize,
     landmark_positions: Vec<[f64; 2]>,
+    /// Identities of the published map at the end, in map order, and landmarks ever added.
+    landmark_ids: Vec<u32>,
+    landmarks_added: u64,
 }
 
 /// 100 s along the chain. `false_at`: one spurious detection at this world point every
@@ -189,6 +192,8 @@ fn follow_with(cfg: NavigatorConfig, seed: u64, false_at: Option<[f64; 2]>) -> O
         max_jump_m: max_jump,
         landmarks: nav.landmark_count(),
         landmark_positions: nav.landmark_positions(),
+        landmark_ids: nav.landmark_map().as_slice().iter().map(|l| l.id).collect(),
+        landmarks_added: nav.counters().landmarks_added,
     }
 }
 
@@ -260,4 +265,26 @@ fn landmarks_sit_on_the_links_and_a_lone_echo_never_becomes_one() {
             "the echo became a landmark"
         );
     }
+}
+
+#[test]
+fn a_landmark_keeps_its_identity_and_a_dropped_one_is_never_renamed() {
+    // Room for 3: the chain has more links, so the oldest are dropped as the vehicle goes.
+    let cfg = NavigatorConfig {
+        max_landmarks: 3,
+        ..Default::default()
+    };
+    let out = follow_with(cfg, 1, None);
+    assert!(out.landmarks_added > 3, "{}", out.landmarks_added);
+    assert_eq!(out.landmark_ids.len(), 3);
+    // Distinct, in the order they entered, the newest the last one given.
+    assert!(
+        out.landmark_ids.windows(2).all(|w| w[0] < w[1]),
+        "{:?}",
+        out.landmark_ids
+    );
+    assert_eq!(
+        u64::from(*out.landmark_ids.last().expect("three")),
+        out.landmarks_added - 1
+    );
 }

@@ -48,6 +48,7 @@ pub const PARAMS: &[&str] = &[
     "detached_min_score",
     "landmark_snap_m",
     "landmark_snap_min_updates",
+    "landmark_anchor_m",
     "publish_period_s",
 ];
 
@@ -97,6 +98,7 @@ pub fn config_from_params(p: &Params) -> Result<(PlannerConfig, NodeSettings), P
             u64::from(d.landmark_snap_min_updates),
         )?)
         .unwrap_or(u32::MAX),
+        landmark_anchor_m: p.get_f64("landmark_anchor_m", d.landmark_anchor_m)?,
     };
     cfg.validate()?;
     let publish_period_s = p.get_f64("publish_period_s", 0.5)?;

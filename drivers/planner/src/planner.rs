@@ -88,6 +88,15 @@ pub struct PlannerConfig {
     pub landmark_snap_m: f64,
     /// ... a landmark that has updated the filter at least this many times.
     pub landmark_snap_min_updates: u32,
+    /// A detection within this distance of an established navigation landmark (at least
+    /// `landmark_snap_min_updates` updates) is anchored to it, m (0 = never): from then on it
+    /// moves as the landmark moves. The filter moves its
+    /// landmarks with every correction of the vehicle estimate (a learnt DVL bias moves the
+    /// whole map, decimetres at once), while a detection keeps the estimate of its own time;
+    /// without anchors, a pass over the chain before a large correction and one after it
+    /// make two chains of waypoints side by side. Off by default (see the crate README for
+    /// what it changed on the simulated runs).
+    pub landmark_anchor_m: f64,
 }
 
 /// A cluster within this many pitches of a published waypoint continues the chain: it needs
@@ -122,6 +131,8 @@ impl Default for PlannerConfig {
             // Less than half a pitch: a landmark is only ever its own link's.
             landmark_snap_m: 0.2,
             landmark_snap_min_updates: 5,
+            // Off: measured mixed (see the crate README); 0.2 m (as the snap) to try it.
+            landmark_anchor_m: 0.0,
         }
     }
 }
@@ -185,17 +196,20 @@ impl PlannerConfig {
                 });
             }
         }
-        if !(self.landmark_snap_m.is_finite()
-            && (0.0..0.5 * self.link_pitch_m).contains(&self.landmark_snap_m))
-        {
-            return Err(ConfigError::Invalid {
-                field: "landmark_snap_m",
-                problem: format!(
-                    "expected 0 <= value < half the link pitch ({} m), got {}",
-                    0.5 * self.link_pitch_m,
-                    self.landmark_snap_m
-                ),
-            });
+        // A landmark radius of half a pitch or more would reach the neighbouring link.
+        for (field, v) in [
+            ("landmark_snap_m", self.landmark_snap_m),
+            ("landmark_anchor_m", self.landmark_anchor_m),
+        ] {
+            if !(v.is_finite() && (0.0..0.5 * self.link_pitch_m).contains(&v)) {
+                return Err(ConfigError::Invalid {
+                    field,
+                    problem: format!(
+                        "expected 0 <= value < half the link pitch ({} m), got {v}",
+                        0.5 * self.link_pitch_m,
+                    ),
+                });
+            }
         }
         positive("arrival_tolerance_m", self.arrival_tolerance_m)?;
         positive("recent_detection_s", self.recent_detection_s)?;
@@ -234,6 +248,9 @@ pub struct StoredDetection {
     pub viewpoint: Option<([f64; 3], f64)>,
     /// The detector's score of the link (0..1); `None` = unknown.
     pub score: Option<f64>,
+    /// The navigation landmark ([`catena_bus::msg::Landmark::id`]) it moves with
+    /// ([`PlannerConfig::landmark_anchor_m`]); `position_ned_m` is then where it lies now.
+    pub anchor: Option<u32>,
 }
 
 /// Distinct viewpoints among `detections`, counted up to `enough`: a viewpoint is new when it
@@ -434,6 +451,9 @@ pub struct Planner {
     /// The navigation filter's landmarks usable for snapping (`landmark_snap_min_updates`),
     /// `(north, east)` m.
     landmarks: Vec<[f64; 2]>,
+    /// The established landmarks of the latest map by identity, `(north, east)` m: the
+    /// anchors.
+    anchors: std::collections::BTreeMap<u32, [f64; 2]>,
 }
 
 impl Planner {
@@ -454,6 +474,7 @@ impl Planner {
             now_ns: 0,
             recomputations: 0,
             landmarks: Vec::new(),
+            anchors: std::collections::BTreeMap::new(),
         })
     }
 
@@ -531,11 +552,13 @@ impl Planner {
                 "planner: detection store full, forgetting the oldest"
             );
         }
+        let anchor = self.anchor_of(position_ned_m);
         self.detections.push_back(StoredDetection {
             position_ned_m,
             stamp_ns,
             viewpoint,
             score,
+            anchor,
         });
         self.last_detection_ns = self.last_detection_ns.max(stamp_ns);
         self.set_time(stamp_ns);
@@ -567,7 +590,12 @@ impl Planner {
     /// a recomputation happened.
     pub fn on_landmarks(&mut self, m: &LandmarkMap) -> Result<bool, InvalidMessage> {
         m.validate()?;
+        let carried = self.move_anchored(m);
         if self.cfg.landmark_snap_m <= 0.0 {
+            if carried && !self.detections.is_empty() {
+                self.recompute();
+                return Ok(true);
+            }
             return Ok(false);
         }
         let usable: Vec<[f64; 2]> = m
@@ -582,11 +610,64 @@ impl Planner {
                 .zip(&self.landmarks)
                 .any(|(a, b)| (a[0] - b[0]).abs() > 1e-3 || (a[1] - b[1]).abs() > 1e-3);
         self.landmarks = usable;
-        if moved && !self.detections.is_empty() {
+        if (moved || carried) && !self.detections.is_empty() {
             self.recompute();
             return Ok(true);
         }
         Ok(false)
+    }
+
+    /// The landmark of the latest map nearest `p` within `landmark_anchor_m`, if any.
+    fn anchor_of(&self, p: [f64; 3]) -> Option<u32> {
+        let r = self.cfg.landmark_anchor_m;
+        if r <= 0.0 {
+            return None;
+        }
+        self.anchors
+            .iter()
+            .map(|(&id, l)| (id, (p[0] - l[0]).hypot(p[1] - l[1])))
+            .filter(|&(_, d)| d <= r)
+            .min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)))
+            .map(|(id, _)| id)
+    }
+
+    /// Carries the anchored detections with their landmarks' moves since the previous map,
+    /// then anchors the free ones that a landmark of this map lies near. A detection whose
+    /// landmark left the map stays where it is, free. Returns whether a detection moved by
+    /// more than 1 mm.
+    fn move_anchored(&mut self, m: &LandmarkMap) -> bool {
+        if self.cfg.landmark_anchor_m <= 0.0 {
+            return false;
+        }
+        let next: std::collections::BTreeMap<u32, [f64; 2]> = m
+            .as_slice()
+            .iter()
+            .filter(|l| l.updates >= self.cfg.landmark_snap_min_updates)
+            .map(|l| (l.id, l.position_ne_m))
+            .collect();
+        let mut moved = false;
+        for d in self.detections.iter_mut() {
+            let Some(id) = d.anchor else { continue };
+            match (self.anchors.get(&id), next.get(&id)) {
+                (Some(old), Some(new)) => {
+                    let (dn, de) = (new[0] - old[0], new[1] - old[1]);
+                    if dn.is_finite() && de.is_finite() {
+                        d.position_ned_m[0] += dn;
+                        d.position_ned_m[1] += de;
+                        moved |= dn.abs() > 1e-3 || de.abs() > 1e-3;
+                    }
+                }
+                _ => d.anchor = None,
+            }
+        }
+        self.anchors = next;
+        for i in 0..self.detections.len() {
+            if self.detections[i].anchor.is_none() {
+                let a = self.anchor_of(self.detections[i].position_ned_m);
+                self.detections[i].anchor = a;
+            }
+        }
+        moved
     }
 
     /// Moves every cluster centre to the usable landmark within `landmark_snap_m` of it,

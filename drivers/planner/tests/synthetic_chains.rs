@@ -777,11 +777,12 @@ fn a_detached_cluster_with_a_low_detector_score_gives_no_waypoint() {
 
 fn landmark_map(landmarks: &[([f64; 2], u32)]) -> LandmarkMap {
     let mut m = LandmarkMap::default();
-    for (slot, &(p, updates)) in m.landmarks.iter_mut().zip(landmarks) {
+    for (k, (slot, &(p, updates))) in m.landmarks.iter_mut().zip(landmarks).enumerate() {
         *slot = Landmark {
             position_ne_m: p,
             std_m: [0.05; 2],
             updates,
+            id: k as u32,
         };
     }
     m.count = landmarks.len() as u32;
@@ -798,15 +799,7 @@ fn waypoints_take_the_position_of_a_nearby_landmark_and_follow_it_when_it_moves(
         pts.push([10.52, 5.0, SEABED_Z]);
     }
     feed(&mut planner, &pts, 0);
-    let xs = |p: &Planner| {
-        let mut v: Vec<[f64; 2]> = p
-            .waypoints()
-            .iter()
-            .map(|w| [w.position_ned_m[0], w.position_ned_m[1]])
-            .collect();
-        v.sort_by(|a, b| a[0].total_cmp(&b[0]));
-        v
-    };
+    let xs = sorted_waypoints;
     let before = xs(&planner);
     assert_eq!(before.len(), 2);
     assert!((before[0][0] - 10.04).abs() < 1e-6, "{before:?}");
@@ -839,13 +832,132 @@ fn waypoints_take_the_position_of_a_nearby_landmark_and_follow_it_when_it_moves(
     assert!((xs(&off)[0][0] - 10.04).abs() < 1e-6);
 }
 
+/// A map of established landmarks (`landmark_snap_min_updates`) with the given identities.
+fn landmark_map_with_ids(landmarks: &[(u32, [f64; 2])]) -> LandmarkMap {
+    let mut m = LandmarkMap::default();
+    for (slot, &(id, p)) in m.landmarks.iter_mut().zip(landmarks) {
+        *slot = Landmark {
+            position_ne_m: p,
+            std_m: [0.3; 2],
+            updates: PlannerConfig::default().landmark_snap_min_updates,
+            id,
+        };
+    }
+    m.count = landmarks.len() as u32;
+    m
+}
+
+/// Waypoints sorted north-first, `(north, east)`.
+fn sorted_waypoints(p: &Planner) -> Vec<[f64; 2]> {
+    let mut v: Vec<[f64; 2]> = p
+        .waypoints()
+        .iter()
+        .map(|w| [w.position_ned_m[0], w.position_ned_m[1]])
+        .collect();
+    v.sort_by(|a, b| a[0].total_cmp(&b[0]));
+    v
+}
+
+/// Anchors alone (no snapping of waypoints onto the landmarks), of radius `anchor_m`.
+fn anchoring_planner(anchor_m: f64) -> Planner {
+    Planner::new(PlannerConfig {
+        landmark_anchor_m: anchor_m,
+        landmark_snap_m: 0.0,
+        ..PlannerConfig::default()
+    })
+    .expect("config")
+}
+
 #[test]
-fn a_snap_radius_of_half_a_pitch_or_more_is_refused() {
-    let e = Planner::new(PlannerConfig {
+fn detections_near_a_landmark_move_with_it_so_a_second_pass_after_a_correction_joins_the_first() {
+    let run = |anchor_m: f64| {
+        let mut planner = anchoring_planner(anchor_m);
+        // The filter holds landmark 7 at the first link; the second link has none.
+        planner
+            .on_landmarks(&landmark_map_with_ids(&[(7, [10.0, 5.0])]))
+            .expect("valid");
+        let mut first_pass = Vec::new();
+        for _ in 0..8 {
+            first_pass.push([10.04, 5.0, SEABED_Z]);
+            first_pass.push([10.52, 5.0, SEABED_Z]);
+        }
+        feed(&mut planner, &first_pass, 0);
+        assert_eq!(planner.waypoints().len(), 2);
+        // A learnt DVL bias corrects the vehicle and its map by (0.3, 0.2) m.
+        planner
+            .on_landmarks(&landmark_map_with_ids(&[(7, [10.3, 5.2])]))
+            .expect("valid");
+        let moved = sorted_waypoints(&planner);
+        // The second pass sees the first link where the corrected navigation puts it.
+        feed(&mut planner, &[[10.34, 5.2, SEABED_Z]; 8], 1_000_000_000);
+        (moved, sorted_waypoints(&planner))
+    };
+    let (moved, after) = run(0.2);
+    // The first link's detections went with their landmark; the second link's stayed.
+    assert!((moved[0][0] - 10.34).abs() < 1e-9 && (moved[0][1] - 5.2).abs() < 1e-9);
+    assert!((moved[1][0] - 10.52).abs() < 1e-9 && (moved[1][1] - 5.0).abs() < 1e-9);
+    assert_eq!(after.len(), 2, "{after:?}");
+    assert!((after[0][0] - 10.34).abs() < 1e-6, "{after:?}");
+    // Without anchors the two passes leave the first link twice, 0.36 m apart.
+    let (_, unanchored) = run(0.0);
+    assert_eq!(unanchored.len(), 3, "{unanchored:?}");
+}
+
+#[test]
+fn a_detection_whose_landmark_leaves_the_map_stays_where_it_was_carried() {
+    let mut planner = anchoring_planner(0.2);
+    planner
+        .on_landmarks(&landmark_map_with_ids(&[(3, [10.0, 5.0])]))
+        .expect("valid");
+    feed(&mut planner, &[[10.02, 5.0, SEABED_Z]; 8], 0);
+    planner
+        .on_landmarks(&landmark_map_with_ids(&[(3, [10.1, 5.0])]))
+        .expect("valid");
+    assert!((sorted_waypoints(&planner)[0][0] - 10.12).abs() < 1e-9);
+    // Landmark 3 is dropped (marginalised): its detections stay free where it left them,
+    // and a landmark farther than the anchor radius does not carry them.
+    planner
+        .on_landmarks(&landmark_map_with_ids(&[(4, [10.5, 5.0])]))
+        .expect("valid");
+    planner
+        .on_landmarks(&landmark_map_with_ids(&[(4, [10.9, 5.0])]))
+        .expect("valid");
+    assert!((sorted_waypoints(&planner)[0][0] - 10.12).abs() < 1e-9);
+}
+
+#[test]
+fn a_young_landmark_carries_nothing() {
+    let mut planner = anchoring_planner(0.2);
+    // Promoted a moment ago (updates below landmark_snap_min_updates): it may still be a
+    // rock or jump to its link; detections near it are not tied to it.
+    let young = |p: [f64; 2]| {
+        let mut m = landmark_map_with_ids(&[(9, p)]);
+        m.landmarks[0].updates = 1;
+        m
+    };
+    planner.on_landmarks(&young([10.0, 5.0])).expect("valid");
+    feed(&mut planner, &[[10.02, 5.0, SEABED_Z]; 8], 0);
+    planner.on_landmarks(&young([10.2, 5.0])).expect("valid");
+    assert!((sorted_waypoints(&planner)[0][0] - 10.02).abs() < 1e-9);
+}
+
+#[test]
+fn a_snap_or_anchor_radius_of_half_a_pitch_or_more_is_refused() {
+    let snap = Planner::new(PlannerConfig {
         landmark_snap_m: 0.24,
         ..PlannerConfig::default()
     })
     .unwrap_err()
     .to_string();
-    assert!(e.contains("landmark_snap_m"), "{e}");
+    assert!(snap.contains("landmark_snap_m"), "{snap}");
+    let anchor = Planner::new(PlannerConfig {
+        landmark_anchor_m: 0.3,
+        ..PlannerConfig::default()
+    })
+    .unwrap_err()
+    .to_string();
+    assert!(
+        anchor.contains("landmark_anchor_m") && anchor.contains("got 0.3"),
+        "{anchor}"
+    );
 }
