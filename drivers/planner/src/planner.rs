@@ -30,7 +30,7 @@
 //!   farthest of which best shows where the chain goes; when no waypoint was seen recently,
 //!   the farthest unvisited waypoint; none when everything is visited and nothing is in view.
 
-use std::collections::VecDeque;
+use std::collections::{BTreeMap, VecDeque};
 
 use catena_bus::msg::{
     InvalidMessage, LandmarkMap, LinkDetections, NavState, PlannerCommand, Validate, Waypoint,
@@ -453,7 +453,21 @@ pub struct Planner {
     landmarks: Vec<[f64; 2]>,
     /// The established landmarks of the latest map by identity, `(north, east)` m: the
     /// anchors.
-    anchors: std::collections::BTreeMap<u32, [f64; 2]>,
+    anchors: BTreeMap<u32, [f64; 2]>,
+}
+
+/// The anchor of a detection at `p` (NED m): the landmark of `anchors` nearest it within
+/// `radius_m` (none when the radius is 0), the lower id on a tie.
+fn nearest_anchor(anchors: &BTreeMap<u32, [f64; 2]>, radius_m: f64, p: [f64; 3]) -> Option<u32> {
+    if radius_m <= 0.0 {
+        return None;
+    }
+    anchors
+        .iter()
+        .map(|(&id, l)| (id, (p[0] - l[0]).hypot(p[1] - l[1])))
+        .filter(|&(_, d)| d <= radius_m)
+        .min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)))
+        .map(|(id, _)| id)
 }
 
 impl Planner {
@@ -474,7 +488,7 @@ impl Planner {
             now_ns: 0,
             recomputations: 0,
             landmarks: Vec::new(),
-            anchors: std::collections::BTreeMap::new(),
+            anchors: BTreeMap::new(),
         })
     }
 
@@ -552,7 +566,7 @@ impl Planner {
                 "planner: detection store full, forgetting the oldest"
             );
         }
-        let anchor = self.anchor_of(position_ned_m);
+        let anchor = nearest_anchor(&self.anchors, self.cfg.landmark_anchor_m, position_ned_m);
         self.detections.push_back(StoredDetection {
             position_ned_m,
             stamp_ns,
@@ -586,30 +600,27 @@ impl Planner {
     }
 
     /// Handles the navigation filter's landmark map: the waypoints are recomputed when the
-    /// usable landmarks moved (by more than 1 mm) and there are detections. Returns whether
-    /// a recomputation happened.
+    /// usable landmarks moved (by more than 1 mm), or carried anchored detections, and there
+    /// are detections. Returns whether a recomputation happened.
     pub fn on_landmarks(&mut self, m: &LandmarkMap) -> Result<bool, InvalidMessage> {
         m.validate()?;
-        let carried = self.move_anchored(m);
-        if self.cfg.landmark_snap_m <= 0.0 {
-            if carried && !self.detections.is_empty() {
-                self.recompute();
-                return Ok(true);
-            }
-            return Ok(false);
-        }
-        let usable: Vec<[f64; 2]> = m
+        // Established landmarks: the ones waypoints snap to and detections anchor to.
+        let established: Vec<(u32, [f64; 2])> = m
             .as_slice()
             .iter()
             .filter(|l| l.updates >= self.cfg.landmark_snap_min_updates)
-            .map(|l| l.position_ne_m)
+            .map(|l| (l.id, l.position_ne_m))
             .collect();
-        let moved = usable.len() != self.landmarks.len()
-            || usable
-                .iter()
-                .zip(&self.landmarks)
-                .any(|(a, b)| (a[0] - b[0]).abs() > 1e-3 || (a[1] - b[1]).abs() > 1e-3);
-        self.landmarks = usable;
+        let carried = self.move_anchored(&established);
+        let mut moved = false;
+        if self.cfg.landmark_snap_m > 0.0 {
+            moved = established.len() != self.landmarks.len()
+                || established
+                    .iter()
+                    .zip(&self.landmarks)
+                    .any(|((_, a), b)| (a[0] - b[0]).abs() > 1e-3 || (a[1] - b[1]).abs() > 1e-3);
+            self.landmarks = established.iter().map(|&(_, p)| p).collect();
+        }
         if (moved || carried) && !self.detections.is_empty() {
             self.recompute();
             return Ok(true);
@@ -617,56 +628,36 @@ impl Planner {
         Ok(false)
     }
 
-    /// The landmark of the latest map nearest `p` within `landmark_anchor_m`, if any.
-    fn anchor_of(&self, p: [f64; 3]) -> Option<u32> {
+    /// Carries the anchored detections with their landmarks' moves since the previous map,
+    /// then anchors the free ones that one of the `established` landmarks (`(id, (north,
+    /// east))`) lies near. A detection whose landmark left the map stays where it is, free.
+    /// Returns whether a detection moved by more than 1 mm.
+    fn move_anchored(&mut self, established: &[(u32, [f64; 2])]) -> bool {
         let r = self.cfg.landmark_anchor_m;
         if r <= 0.0 {
-            return None;
-        }
-        self.anchors
-            .iter()
-            .map(|(&id, l)| (id, (p[0] - l[0]).hypot(p[1] - l[1])))
-            .filter(|&(_, d)| d <= r)
-            .min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)))
-            .map(|(id, _)| id)
-    }
-
-    /// Carries the anchored detections with their landmarks' moves since the previous map,
-    /// then anchors the free ones that a landmark of this map lies near. A detection whose
-    /// landmark left the map stays where it is, free. Returns whether a detection moved by
-    /// more than 1 mm.
-    fn move_anchored(&mut self, m: &LandmarkMap) -> bool {
-        if self.cfg.landmark_anchor_m <= 0.0 {
             return false;
         }
-        let next: std::collections::BTreeMap<u32, [f64; 2]> = m
-            .as_slice()
-            .iter()
-            .filter(|l| l.updates >= self.cfg.landmark_snap_min_updates)
-            .map(|l| (l.id, l.position_ne_m))
-            .collect();
+        let next: BTreeMap<u32, [f64; 2]> = established.iter().copied().collect();
         let mut moved = false;
         for d in self.detections.iter_mut() {
-            let Some(id) = d.anchor else { continue };
-            match (self.anchors.get(&id), next.get(&id)) {
-                (Some(old), Some(new)) => {
-                    let (dn, de) = (new[0] - old[0], new[1] - old[1]);
-                    if dn.is_finite() && de.is_finite() {
-                        d.position_ned_m[0] += dn;
-                        d.position_ned_m[1] += de;
-                        moved |= dn.abs() > 1e-3 || de.abs() > 1e-3;
+            if let Some(id) = d.anchor {
+                match (self.anchors.get(&id), next.get(&id)) {
+                    (Some(old), Some(new)) => {
+                        let (dn, de) = (new[0] - old[0], new[1] - old[1]);
+                        if dn.is_finite() && de.is_finite() {
+                            d.position_ned_m[0] += dn;
+                            d.position_ned_m[1] += de;
+                            moved |= dn.abs() > 1e-3 || de.abs() > 1e-3;
+                        }
                     }
+                    _ => d.anchor = None,
                 }
-                _ => d.anchor = None,
+            }
+            if d.anchor.is_none() {
+                d.anchor = nearest_anchor(&next, r, d.position_ned_m);
             }
         }
         self.anchors = next;
-        for i in 0..self.detections.len() {
-            if self.detections[i].anchor.is_none() {
-                let a = self.anchor_of(self.detections[i].position_ned_m);
-                self.detections[i].anchor = a;
-            }
-        }
         moved
     }
 
