@@ -14,6 +14,12 @@ blackboard:
   area: [[0.0, 0.0], [20.0, 12.0]]
   survey_spacing_m: 2.0
   survey_speed_m_s: 0.3
+  # Off (0): a link sighted in the survey that gives no waypoint in `survey_look_delay_s` can
+  # stop the survey for a look of at most `survey_look_s` (two viewpoints 2.5 m off it, 30 deg
+  # to either side of the bearing it was seen on). Measured mixed over 18 bend-world runs (see
+  # the issue 6 note and actions/README.md): 40 to try it.
+  survey_look_s: 0.0
+  survey_look_delay_s: 3.0
   # At 15 deg FLS tilt and a 1-3.5 m window the seabed fills most of the window at 0.9 m
   # altitude (`catena sim footprint --world harbor-horizontal`): ground 1.2-3.5 m ahead.
   altitude_m: 0.9
@@ -50,6 +56,8 @@ main:
           spacing_m: "{survey_spacing_m}"
           altitude_m: "{altitude_m}"
           speed_m_s: "{survey_speed_m_s}"
+          look_s: "{survey_look_s}"
+          look_delay_s: "{survey_look_delay_s}"
       - SetBlackboard: { key: phase, value: follow }
       - FollowToTheEnd: {}
       # Beyond the paper: the survey may have crossed the chain anywhere along it, and the

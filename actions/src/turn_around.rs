@@ -49,7 +49,10 @@ const UNCONFIRMED_M: f64 = 0.3;
 /// At a heading where unconfirmed links show, the look lasts up to this many dwells; the
 /// extra ones look at those links from this much to the left, then to the right, rad (6 deg):
 /// the planner makes a waypoint only of links seen from distinct viewpoints (headings 10 deg
-/// apart count), and the links stay well inside the ARIS window (+-15 deg).
+/// apart count), and the links stay well inside the ARIS window (+-15 deg). (11 deg, so that
+/// each extra look is distinct from a look straight at them, was tried: over the 15-run suite
+/// it cost bend seed 1 two links and 0.3 m of cross-track RMS, bend seed 2 seven false
+/// waypoints; see the issue 6 note.)
 const MAX_DWELLS: f64 = 3.0;
 const LOOK_AGAIN_RAD: f64 = 0.105;
 

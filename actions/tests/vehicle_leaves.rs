@@ -122,6 +122,132 @@ fn lawnmower_succeeds_when_the_planner_has_a_waypoint() {
     assert_eq!(t.tick(0.2).status, Status::Success);
 }
 
+fn sighting(p: [f64; 2]) -> LinkDetections {
+    let mut d = LinkDetections {
+        count: 1,
+        ..Default::default()
+    };
+    d.detections[0].center_world_ned_m = [p[0], p[1], 15.0];
+    d
+}
+
+/// Ticks at `time` and returns the goal's mode, position and heading.
+fn tick_goal(t: &mut Tree, link: &Shared, time: f64) -> (Status, u8, [f64; 2], f64) {
+    link.borrow_mut().set_time(time);
+    let status = t.tick(time).status;
+    let goal = link.borrow_mut().take_outbox().goal.unwrap();
+    (
+        status,
+        goal.mode,
+        [goal.pose[0], goal.pose[1]],
+        goal.pose[3],
+    )
+}
+
+#[test]
+fn lawnmower_looks_at_a_sighting_that_gives_no_waypoint_from_two_oblique_viewpoints_then_resumes_the_leg(
+) {
+    let (mut t, link) = tree(
+        "mission: t\nmain:\n  LawnmowerSearch: { area: [[0, 0], [10, 4]], spacing_m: 4.0, look_s: 60.0, look_delay_s: 1.0, look_dwell_s: 2.0, look_distance_m: 2.5, look_angle_deg: 30.0 }\n",
+    );
+    link.borrow_mut().on_nav(&nav(0.0, 0.0, 0.0));
+    assert_eq!(tick_goal(&mut t, &link, 0.5).1, ControlMode::Waypoint as u8);
+    // A link 3 m ahead, at (3, 0): no waypoint from it.
+    link.borrow_mut().set_time(1.0);
+    link.borrow_mut().on_detections(&sighting([3.0, 0.0]));
+    tick_goal(&mut t, &link, 1.0);
+    let (_, mode, target, _) = tick_goal(&mut t, &link, 1.5);
+    assert_eq!(
+        mode,
+        ControlMode::Waypoint as u8,
+        "the planner gets look_delay_s first"
+    );
+    assert_eq!(target, [10.0, 0.0]);
+    // The look: 2.5 m from the sighting, facing it, turned 30 deg about it from the bearing it
+    // was seen on, to the left, then to the right.
+    let mut viewpoints = Vec::new();
+    let mut time = 2.0;
+    let mut last = None;
+    while time < 40.0 {
+        let (status, mode, xy, yaw) = tick_goal(&mut t, &link, time);
+        assert_eq!(status, Status::Running);
+        if mode == ControlMode::Waypoint as u8 {
+            break;
+        }
+        assert_eq!(mode, ControlMode::Pose as u8);
+        if last != Some((xy, yaw)) {
+            viewpoints.push((xy, yaw));
+            last = Some((xy, yaw));
+            link.borrow_mut().on_nav(&nav(xy[0], xy[1], yaw));
+        }
+        time += 0.5;
+    }
+    assert_eq!(viewpoints.len(), 2, "{viewpoints:?}");
+    for (k, (xy, yaw)) in viewpoints.iter().enumerate() {
+        let (dx, dy) = (3.0 - xy[0], 0.0 - xy[1]);
+        assert!(
+            (dx.hypot(dy) - 2.5).abs() < 1e-9,
+            "viewpoint {k} 2.5 m off: {xy:?}"
+        );
+        assert!(
+            (dy.atan2(dx) - yaw).abs() < 1e-9,
+            "viewpoint {k} faces the sighting"
+        );
+    }
+    let deg: Vec<i64> = viewpoints
+        .iter()
+        .map(|v| v.1.to_degrees().round() as i64)
+        .collect();
+    assert_eq!(deg, vec![-30, 30]);
+    // Two dwells of 2 s (plus a tick each to get there), then back to the leg it left.
+    assert!((6.0..=8.0).contains(&time), "look over at {time} s");
+    let (_, mode, target, _) = tick_goal(&mut t, &link, time + 0.5);
+    assert_eq!((mode, target), (ControlMode::Waypoint as u8, [10.0, 0.0]));
+    // Another sighting of the same link gives no second look.
+    link.borrow_mut().on_detections(&sighting([3.5, 0.5]));
+    for k in 1..10 {
+        let (_, mode, _, _) = tick_goal(&mut t, &link, time + 0.5 + k as f64);
+        assert_eq!(mode, ControlMode::Waypoint as u8);
+    }
+}
+
+#[test]
+fn a_look_ends_with_success_when_the_planner_confirms_the_link_and_is_cut_at_look_s() {
+    let yaml = "mission: t\nmain:\n  LawnmowerSearch: { area: [[0, 0], [10, 4]], look_s: 5.0, look_delay_s: 0.0, look_dwell_s: 100.0 }\n";
+    let (mut t, link) = tree(yaml);
+    link.borrow_mut().on_nav(&nav(0.0, 0.0, 0.0));
+    tick_goal(&mut t, &link, 0.5);
+    link.borrow_mut().on_detections(&sighting([3.0, 0.0]));
+    assert_eq!(tick_goal(&mut t, &link, 1.0).1, ControlMode::Pose as u8);
+    link.borrow_mut().on_waypoints(&waypoints(&[[3.0, 0.0]], 0));
+    link.borrow_mut().set_time(1.5);
+    assert_eq!(t.tick(1.5).status, Status::Success);
+    // No confirmation: the look stops after look_s, however long its dwells.
+    let (mut t, link) = tree(yaml);
+    link.borrow_mut().on_nav(&nav(0.0, 0.0, 0.0));
+    tick_goal(&mut t, &link, 0.5);
+    link.borrow_mut().on_detections(&sighting([3.0, 0.0]));
+    let modes: Vec<u8> = (2..16)
+        .map(|k| tick_goal(&mut t, &link, k as f64 * 0.5).1)
+        .collect();
+    let pose = ControlMode::Pose as u8;
+    let waypoint = ControlMode::Waypoint as u8;
+    assert!(modes[..10].iter().all(|&m| m == pose), "{modes:?}");
+    assert!(modes[11..].iter().all(|&m| m == waypoint), "{modes:?}");
+}
+
+#[test]
+fn lawnmower_without_look_s_goes_on_surveying_past_a_sighting() {
+    let (mut t, link) = tree("mission: t\nmain:\n  LawnmowerSearch: { area: [[0, 0], [10, 4]] }\n");
+    link.borrow_mut().on_nav(&nav(0.0, 0.0, 0.0));
+    tick_goal(&mut t, &link, 0.5);
+    link.borrow_mut().on_detections(&sighting([3.0, 0.0]));
+    for k in 1..20 {
+        let (_, mode, target, _) = tick_goal(&mut t, &link, 0.5 + k as f64);
+        assert_eq!((mode, target), (ControlMode::Waypoint as u8, [10.0, 0.0]));
+    }
+}
+
 #[test]
 fn following_goes_to_the_current_waypoint_and_settles_at_the_last() {
     let (mut t, link) = tree(
