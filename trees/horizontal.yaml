@@ -16,8 +16,9 @@ blackboard:
   survey_speed_m_s: 0.3
   # Off (0): a link sighted in the survey that gives no waypoint in `survey_look_delay_s` can
   # stop the survey for a look of at most `survey_look_s` (two viewpoints 2.5 m off it, 30 deg
-  # to either side of the bearing it was seen on). Measured mixed over 18 bend-world runs (see
-  # the issue 6 note and actions/README.md): 40 to try it.
+  # to either side of the bearing it was seen on). Measured mixed on the bend world: seeds 4
+  # and 5, 13 -> 15 and 5 -> 16 of 17 links visited; seeds 9 and 12, 17 -> 7 and 17 -> 9
+  # (looks at sightings off the chain pulled the survey off its legs). 40 to try it.
   survey_look_s: 0.0
   survey_look_delay_s: 3.0
   # At 15 deg FLS tilt and a 1-3.5 m window the seabed fills most of the window at 0.9 m

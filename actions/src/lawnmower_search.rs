@@ -19,7 +19,8 @@
 //! detections, and the survey went on and found the chain again only at 272 and 367 s, on the
 //! stretch that runs along the legs. The look also stops at sightings of rocks, and each
 //! stop lets the navigation drift (the DVL bias): measured mixed, so the shipped mission has it
-//! off (see the crate README).
+//! off (bend world, `look_s` 40: seeds 4 and 5, 13 -> 15 and 5 -> 16 of 17 links visited;
+//! seeds 9 and 12, 17 -> 7 and 17 -> 9).
 
 use catena_engine::{Halt, Leaf, LeafCtx, LeafKind, LeafResult, PortSpec, PortType, Status};
 
