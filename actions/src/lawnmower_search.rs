@@ -22,9 +22,14 @@
 //! off (bend world, `look_s` 40: seeds 4 and 5, 13 -> 15 and 5 -> 16 of 17 links visited;
 //! seeds 9 and 12, 17 -> 7 and 17 -> 9).
 
-use catena_engine::{Halt, Leaf, LeafCtx, LeafKind, LeafResult, PortSpec, PortType, Status};
+use catena_bus::msg::NavState;
+use catena_engine::{
+    Failure, Halt, Leaf, LeafCtx, LeafKind, LeafResult, PortSpec, PortType, Status,
+};
 
-use crate::vehicle::{horizontal_distance, wrap_pi, MotionRequest, Shared, StopOnHalt};
+use crate::vehicle::{
+    horizontal_distance, wrap_pi, MotionRequest, Shared, StopOnHalt, VehicleLink,
+};
 
 /// A sighting within this of one already looked at gives no new look, m.
 pub const LOOKED_RADIUS_M: f64 = 2.0;
@@ -143,16 +148,120 @@ pub fn kind(link: Shared) -> LeafKind {
     .port(PortSpec::input("look_s", PortType::F64, "on a link detection that gives no waypoint, stop the survey and look at it for at most this long (0 = go on surveying), s").with_default(0.0).with_range(0.0, 3600.0))
     .port(PortSpec::input("look_delay_s", PortType::F64, "a look begins when a sighting has given no waypoint for this long, s").with_default(3.0).with_range(0.0, 600.0))
     .port(PortSpec::input("look_distance_m", PortType::F64, "a look stands this far from the sighting, facing it (mid-window), m").with_default(2.5).with_range(0.5, 20.0))
-    .port(PortSpec::input("look_angle_deg", PortType::F64, "the second and third viewpoints of a look are turned this far about the sighting, to either side, deg").with_default(30.0).with_range(0.0, 90.0))
+    .port(PortSpec::input("look_angle_deg", PortType::F64, "the two viewpoints of a look are turned this far about the sighting, to the left and right of the bearing it was seen on (0 = one viewpoint, along the bearing), deg").with_default(30.0).with_range(0.0, 90.0))
     .port(PortSpec::input("look_dwell_s", PortType::F64, "a look dwells this long at each viewpoint, s").with_default(4.0).with_range(0.0, 600.0))
 }
 
 impl LawnmowerSearch {
+    /// Notes the first sighting since the last check that is not near one looked at, and
+    /// begins a look at it once it has given no waypoint for `look_delay_s`.
+    fn begin_look_when_due(
+        &mut self,
+        ctx: &LeafCtx<'_>,
+        link: &VehicleLink,
+        nav: &NavState,
+        look_s: f64,
+    ) -> Result<(), Failure> {
+        let now = link.now_s();
+        let p = nav.position_ned_m;
+        if self.pending.is_none() {
+            let looked = &self.looked;
+            self.pending = link
+                .recent_links(now - self.checked_s)
+                .find(|d| {
+                    looked
+                        .iter()
+                        .all(|l| horizontal_distance(*l, *d) > LOOKED_RADIUS_M)
+                })
+                .map(|d| (d, now, p));
+            self.checked_s = now;
+        }
+        let delay_s: f64 = ctx.input("look_delay_s")?;
+        let Some((target, seen_s, from)) = self.pending.filter(|s| now - s.1 >= delay_s) else {
+            return Ok(());
+        };
+        // The bearing it was seen on; the heading when it was seen from right above it.
+        let (dx, dy) = (target[0] - from[0], target[1] - from[1]);
+        let bearing = if dx.hypot(dy) > VIEWPOINT_TOLERANCE_M {
+            dy.atan2(dx)
+        } else {
+            nav.orientation_rad[2]
+        };
+        let distance: f64 = ctx.input("look_distance_m")?;
+        let angle = ctx.input::<f64>("look_angle_deg")?.to_radians();
+        tracing::info!(
+            node = ctx.path(),
+            "link sighted at ({:.2}, {:.2}) {:.1} s ago with no waypoint: looking at it for up to {look_s} s",
+            target[0],
+            target[1],
+            now - seen_s
+        );
+        self.pending = None;
+        self.looked.push(target);
+        self.look = Some(Look {
+            viewpoints: look_viewpoints(target, bearing, distance, angle, self.depth_ned_m),
+            index: 0,
+            dwelling_since_s: None,
+            began_s: now,
+        });
+        Ok(())
+    }
+
+    /// The motion of the look in progress: to its current viewpoint, facing the sighting.
+    /// `None` when there is no look, or when it is over (after its last dwell, or `look_s`).
+    fn look_motion(
+        &mut self,
+        ctx: &LeafCtx<'_>,
+        nav: &NavState,
+        now: f64,
+        look_s: f64,
+        altitude_m: f64,
+    ) -> Result<Option<MotionRequest>, Failure> {
+        let Some(look) = &mut self.look else {
+            return Ok(None);
+        };
+        let dwell_s: f64 = ctx.input("look_dwell_s")?;
+        let (at, yaw) = look.viewpoints[look.index];
+        match look.dwelling_since_s {
+            None => {
+                if horizontal_distance(nav.position_ned_m, at) <= VIEWPOINT_TOLERANCE_M
+                    && wrap_pi(nav.orientation_rad[2] - yaw).abs() <= VIEWPOINT_HEADING_RAD
+                {
+                    look.dwelling_since_s = Some(now);
+                }
+            }
+            Some(since) if now - since >= dwell_s => {
+                look.index += 1;
+                look.dwelling_since_s = None;
+            }
+            Some(_) => {}
+        }
+        if look.index >= look.viewpoints.len() || now - look.began_s > look_s {
+            tracing::info!(
+                node = ctx.path(),
+                "look over after {:.0} s with no waypoint: back to the survey",
+                now - look.began_s
+            );
+            self.look = None;
+            self.checked_s = now;
+            return Ok(None);
+        }
+        let (target_ned_m, yaw_rad) = look.viewpoints[look.index];
+        Ok(Some(MotionRequest::Pose {
+            target_ned_m,
+            altitude_m: Some(altitude_m),
+            yaw_rad,
+            tolerance_m: 0.2,
+        }))
+    }
+
     fn step(&mut self, ctx: &mut LeafCtx<'_>) -> LeafResult {
         let altitude_m: f64 = ctx.input("altitude_m")?;
         let speed_m_s: f64 = ctx.input("speed_m_s")?;
         let tolerance_m: f64 = ctx.input("tolerance_m")?;
-        let mut link = self.link.borrow_mut();
+        // A handle of its own, so that the look's methods can borrow `self` mutably.
+        let shared = self.link.clone();
+        let mut link = shared.borrow_mut();
         if link.waypoints().map(|w| w.count > 0).unwrap_or(false) {
             return Ok(Status::Success);
         }
@@ -161,85 +270,13 @@ impl LawnmowerSearch {
             return Ok(Status::Running);
         };
         let p = nav.position_ned_m;
-        let now = link.now_s();
         let look_s: f64 = ctx.input("look_s")?;
-        if look_s > 0.0 && self.look.is_none() {
-            // The first sighting since the last check that is not near one looked at; the look
-            // begins when it has given no waypoint for `look_delay_s`.
-            if self.pending.is_none() {
-                let window = now - self.checked_s;
-                let looked = &self.looked;
-                self.pending = link
-                    .recent_links(window)
-                    .find(|d| {
-                        looked
-                            .iter()
-                            .all(|l| horizontal_distance(*l, *d) > LOOKED_RADIUS_M)
-                    })
-                    .map(|d| (d, now, p));
-                self.checked_s = now;
+        if look_s > 0.0 {
+            if self.look.is_none() {
+                self.begin_look_when_due(ctx, &link, &nav, look_s)?;
             }
-            let delay_s: f64 = ctx.input("look_delay_s")?;
-            if let Some((target, seen_s, from)) = self.pending.filter(|s| now - s.1 >= delay_s) {
-                let (dx, dy) = (target[0] - from[0], target[1] - from[1]);
-                let bearing = if dx.hypot(dy) > VIEWPOINT_TOLERANCE_M {
-                    dy.atan2(dx)
-                } else {
-                    nav.orientation_rad[2]
-                };
-                let distance: f64 = ctx.input("look_distance_m")?;
-                let angle = ctx.input::<f64>("look_angle_deg")?.to_radians();
-                tracing::info!(
-                    node = ctx.path(),
-                    "link sighted at ({:.2}, {:.2}) {:.1} s ago with no waypoint: looking at it for up to {look_s} s",
-                    target[0],
-                    target[1],
-                    now - seen_s
-                );
-                self.pending = None;
-                self.looked.push(target);
-                self.look = Some(Look {
-                    viewpoints: look_viewpoints(target, bearing, distance, angle, self.depth_ned_m),
-                    index: 0,
-                    dwelling_since_s: None,
-                    began_s: now,
-                });
-            }
-        }
-        if let Some(look) = &mut self.look {
-            let dwell_s: f64 = ctx.input("look_dwell_s")?;
-            let (target, yaw) = look.viewpoints[look.index];
-            match look.dwelling_since_s {
-                None => {
-                    if horizontal_distance(p, target) <= VIEWPOINT_TOLERANCE_M
-                        && wrap_pi(nav.orientation_rad[2] - yaw).abs() <= VIEWPOINT_HEADING_RAD
-                    {
-                        look.dwelling_since_s = Some(now);
-                    }
-                }
-                Some(since) if now - since >= dwell_s => {
-                    look.index += 1;
-                    look.dwelling_since_s = None;
-                }
-                Some(_) => {}
-            }
-            let over = look.index >= look.viewpoints.len() || now - look.began_s > look_s;
-            if over {
-                tracing::info!(
-                    node = ctx.path(),
-                    "look over after {:.0} s with no waypoint: back to the survey",
-                    now - look.began_s
-                );
-                self.look = None;
-                self.checked_s = now;
-            } else {
-                let (target_ned_m, yaw_rad) = look.viewpoints[look.index];
-                link.request_motion(MotionRequest::Pose {
-                    target_ned_m,
-                    altitude_m: Some(altitude_m),
-                    yaw_rad,
-                    tolerance_m: 0.2,
-                });
+            if let Some(motion) = self.look_motion(ctx, &nav, link.now_s(), look_s, altitude_m)? {
+                link.request_motion(motion);
                 return Ok(Status::Running);
             }
         }
