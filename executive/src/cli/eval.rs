@@ -35,6 +35,9 @@ pub enum EvalCommand {
     /// Run the FLS link detector on a simulated pass along the chain and print the paper's
     /// Table 2 (detections and centre error per link, false detections, frames/s).
     Detector(DetectorArgs),
+    /// Run a mission over several seeds (and worlds) and print one table of their reports:
+    /// links visited, false waypoints, waypoint error, cross-track RMS (`summary.json` too).
+    Mission(super::batch::MissionArgs),
 }
 
 #[derive(clap::Args)]
@@ -216,6 +219,7 @@ fn true_parts(
 pub fn run(c: EvalCommand) -> anyhow::Result<ExitCode> {
     match c {
         EvalCommand::Detector(a) => detector(a),
+        EvalCommand::Mission(a) => super::batch::run(a),
     }
 }
 

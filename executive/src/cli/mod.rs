@@ -1,10 +1,12 @@
 //! Subcommands. One module per command group, each with one owner:
 //! `bt` (validate, show, nodes, test), `run` (the mission launcher), `node` (one process),
-//! `log` (MCAP logs), `sim` (simulator tools), `eval` (offline evaluation).
+//! `log` (MCAP logs), `sim` (simulator tools), `eval` (offline evaluation; `batch` is its
+//! `eval mission`, runs over many seeds).
 //!
 //! Every `run`-like function returns the process exit code: 0 success, 1 a failed check,
 //! test or mission; errors (bad input, I/O) come back as `Err` and exit 1 with the message.
 
+pub mod batch;
 pub mod bt;
 pub mod eval;
 pub mod log;

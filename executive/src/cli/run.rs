@@ -189,12 +189,10 @@ pub fn step_loop(session: &mut Session, hook: &mut dyn MissionHook) -> Outcome {
     }
 }
 
-fn mission_stem(mission: &str) -> String {
-    let stem = Path::new(mission)
-        .file_stem()
-        .and_then(|s| s.to_str())
-        .unwrap_or("mission");
-    let s: String = stem
+/// `name` with every character but ASCII letters, digits and `-` made a `-`, for a folder
+/// name; `fallback` when that leaves nothing.
+pub(crate) fn folder_safe(name: &str, fallback: &str) -> String {
+    let s: String = name
         .chars()
         .map(|c| {
             if c.is_ascii_alphanumeric() || c == '-' {
@@ -205,26 +203,38 @@ fn mission_stem(mission: &str) -> String {
         })
         .collect();
     if s.is_empty() {
-        "mission".into()
+        fallback.into()
     } else {
         s
     }
 }
 
-/// `runs/<stem>-<seed>-<n>` with the first n whose directory could be created.
-fn default_out_dir(mission: &str, seed: u64) -> anyhow::Result<PathBuf> {
+pub(crate) fn mission_stem(mission: &str) -> String {
+    let stem = Path::new(mission)
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("mission");
+    folder_safe(stem, "mission")
+}
+
+/// `runs/<prefix>-<n>` with the first n whose directory could be created.
+pub(crate) fn first_free_dir(prefix: &str) -> anyhow::Result<PathBuf> {
     let base = PathBuf::from("runs");
     std::fs::create_dir_all(&base).with_context(|| format!("creating {}", base.display()))?;
-    let stem = mission_stem(mission);
     for n in 1..100_000u32 {
-        let dir = base.join(format!("{stem}-{seed}-{n}"));
+        let dir = base.join(format!("{prefix}-{n}"));
         match std::fs::create_dir(&dir) {
             Ok(()) => return Ok(dir),
             Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
             Err(e) => return Err(e).with_context(|| format!("creating {}", dir.display())),
         }
     }
-    bail!("no free run directory under {}", base.display())
+    bail!("no free directory {prefix}-<n> under {}", base.display())
+}
+
+/// `runs/<stem>-<seed>-<n>` with the first n whose directory could be created.
+fn default_out_dir(mission: &str, seed: u64) -> anyhow::Result<PathBuf> {
+    first_free_dir(&format!("{}-{seed}", mission_stem(mission)))
 }
 
 /// The configuration checks a launched node makes on its parameters at start (unknown keys,
