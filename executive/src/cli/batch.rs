@@ -102,6 +102,8 @@ pub struct RunRow {
     pub links_total: Option<u64>,
     pub links_visited: Option<u64>,
     pub false_waypoints: Option<u64>,
+    /// ... once the navigation error is taken out (no link at all).
+    pub false_waypoints_nav_corrected: Option<u64>,
     pub mean_waypoint_error_m: Option<f64>,
     pub mean_visit_error_nav_frame_m: Option<f64>,
     pub cross_track_rms_m: Option<f64>,
@@ -125,6 +127,7 @@ impl RunRow {
             links_total: u("links_total"),
             links_visited: u("links_visited"),
             false_waypoints: u("false_waypoints"),
+            false_waypoints_nav_corrected: u("false_waypoints_nav_corrected"),
             mean_waypoint_error_m: f("mean_waypoint_error_m"),
             mean_visit_error_nav_frame_m: f("mean_visit_error_nav_frame_m"),
             cross_track_rms_m: f("cross_track_rms_m"),
@@ -144,6 +147,7 @@ impl RunRow {
             links_total: None,
             links_visited: None,
             false_waypoints: None,
+            false_waypoints_nav_corrected: None,
             mean_waypoint_error_m: None,
             mean_visit_error_nav_frame_m: None,
             cross_track_rms_m: None,
@@ -166,6 +170,7 @@ pub struct Totals {
     /// Runs that visited every link, with no false waypoint.
     pub complete_runs: usize,
     pub false_waypoints: u64,
+    pub false_waypoints_nav_corrected: u64,
     /// Means over the runs that have the figure.
     pub mean_waypoint_error_m: Option<f64>,
     pub mean_cross_track_rms_m: Option<f64>,
@@ -192,6 +197,10 @@ pub fn totals(rows: &[RunRow]) -> Totals {
             })
             .count(),
         false_waypoints: rows.iter().filter_map(|r| r.false_waypoints).sum(),
+        false_waypoints_nav_corrected: rows
+            .iter()
+            .filter_map(|r| r.false_waypoints_nav_corrected)
+            .sum(),
         mean_waypoint_error_m: mean(
             rows.iter()
                 .filter_map(|r| r.mean_waypoint_error_m)
@@ -210,17 +219,20 @@ pub fn totals(rows: &[RunRow]) -> Totals {
     }
 }
 
-/// The table printed at the end (one line per run, then the totals).
+/// The table printed at the end (one line per run, then the totals). `false nc`: the false
+/// waypoints once the navigation error is taken out (no link at all, as against a link placed
+/// off by the drift).
 pub fn table(rows: &[RunRow], t: &Totals) -> String {
     let m = |v: Option<f64>| v.map_or("–".to_string(), |v| format!("{v:.3}"));
     let n = |v: Option<u64>| v.map_or("–".to_string(), |v| v.to_string());
     let mut s = format!(
-        "{:<28} {:>5}  {:<9} {:>8} {:>6} {:>8} {:>8} {:>8} {:>8}  {}\n",
+        "{:<28} {:>5}  {:<9} {:>8} {:>6} {:>8} {:>8} {:>8} {:>8} {:>8}  {}\n",
         "world",
         "seed",
         "outcome",
         "visited",
         "false",
+        "false nc",
         "wp err",
         "xt rms",
         "xt max",
@@ -233,12 +245,13 @@ pub fn table(rows: &[RunRow], t: &Totals) -> String {
             _ => "–".into(),
         };
         s += &format!(
-            "{:<28} {:>5}  {:<9} {:>8} {:>6} {:>8} {:>8} {:>8} {:>8}  {}\n",
+            "{:<28} {:>5}  {:<9} {:>8} {:>6} {:>8} {:>8} {:>8} {:>8} {:>8}  {}\n",
             r.world,
             r.seed,
             r.outcome,
             visited,
             n(r.false_waypoints),
+            n(r.false_waypoints_nav_corrected),
             m(r.mean_waypoint_error_m),
             m(r.cross_track_rms_m),
             m(r.cross_track_max_m),
@@ -247,7 +260,7 @@ pub fn table(rows: &[RunRow], t: &Totals) -> String {
         );
     }
     s += &format!(
-        "\n{} runs: {} success, {} without a report; links visited {}/{}; {} runs visited every link with no false waypoint; false waypoints {}\nmean waypoint error {} m; cross-track RMS mean {} m, worst {} m; {:.0} s simulated in {:.0} s of run wall time\n",
+        "\n{} runs: {} success, {} without a report; links visited {}/{}; {} runs visited every link with no false waypoint; false waypoints {} ({} with the navigation error taken out)\nmean waypoint error {} m; cross-track RMS mean {} m, worst {} m; {:.0} s simulated in {:.0} s of run wall time\n",
         t.runs,
         t.successes,
         t.without_report,
@@ -255,6 +268,7 @@ pub fn table(rows: &[RunRow], t: &Totals) -> String {
         t.links_total,
         t.complete_runs,
         t.false_waypoints,
+        t.false_waypoints_nav_corrected,
         m(t.mean_waypoint_error_m),
         m(t.mean_cross_track_rms_m),
         m(t.worst_cross_track_rms_m),
@@ -521,6 +535,8 @@ mod tests {
         let report = serde_json::json!({
             "outcome": "success", "reason": "", "links_total": total,
             "links_visited": visited, "false_waypoints": false_wp,
+            // One in five of them is no link at all once the drift is taken out.
+            "false_waypoints_nav_corrected": false_wp / 5,
             "mean_waypoint_error_m": 0.1, "cross_track_rms_m": rms,
             "sim_time_s": 100.0, "wall_time_s": 10.0,
         });
@@ -542,12 +558,17 @@ mod tests {
         assert_eq!((t.links_visited, t.links_total), (37, 39));
         assert_eq!(t.complete_runs, 1);
         assert_eq!(t.false_waypoints, 5);
+        assert_eq!(t.false_waypoints_nav_corrected, 1);
         assert!((t.mean_cross_track_rms_m.unwrap() - 0.28).abs() < 1e-12);
         assert_eq!(t.worst_cross_track_rms_m, Some(0.5));
         assert!((t.sim_time_s - 300.0).abs() < 1e-9);
         let text = table(&rows, &t);
         assert!(text.contains("13/13") && text.contains("no report") && text.contains("boom"));
         assert!(text.contains("links visited 37/39"), "{text}");
+        assert!(
+            text.contains("false waypoints 5 (1 with the navigation"),
+            "{text}"
+        );
     }
 
     #[test]

@@ -127,6 +127,11 @@ pub struct Figures {
     pub waypoints: Vec<WaypointFigures>,
     /// Waypoints farther than half a link from every true link.
     pub false_waypoints: usize,
+    /// The same once the navigation error of each waypoint's detections is taken out
+    /// ([`WaypointFigures::error_nav_corrected_m`]; `error_m` when it has none): waypoints
+    /// that are no link at all (a rock, seabed texture), where `false_waypoints` also counts
+    /// true links placed more than half a link off by the navigation's drift.
+    pub false_waypoints_nav_corrected: usize,
     pub mean_waypoint_error_m: Option<f64>,
     pub mean_waypoint_error_nav_corrected_m: Option<f64>,
     /// Every waypoint reached, at the moment it was reached, in visit order.
@@ -244,6 +249,7 @@ pub fn compute(
         .count();
 
     let mut false_waypoints = 0;
+    let half_link_m = links.first().map_or(0.0, |l| l.length_m / 2.0);
     let waypoints: Vec<WaypointFigures> = waypoints_ned_m
         .iter()
         .map(|&w| {
@@ -252,7 +258,7 @@ pub fn compute(
                 false_waypoints += 1;
             }
             // The navigation error of the detections that make up this waypoint.
-            let half = links.first().map(|l| l.length_m / 2.0).unwrap_or(0.0);
+            let half = half_link_m;
             let (mut n, mut sum) = (0usize, [0.0; 3]);
             for d in detections {
                 if let Some(ne) = d.nav_error_ned_m {
@@ -340,6 +346,13 @@ pub fn compute(
         detections: detections.len(),
         false_detections,
         per_link: per_link_figures,
+        false_waypoints_nav_corrected: waypoints
+            .iter()
+            .filter(|w| {
+                let e = w.error_nav_corrected_m.unwrap_or(w.error_m);
+                e.is_nan() || e > half_link_m
+            })
+            .count(),
         waypoints,
         false_waypoints,
         mean_waypoint_error_m,
@@ -399,6 +412,27 @@ mod tests {
     }
 
     #[test]
+    fn a_link_placed_off_by_the_drift_is_false_only_before_the_drift_is_taken_out() {
+        let links = chain(3);
+        let line = [[0.0, 0.0, 15.0], [1.0, 0.0, 15.0]];
+        // Link 0 seen 0.5 m east of where it is (more than half its 0.8 m), because the
+        // navigation was 0.5 m east; and a rock 2 m off the chain, seen with no drift.
+        let dets = [
+            ([0.0, 0.5, 15.0], [0.0, 0.5, 0.0]),
+            ([0.02, 0.5, 15.0], [0.0, 0.5, 0.0]),
+            ([0.5, 2.0, 15.0], [0.0, 0.0, 0.0]),
+        ]
+        .map(|(p, e)| Detection {
+            position_ned_m: p,
+            nav_error_ned_m: Some(e),
+        });
+        let wps = [[0.01, 0.5, 15.0], [0.5, 2.0, 15.0]];
+        let f = compute(&links, &line, &[], &dets, &wps, &[], 0.3);
+        assert_eq!(f.false_waypoints, 2);
+        assert_eq!(f.false_waypoints_nav_corrected, 1);
+    }
+
+    #[test]
     fn visits_waypoints_and_cross_track() {
         let links = chain(3);
         let line = [[0.0, 0.0, 15.0], [1.0, 0.0, 15.0]];
@@ -434,6 +468,8 @@ mod tests {
         );
         assert_eq!(f.links_visited, 2); // the track ends at 0.6 m: link 2 at 1.0 m is not reached
         assert_eq!(f.false_waypoints, 1);
+        // The third waypoint has no detections: its own error decides.
+        assert_eq!(f.false_waypoints_nav_corrected, 1);
         assert!((f.waypoints[0].error_m - 0.02).abs() < 1e-12);
         assert!((f.waypoints[0].error_nav_corrected_m.unwrap() - 0.08).abs() < 1e-12);
         assert_eq!(f.waypoints[2].error_nav_corrected_m, None);
