@@ -90,7 +90,7 @@ pub fn parse_seeds(spec: &str) -> anyhow::Result<Vec<u64>> {
 }
 
 /// One run of the batch, as read from its report.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, PartialEq)]
 pub struct RunRow {
     pub world: String,
     pub seed: u64,
@@ -144,16 +144,7 @@ impl RunRow {
             dir: dir.to_path_buf(),
             outcome: "no report".into(),
             reason: why,
-            links_total: None,
-            links_visited: None,
-            false_waypoints: None,
-            false_waypoints_nav_corrected: None,
-            mean_waypoint_error_m: None,
-            mean_visit_error_nav_frame_m: None,
-            cross_track_rms_m: None,
-            cross_track_max_m: None,
-            sim_time_s: None,
-            wall_time_s: None,
+            ..Self::default()
         }
     }
 }
@@ -372,10 +363,7 @@ pub fn run(a: MissionArgs) -> anyhow::Result<ExitCode> {
     if a.worlds.is_empty() {
         bail!("--world: no world given");
     }
-    let looks_like_file = a.mission.contains('/') || a.mission.ends_with(".yaml");
-    if looks_like_file && !Path::new(&a.mission).is_file() {
-        bail!("mission file {} does not exist", a.mission);
-    }
+    super::run::check_mission_exists(&a.mission)?;
     let exe = std::env::current_exe().context("locating the catena executable")?;
     let out = match &a.out {
         Some(d) => {

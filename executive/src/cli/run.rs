@@ -209,6 +209,16 @@ pub(crate) fn folder_safe(name: &str, fallback: &str) -> String {
     }
 }
 
+/// A mission given as a path (it has a `/` or ends in `.yaml`) must be a file; a bare name
+/// is looked up by the loader.
+pub(crate) fn check_mission_exists(mission: &str) -> anyhow::Result<()> {
+    let looks_like_file = mission.contains('/') || mission.ends_with(".yaml");
+    if looks_like_file && !Path::new(mission).is_file() {
+        bail!("mission file {mission} does not exist");
+    }
+    Ok(())
+}
+
 pub(crate) fn mission_stem(mission: &str) -> String {
     let stem = Path::new(mission)
         .file_stem()
@@ -252,10 +262,7 @@ fn check_node_params(name: &str, p: &Params) -> anyhow::Result<()> {
 }
 
 pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
-    let looks_like_file = a.mission.contains('/') || a.mission.ends_with(".yaml");
-    if looks_like_file && !Path::new(&a.mission).is_file() {
-        bail!("mission file {} does not exist", a.mission);
-    }
+    check_mission_exists(&a.mission)?;
     if !(a.dt_s.is_finite() && (1e-4..=1.0).contains(&a.dt_s)) {
         bail!("--dt-s must be within 1e-4..=1 s, got {}", a.dt_s);
     }

@@ -258,11 +258,10 @@ pub fn compute(
                 false_waypoints += 1;
             }
             // The navigation error of the detections that make up this waypoint.
-            let half = half_link_m;
             let (mut n, mut sum) = (0usize, [0.0; 3]);
             for d in detections {
                 if let Some(ne) = d.nav_error_ned_m {
-                    if horizontal_distance(d.position_ned_m, w) <= half {
+                    if horizontal_distance(d.position_ned_m, w) <= half_link_m {
                         n += 1;
                         (0..3).for_each(|k| sum[k] += ne[k]);
                     }
