@@ -1101,6 +1101,8 @@ fn read_sensors(s: &MapReader) -> SensorSettings {
         c.bias_std_m_s = d.f64_or("bias_std_m_s", c.bias_std_m_s, range(0.0, 0.5, "m/s"));
         c.dropout_probability = d.f64_or("dropout_probability", c.dropout_probability, UNIT);
         c.max_range_m = d.f64_or("max_range_m", c.max_range_m, range(1.0, 500.0, "m"));
+        c.min_altitude_m = d.f64_or("min_altitude_m", c.min_altitude_m, range(0.0, 10.0, "m"));
+        c.range_noise_m = d.f64_or("range_noise_m", c.range_noise_m, range(0.0, 1.0, "m"));
         d.finish();
     }
     if let Some(a) = s.map("ahrs") {
@@ -1116,6 +1118,16 @@ fn read_sensors(s: &MapReader) -> SensorSettings {
             "yaw_drift_std_rad_s",
             c.yaw_drift_std_rad_s,
             range(0.0, 0.01, "rad/s"),
+        );
+        c.yaw_random_walk_rad_sqrt_s = a.f64_or(
+            "yaw_random_walk_rad_sqrt_s",
+            c.yaw_random_walk_rad_sqrt_s,
+            range(0.0, 0.01, "rad/sqrt(s)"),
+        );
+        c.rate_noise_rad_s = a.f64_or(
+            "rate_noise_rad_s",
+            c.rate_noise_rad_s,
+            range(0.0, 1.0, "rad/s"),
         );
         a.finish();
     }

@@ -224,3 +224,24 @@ fn fls_noise_and_backscatter_sections_are_checked_and_located() {
     assert_eq!(w.sensors.fls.noise.speckle_looks, 4.0);
     assert_eq!(w.sensors.fls.num_beams(), 64);
 }
+
+#[test]
+fn navigation_sensor_models_are_settable_and_checked() {
+    let base = "name: x\nwater: {depth_m: 10}\nvehicle: {position_ned_m: [0, 0, 5]}\nsensors:\n";
+    let ok = format!(
+        "{base}  dvl: {{velocity_noise_m_s: 0, bias_std_m_s: 0, min_altitude_m: 0.5, range_noise_m: 0}}\n  \
+         ahrs: {{yaw_noise_rad: 0, yaw_drift_std_rad_s: 0, yaw_random_walk_rad_sqrt_s: 0, rate_noise_rad_s: 0.01}}\n"
+    );
+    let w = World::from_yaml(&ok, "ok.yaml").unwrap();
+    assert_eq!(w.sensors.dvl.velocity_noise_m_s, 0.0);
+    assert_eq!(w.sensors.dvl.min_altitude_m, 0.5);
+    assert_eq!(w.sensors.dvl.range_noise_m, 0.0);
+    assert_eq!(w.sensors.ahrs.yaw_random_walk_rad_sqrt_s, 0.0);
+    assert_eq!(w.sensors.ahrs.rate_noise_rad_s, 0.01);
+    let bad = format!("{base}  ahrs: {{yaw_random_walk_rad_sqrt_s: 1.0}}\n");
+    let e = World::from_yaml(&bad, "a.yaml").unwrap_err().to_string();
+    assert!(
+        e.contains("a.yaml:5:") && e.contains("yaw_random_walk_rad_sqrt_s"),
+        "{e}"
+    );
+}
