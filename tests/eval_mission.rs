@@ -109,7 +109,9 @@ fn a_batch_runs_every_seed_and_a_seed_gives_the_report_it_gives_alone() {
 fn a_run_that_gives_no_report_stops_the_batch_with_its_error_and_exit_1() {
     let tmp = std::env::temp_dir().join(format!("catena-eval-bad-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&tmp);
-    let output = eval_goto_square("1-3", &["--set", "no_such_key=1"])
+    // A second clock owner among the processes: every check before the start passes, and
+    // the run ends without a report once the processes are up.
+    let output = eval_goto_square("1-3", &["--nodes", "sim,navigator,controller,clock"])
         .arg("--out")
         .arg(&tmp)
         .output()
@@ -117,12 +119,32 @@ fn a_run_that_gives_no_report_stops_the_batch_with_its_error_and_exit_1() {
     let stdout = String::from_utf8_lossy(&output.stdout);
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert_eq!(output.status.code(), Some(1), "{stdout}\n{stderr}");
-    // The run's own located error, and no further run.
-    assert!(stdout.contains("no_such_key"), "{stdout}");
+    // The run's own error, and no further run.
+    assert!(stdout.contains("process_lost:clock"), "{stdout}");
     assert!(stderr.contains("2 did not run"), "{stderr}");
     let summary = read_json(&tmp.join("summary.json"));
     assert_eq!(summary["runs"].as_array().map(Vec::len), Some(1));
     assert_eq!(summary["runs"][0]["outcome"], "no report");
+    // The batch folder now holds a summary: a second batch into it is refused.
+    let output = eval_goto_square("4", &[])
+        .arg("--out")
+        .arg(&tmp)
+        .output()
+        .expect("start catena");
+    assert_eq!(output.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&output.stderr).contains("summary.json exists"));
+    // What every run would refuse (here a --set no blackboard key takes) is refused before
+    // the first, located, and nothing is written.
+    let fresh = tmp.join("never");
+    let output = eval_goto_square("1-3", &["--set", "no_such_key=1"])
+        .arg("--out")
+        .arg(&fresh)
+        .output()
+        .expect("start catena");
+    assert_eq!(output.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(stderr.contains("no_such_key"), "{stderr}");
+    assert!(!fresh.exists(), "{} was created", fresh.display());
     // Bad arguments are refused before any run, with what is wrong.
     let output = eval_goto_square("3-1", &[]).output().expect("start catena");
     assert_eq!(output.status.code(), Some(1));

@@ -66,6 +66,12 @@ fn main() -> ExitCode {
     match result {
         Ok(code) => code,
         Err(e) => {
+            if let Some(out) = e.downcast_ref::<cli::StdoutError>() {
+                if out.0.kind() == std::io::ErrorKind::BrokenPipe {
+                    // The reader stopped reading (`catena nodes | head`): nothing to say.
+                    return ExitCode::from(141);
+                }
+            }
             // Load errors come located and already say `file:line:col: error: ...`.
             let msg = format!("{e:#}");
             let located = msg.lines().next().is_some_and(|l| l.contains(": error: "));

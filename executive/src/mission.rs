@@ -62,6 +62,9 @@ pub fn check_mission(path: &Path, overrides: Vec<(String, Value)>) -> anyhow::Re
         ..Default::default()
     };
     let mission = Mission::load(path, &registry, &opts).map_err(|e| anyhow::anyhow!("{e}"))?;
+    mission
+        .check_runnable()
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
     for w in mission.warnings() {
         tracing::warn!("{w}");
     }

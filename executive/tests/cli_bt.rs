@@ -156,3 +156,110 @@ fn run_refuses_a_misspelt_node_parameter_before_starting_anything() {
         assert!(!out.exists(), "{set}: nothing written");
     }
 }
+
+#[test]
+fn run_refuses_what_it_cannot_run_before_starting_anything() {
+    let tmp = std::env::temp_dir().join(format!("catena-refuse-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    std::fs::create_dir_all(tmp.join("earlier")).unwrap();
+    std::fs::write(tmp.join("earlier/report.json"), "{}").unwrap();
+    std::fs::write(tmp.join("library.yaml"), "mission: lib\n").unwrap();
+    let fresh = tmp.join("fresh").display().to_string();
+    let earlier = tmp.join("earlier").display().to_string();
+    let library = tmp.join("library.yaml").display().to_string();
+    let square = "trees/goto-square.yaml";
+    for (args, says) in [
+        (vec![square, "--out", &earlier], "not empty"),
+        (
+            vec![
+                square,
+                "--set",
+                "sim.world=tank-horizontal",
+                "--out",
+                &fresh,
+            ],
+            "from --world",
+        ),
+        (
+            vec![square, "--nodes", "sim,navigatr", "--out", &fresh],
+            "unknown node 'navigatr'",
+        ),
+        (
+            vec![&library, "--out", &fresh],
+            "library.yaml:1:1: error: no main: tree to run",
+        ),
+    ] {
+        let mut a = vec!["run"];
+        a.extend(args.iter().copied());
+        let o = catena(&a);
+        assert_eq!(o.status.code(), Some(1), "{a:?}");
+        let err = text(&o.stderr);
+        assert!(err.contains(says), "{a:?}: {err}");
+        assert!(!tmp.join("fresh").exists(), "{a:?}: nothing written");
+    }
+    assert_eq!(
+        std::fs::read_to_string(tmp.join("earlier/report.json")).unwrap(),
+        "{}"
+    );
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
+#[test]
+fn output_that_cannot_be_written_is_an_error_not_a_panic() {
+    // A full disk: the error, exit 1.
+    let full = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/full")
+        .unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_catena"))
+        .arg("nodes")
+        .stdout(full)
+        .output()
+        .expect("run catena");
+    assert_eq!(o.status.code(), Some(1));
+    let err = text(&o.stderr);
+    assert!(
+        err.contains("writing to standard output") && !err.contains("panicked"),
+        "{err}"
+    );
+    // A reader that went away: quiet, 141 like a process stopped by SIGPIPE.
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let o = Command::new(env!("CARGO_BIN_EXE_catena"))
+        .args(["nodes", "--json"])
+        .stdout(writer)
+        .output()
+        .expect("run catena");
+    assert_eq!(o.status.code(), Some(141), "{}", text(&o.stderr));
+    assert!(o.stderr.is_empty(), "{}", text(&o.stderr));
+}
+
+#[test]
+fn a_device_or_a_binary_file_is_refused_with_its_place() {
+    let tmp = std::env::temp_dir().join(format!("catena-bytes-{}", std::process::id()));
+    std::fs::create_dir_all(&tmp).unwrap();
+    let bin = tmp.join("latin1.yaml");
+    std::fs::write(&bin, b"mission: x\nmain: AlwaysSuccess\n# caf\xe9\n").unwrap();
+    let o = catena(&["validate", "/dev/zero"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        text(&o.stderr).contains("not a regular file"),
+        "{}",
+        text(&o.stderr)
+    );
+    let o = catena(&["validate", &bin.display().to_string()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        text(&o.stderr).contains("latin1.yaml:3:6: error: not UTF-8"),
+        "{}",
+        text(&o.stderr)
+    );
+    let o = catena(&["sim", "validate", "/dev/zero"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        text(&o.stderr).contains("not a regular file"),
+        "{}",
+        text(&o.stderr)
+    );
+    let _ = std::fs::remove_dir_all(&tmp);
+}

@@ -147,3 +147,40 @@ pub const SIGKILL: i32 = libc::SIGKILL;
 pub const SIGSTOP: i32 = libc::SIGSTOP;
 /// SIGINT, as a number for [`send_signal`].
 pub const SIGINT: i32 = libc::SIGINT;
+
+/// Largest configuration or world file read, bytes (they are a few kB; this stops a path
+/// like `/dev/zero` from filling the memory).
+pub const MAX_TEXT_FILE_BYTES: u64 = 16 << 20;
+
+/// Reads a configuration file (a world, detector or controller settings) as UTF-8 text.
+/// Fails with `InvalidInput` for a path that is no regular file (a directory, a device, a
+/// pipe) or one larger than [`MAX_TEXT_FILE_BYTES`], and with `InvalidData` naming the line
+/// and column of the first byte that is not UTF-8.
+pub fn read_text_file(path: &std::path::Path) -> std::io::Result<String> {
+    use std::io::{Error, ErrorKind, Read};
+    let f = std::fs::File::open(path)?;
+    if !f.metadata()?.is_file() {
+        return Err(Error::new(
+            ErrorKind::InvalidInput,
+            "not a regular file (a directory, device or pipe)",
+        ));
+    }
+    let mut bytes = Vec::new();
+    f.take(MAX_TEXT_FILE_BYTES + 1).read_to_end(&mut bytes)?;
+    if bytes.len() as u64 > MAX_TEXT_FILE_BYTES {
+        return Err(Error::new(
+            ErrorKind::InvalidInput,
+            format!("larger than {} MiB", MAX_TEXT_FILE_BYTES >> 20),
+        ));
+    }
+    String::from_utf8(bytes).map_err(|e| {
+        let good = &e.as_bytes()[..e.utf8_error().valid_up_to()];
+        let line = good.iter().filter(|&&b| b == b'\n').count() + 1;
+        let line_start = good.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+        let col = String::from_utf8_lossy(&good[line_start..]).chars().count() + 1;
+        Error::new(
+            ErrorKind::InvalidData,
+            format!("line {line}, column {col}: not UTF-8 text"),
+        )
+    })
+}

@@ -426,7 +426,7 @@ impl DetectorConfig {
 
     /// Reads and validates a YAML file.
     pub fn from_file(path: &std::path::Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Io {
+        let text = catena_bus::os::read_text_file(path).map_err(|e| ConfigError::Io {
             path: path.display().to_string(),
             message: e.to_string(),
         })?;

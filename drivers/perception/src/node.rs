@@ -54,9 +54,11 @@ pub fn config_from_params(params: &Params) -> Result<DetectorConfig, NodeError> 
     let mut doc: serde_yaml::Value = if path.is_empty() {
         serde_yaml::Value::Mapping(Default::default())
     } else {
-        let text = std::fs::read_to_string(&path).map_err(|e| ConfigError::Io {
-            path: path.clone(),
-            message: e.to_string(),
+        let text = catena_bus::os::read_text_file(std::path::Path::new(&path)).map_err(|e| {
+            ConfigError::Io {
+                path: path.clone(),
+                message: e.to_string(),
+            }
         })?;
         if text.trim().is_empty() {
             serde_yaml::Value::Mapping(Default::default())

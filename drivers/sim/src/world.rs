@@ -186,7 +186,7 @@ pub struct World {
 impl World {
     /// Loads and validates a world file.
     pub fn load(path: &Path) -> Result<World, WorldError> {
-        let text = std::fs::read_to_string(path).map_err(|e| WorldError::Io {
+        let text = catena_bus::os::read_text_file(path).map_err(|e| WorldError::Io {
             path: path.display().to_string(),
             source: e,
         })?;

@@ -156,6 +156,44 @@ pub fn did_you_mean<'a>(word: &str, candidates: impl IntoIterator<Item = &'a str
     }
 }
 
+/// Largest mission or test file read, bytes (a mission is a few kB; this stops `/dev/zero`).
+pub const MAX_SOURCE_BYTES: u64 = 16 << 20;
+
+/// Reads a mission or test file as UTF-8 text, or says why not at the place it went wrong
+/// (`file` is the name the diagnostics use): a path that is no regular file (a directory, a
+/// device, a pipe), a file larger than [`MAX_SOURCE_BYTES`], or bytes that are not UTF-8 (at
+/// the line and column of the first bad byte).
+pub fn read_source(path: &std::path::Path, file: &Arc<str>) -> Result<String, Diagnostic> {
+    use std::io::Read;
+    let start = Span::file_start(file);
+    let fail = |what: String| Diagnostic::error(&start, format!("cannot read: {what}"));
+    let f = std::fs::File::open(path).map_err(|e| fail(e.to_string()))?;
+    let meta = f.metadata().map_err(|e| fail(e.to_string()))?;
+    if !meta.is_file() {
+        return Err(fail(
+            "not a regular file (a directory, device or pipe)".into(),
+        ));
+    }
+    let mut bytes = Vec::new();
+    f.take(MAX_SOURCE_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| fail(e.to_string()))?;
+    if bytes.len() as u64 > MAX_SOURCE_BYTES {
+        return Err(fail(format!("larger than {} MiB", MAX_SOURCE_BYTES >> 20)));
+    }
+    String::from_utf8(bytes).map_err(|e| {
+        let good = &e.as_bytes()[..e.utf8_error().valid_up_to()];
+        let line = good.iter().filter(|&&b| b == b'\n').count() + 1;
+        let line_start = good.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+        // Columns count characters, as in every other diagnostic.
+        let col = String::from_utf8_lossy(&good[line_start..]).chars().count() + 1;
+        Diagnostic::error(
+            &Span::new(file, line as u32, col as u32),
+            "not UTF-8 text: a byte here is no UTF-8 character",
+        )
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -189,5 +227,23 @@ mod tests {
             d.to_string(),
             "trees/x.yaml:3:7: error: unknown node kind 'Foo'"
         );
+    }
+
+    #[test]
+    fn read_source_places_a_non_utf8_byte_and_refuses_devices() {
+        let dir = std::env::temp_dir().join(format!("catena-read-source-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let f: Arc<str> = Arc::from("m.yaml");
+        let p = dir.join("m.yaml");
+        let mut bytes = "a: 1\nb: \u{e9}t\u{e9} ".as_bytes().to_vec();
+        bytes.push(0xff);
+        std::fs::write(&p, bytes).unwrap();
+        let d = read_source(&p, &f).unwrap_err();
+        assert_eq!((d.span.line, d.span.col), (2, 8), "{d}");
+        let d = read_source(&dir, &f).unwrap_err();
+        assert!(d.message.contains("not a regular file"), "{d}");
+        std::fs::write(&p, "mission: x\n").unwrap();
+        assert_eq!(read_source(&p, &f).unwrap(), "mission: x\n");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

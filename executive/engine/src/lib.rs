@@ -29,7 +29,10 @@ pub mod yaml;
 pub use blackboard::{Blackboard, Slot};
 pub use clock::{Clock, ManualClock};
 pub use condition::CondExpr;
-pub use diag::{did_you_mean, edit_distance, suggest, Diagnostic, LoadError, Severity, Span};
+pub use diag::{
+    did_you_mean, edit_distance, read_source, suggest, Diagnostic, LoadError, Severity, Span,
+    MAX_SOURCE_BYTES,
+};
 pub use leaf::{Leaf, LeafCtx, LeafResult};
 pub use loader::{load_tree, LoadOptions, Mission};
 pub use mock::{MockHandle, MockSpec, Mocks};

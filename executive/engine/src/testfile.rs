@@ -347,18 +347,10 @@ fn error_outcome(file: &Path, e: LoadError) -> TestOutcome {
 
 /// Loads and runs one test file.
 pub fn run_test_file(path: &Path, registry: &Registry) -> TestOutcome {
-    let text = match std::fs::read_to_string(path) {
+    let f: std::sync::Arc<str> = std::sync::Arc::from(path.to_string_lossy().as_ref());
+    let text = match crate::diag::read_source(path, &f) {
         Ok(t) => t,
-        Err(e) => {
-            let f: std::sync::Arc<str> = std::sync::Arc::from(path.to_string_lossy().as_ref());
-            return error_outcome(
-                path,
-                LoadError::new(vec![Diagnostic::error(
-                    &Span::file_start(&f),
-                    format!("cannot read: {e}"),
-                )]),
-            );
-        }
+        Err(e) => return error_outcome(path, LoadError::new(vec![e])),
     };
     run_test_source(path, &text, registry)
 }

@@ -299,6 +299,54 @@ fn last_line(log: &Path) -> String {
         .unwrap_or_else(|| "no output".into())
 }
 
+/// The arguments of `catena run` for one run of the batch.
+fn run_argv(a: &MissionArgs, world: &str, seed: u64, dir: &Path) -> Vec<std::ffi::OsString> {
+    let mut v: Vec<std::ffi::OsString> = vec![
+        a.mission.clone().into(),
+        "--world".into(),
+        world.into(),
+        "--seed".into(),
+        seed.to_string().into(),
+        "--out".into(),
+        dir.into(),
+    ];
+    for s in &a.set {
+        v.push("--set".into());
+        v.push(s.into());
+    }
+    if !a.nodes.is_empty() {
+        v.push("--nodes".into());
+        v.push(a.nodes.join(",").into());
+    }
+    if !a.record {
+        v.push("--no-record".into());
+    }
+    v
+}
+
+/// `catena run`'s arguments alone, to check a batch's runs as `run` would.
+#[derive(clap::Parser)]
+#[command(name = "catena run")]
+struct RunCommand {
+    #[command(flatten)]
+    args: super::run::RunArgs,
+}
+
+/// What every run of the batch would refuse before starting (the mission, `--set`, the
+/// worlds, `--nodes`), checked once per world before the first run.
+fn check_runs(a: &MissionArgs, seed: u64, out: &Path) -> anyhow::Result<()> {
+    use clap::Parser as _;
+    for w in &a.worlds {
+        let argv = run_argv(a, w, seed, &out.join(run_name(w, seed)));
+        let parsed = RunCommand::try_parse_from(
+            std::iter::once(std::ffi::OsString::from("catena run")).chain(argv),
+        )
+        .map_err(|e| anyhow::anyhow!("{}", e.to_string().trim_end()))?;
+        super::run::prepare(&parsed.args).with_context(|| format!("world {w}"))?;
+    }
+    Ok(())
+}
+
 fn start(exe: &Path, a: &MissionArgs, job: &Job) -> anyhow::Result<Child> {
     let log = std::fs::File::create(&job.log)
         .with_context(|| format!("creating {}", job.log.display()))?;
@@ -307,21 +355,8 @@ fn start(exe: &Path, a: &MissionArgs, job: &Job) -> anyhow::Result<Child> {
         .with_context(|| format!("opening {}", job.log.display()))?;
     let mut cmd = Command::new(exe);
     cmd.arg("run")
-        .arg(&a.mission)
-        .args(["--world", &job.world])
-        .args(["--seed", &job.seed.to_string()])
-        .arg("--out")
-        .arg(&job.dir);
-    for s in &a.set {
-        cmd.args(["--set", s]);
-    }
-    if !a.nodes.is_empty() {
-        cmd.args(["--nodes", &a.nodes.join(",")]);
-    }
-    if !a.record {
-        cmd.arg("--no-record");
-    }
-    cmd.stdin(Stdio::null())
+        .args(run_argv(a, &job.world, job.seed, &job.dir))
+        .stdin(Stdio::null())
         .stdout(Stdio::from(log))
         .stderr(Stdio::from(err))
         .spawn()
@@ -365,6 +400,20 @@ pub fn run(a: MissionArgs) -> anyhow::Result<ExitCode> {
     }
     super::run::check_mission_exists(&a.mission)?;
     let exe = std::env::current_exe().context("locating the catena executable")?;
+    if let Some(d) = &a.out {
+        if d.join("summary.json").exists() {
+            bail!(
+                "{} exists: give an empty --out, or remove it (a batch never writes over another)",
+                d.join("summary.json").display()
+            );
+        }
+    }
+    let first_seed = seeds.first().copied().unwrap_or(1);
+    check_runs(
+        &a,
+        first_seed,
+        a.out.as_deref().unwrap_or(Path::new("runs")),
+    )?;
     let out = match &a.out {
         Some(d) => {
             std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
@@ -478,10 +527,10 @@ pub fn run(a: MissionArgs) -> anyhow::Result<ExitCode> {
     let text = serde_json::to_string_pretty(&summary).context("encoding summary.json")?;
     crate::report::write_atomic(&out.join("summary.json"), text.as_bytes())?;
     if a.json {
-        println!("{text}");
+        outln!("{text}");
     } else {
-        print!("{}", table(&rows, &t));
-        println!("summary: {}", out.join("summary.json").display());
+        out!("{}", table(&rows, &t));
+        outln!("summary: {}", out.join("summary.json").display());
     }
     if t.without_report > 0 || rows.len() < total {
         eprintln!(

@@ -120,7 +120,7 @@ pub fn validate(a: ValidateArgs) -> anyhow::Result<ExitCode> {
                     eprintln!("{w}");
                 }
                 if !m.has_main() {
-                    println!(
+                    outln!(
                         "ok {}: library of {} ({})",
                         f.display(),
                         count(m.subtree_names().len(), "subtree"),
@@ -131,7 +131,7 @@ pub fn validate(a: ValidateArgs) -> anyhow::Result<ExitCode> {
                 match m.build(&reg, &opts) {
                     Ok(tree) => {
                         let leaves: Vec<&str> = m.leaf_kinds().iter().map(String::as_str).collect();
-                        println!(
+                        outln!(
                             "ok {}: mission '{}', {}, leaves: {} ({})",
                             f.display(),
                             m.name(),
@@ -146,13 +146,13 @@ pub fn validate(a: ValidateArgs) -> anyhow::Result<ExitCode> {
                     }
                     Err(e) => {
                         bad += 1;
-                        report_failed(f, &e);
+                        report_failed(f, &e)?;
                     }
                 }
             }
             Err(e) => {
                 bad += 1;
-                report_failed(f, &e);
+                report_failed(f, &e)?;
             }
         }
     }
@@ -164,13 +164,14 @@ pub fn validate(a: ValidateArgs) -> anyhow::Result<ExitCode> {
 }
 
 /// The diagnostics on stderr, the verdict on stdout.
-fn report_failed(file: &Path, e: &catena_engine::LoadError) {
+fn report_failed(file: &Path, e: &catena_engine::LoadError) -> Result<(), super::StdoutError> {
     eprintln!("{e}");
-    println!(
+    outln!(
         "FAILED {}: {}",
         file.display(),
         count(e.error_count(), "error")
     );
+    Ok(())
 }
 
 /// `1 error`, `2 errors`.
@@ -201,14 +202,14 @@ pub fn show(a: ShowArgs) -> anyhow::Result<ExitCode> {
                 eprintln!("{w}");
             }
             if a.dot {
-                print!("{}", catena_engine::render::dot(&tree));
+                out!("{}", catena_engine::render::dot(&tree));
             } else {
                 let desc = m
                     .description()
                     .split_whitespace()
                     .collect::<Vec<_>>()
                     .join(" ");
-                println!(
+                outln!(
                     "mission {}{}",
                     m.name(),
                     if desc.is_empty() {
@@ -220,9 +221,9 @@ pub fn show(a: ShowArgs) -> anyhow::Result<ExitCode> {
                 let bb = m.initial_blackboard();
                 if !bb.is_empty() {
                     let kv: Vec<String> = bb.iter().map(|(k, v)| format!("{k}: {v}")).collect();
-                    println!("blackboard {{ {} }}", kv.join(", "));
+                    outln!("blackboard {{ {} }}", kv.join(", "));
                 }
-                print!("{}", catena_engine::render::text(&tree));
+                out!("{}", catena_engine::render::text(&tree));
             }
             Ok(ExitCode::SUCCESS)
         }
@@ -269,7 +270,7 @@ pub fn nodes(a: NodesArgs) -> anyhow::Result<ExitCode> {
                 })
             })
             .collect();
-        println!("{}", serde_json::to_string_pretty(&v)?);
+        outln!("{}", serde_json::to_string_pretty(&v)?);
         return Ok(ExitCode::SUCCESS);
     }
     for k in &kinds {
@@ -277,8 +278,8 @@ pub fn nodes(a: NodesArgs) -> anyhow::Result<ExitCode> {
             "0" => String::new(),
             c => format!(", children {c}"),
         };
-        println!("{} ({}{children})", k.name, k.category.as_str());
-        println!("    {}", k.doc);
+        outln!("{} ({}{children})", k.name, k.category.as_str());
+        outln!("    {}", k.doc);
         for p in &k.ports {
             let dir = match p.dir {
                 PortDir::In => "in   ",
@@ -294,7 +295,7 @@ pub fn nodes(a: NodesArgs) -> anyhow::Result<ExitCode> {
                 .range
                 .map(|(lo, hi)| format!(" in {lo}..={hi}"))
                 .unwrap_or_default();
-            println!("    {dir} {}: {}{req}{range}  {}", p.name, p.ty, p.doc);
+            outln!("    {dir} {}: {}{req}{range}  {}", p.name, p.ty, p.doc);
         }
     }
     Ok(ExitCode::SUCCESS)
@@ -306,14 +307,14 @@ pub fn test(a: TestArgs) -> anyhow::Result<ExitCode> {
     let (mut passed, mut failed) = (0, 0);
     for f in &files {
         let outcome = catena_engine::testfile::run_test_file(f, &reg);
-        print!("{}", outcome.report());
+        out!("{}", outcome.report());
         if outcome.passed() {
             passed += 1;
         } else {
             failed += 1;
         }
     }
-    println!("{passed} passed, {failed} failed");
+    outln!("{passed} passed, {failed} failed");
     Ok(if failed == 0 {
         ExitCode::SUCCESS
     } else {

@@ -831,27 +831,29 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
             "frames": frames_run,
             "detector_ms_per_frame": ms_per_frame,
         });
-        println!("{}", serde_json::to_string_pretty(&v)?);
+        outln!("{}", serde_json::to_string_pretty(&v)?);
     } else {
         let ds = det.stats();
-        println!(
+        outln!(
             "FLS link detector on '{}' (seed {seed}): {:.2} m/s at {altitude:.2} m altitude, {frames_run} frames at {fps} fps ({:.0} s)",
             world.name, a.speed_m_s, duration
         );
-        println!(
+        outln!(
             "detector: {ms_per_frame:.2} ms/frame ({:.0} frames/s), {} enhanced images, {} cycles, {} frames rejected",
             if ms_per_frame > 0.0 { 1e3 / ms_per_frame } else { f64::INFINITY },
             ds.enhanced_images,
             ds.cycles,
             rejected
         );
-        println!(
+        outln!(
             "  registration: {} from the images, {} from the navigation prediction, {} unavailable",
-            ds.registrations_image, ds.registrations_predicted, ds.registrations_unavailable
+            ds.registrations_image,
+            ds.registrations_predicted,
+            ds.registrations_unavailable
         );
         if let Some((m, sd)) = mean_std(&reg_errors) {
             let max = reg_errors.iter().cloned().fold(0.0, f64::max);
-            println!(
+            outln!(
                 "  registration translation error vs the true motion: {:.1} ± {:.1} mm (max {:.1} mm)",
                 1e3 * m,
                 1e3 * sd,
@@ -860,7 +862,7 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
         }
         let st = det.stage_times();
         let per = |x: f64| 1e3 * x / frames_run as f64;
-        println!(
+        outln!(
             "  per frame: polar {:.2} ms, registration {:.2} ms, enhancement {:.2} ms, matching {:.2} ms, grouping+identification {:.2} ms",
             per(st.polar_s),
             per(st.registration_s),
@@ -868,8 +870,8 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
             per(st.matching_s),
             per(st.grouping_identification_s)
         );
-        println!();
-        println!("link  in view  detections  cycles detected/in view  min score  mean error (cm)");
+        outln!();
+        outln!("link  in view  detections  cycles detected/in view  min score  mean error (cm)");
         for (s, id) in stats.iter().zip(&ids) {
             let err = match mean_std(&s.errors) {
                 Some((m, sd)) => format!("{:.1} ± {:.1}", 100.0 * m, 100.0 * sd),
@@ -881,7 +883,7 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
                 .copied()
                 .reduce(f64::min)
                 .map_or("–".to_string(), |v| format!("{v:.2}"));
-            println!(
+            outln!(
                 "{:>4}  {:>7}  {:>10}  {:>23}  {:>9}  {}",
                 id + 1,
                 if s.in_view { "yes" } else { "no" },
@@ -896,7 +898,7 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
             .flat_map(|s| s.errors.iter().copied())
             .collect();
         if let Some((m, sd)) = mean_std(&all) {
-            println!(
+            outln!(
                 "all   {:>7}  {:>10}  {:.1} ± {:.1}",
                 "",
                 all.len(),
@@ -911,19 +913,19 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
             .map(|(_, id)| (id + 1).to_string())
             .collect();
         if a.parts {
-            println!();
-            println!(
+            outln!();
+            outln!(
                 "true parts among the template detections (enhanced images with the link in view):"
             );
-            print_recall(&raw_recall);
-            println!();
-            println!("true parts found after grouping (cycles with the link in view):");
+            print_recall(&raw_recall)?;
+            outln!();
+            outln!("true parts found after grouping (cycles with the link in view):");
             let mut last = usize::MAX;
             let mut line = String::new();
             for ((id, name), (n, ok)) in &link_part_recall {
                 if *id != last {
                     if !line.is_empty() {
-                        println!("{line}");
+                        outln!("{line}");
                     }
                     line = format!("  link {:>2}:", id + 1);
                     last = *id;
@@ -931,12 +933,12 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
                 line.push_str(&format!(" {name} {ok}/{n}"));
             }
             if !line.is_empty() {
-                println!("{line}");
+                outln!("{line}");
             }
-            println!();
-            println!("part                 grouped  on a true part (< d/2)  mean error (cm)");
+            outln!();
+            outln!("part                 grouped  on a true part (< d/2)  mean error (cm)");
             for (name, (n, ok, sum)) in &part_stats {
-                println!(
+                outln!(
                     "{name:20} {n:>7}  {ok:>22}  {}",
                     if *ok > 0 {
                         format!("{:.1}", 100.0 * sum / *ok as f64)
@@ -946,8 +948,8 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
                 );
             }
         }
-        println!();
-        println!(
+        outln!();
+        outln!(
             "false detections (farther than half a link from every link): {false_detections}{}",
             false_scores
                 .iter()
@@ -956,12 +958,12 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
                 .map_or(String::new(), |v| format!(" (max score {v:.2})"))
         );
         if let Some(r) = cycle_recall {
-            println!(
+            outln!(
                 "cycle recall (cycles detecting a link in the footprint): {cycles_detected}/{cycles_in_view} = {:.0} %",
                 100.0 * r
             );
         }
-        println!(
+        outln!(
             "links in view {links_in_view}, detected {links_detected}, never detected: {}",
             if never.is_empty() {
                 "none".to_string()
@@ -974,13 +976,15 @@ fn detector(a: DetectorArgs) -> anyhow::Result<ExitCode> {
 }
 
 /// Prints per-link part recall lines (`link L: part found/in view ...`).
-fn print_recall(r: &BTreeMap<(usize, &'static str), (usize, usize)>) {
+fn print_recall(
+    r: &BTreeMap<(usize, &'static str), (usize, usize)>,
+) -> Result<(), super::StdoutError> {
     let mut last = usize::MAX;
     let mut line = String::new();
     for ((id, name), (n, ok)) in r {
         if *id != last {
             if !line.is_empty() {
-                println!("{line}");
+                outln!("{line}");
             }
             line = format!("  link {:>2}:", id + 1);
             last = *id;
@@ -988,8 +992,9 @@ fn print_recall(r: &BTreeMap<(usize, &'static str), (usize, usize)>) {
         line.push_str(&format!(" {name} {ok}/{n}"));
     }
     if !line.is_empty() {
-        println!("{line}");
+        outln!("{line}");
     }
+    Ok(())
 }
 
 /// Writes the enhanced image with detections (white crosses) and true link centres (grey

@@ -119,28 +119,28 @@ fn dump(path: PathBuf, topics: &[String], from_s: f64, to_s: f64) -> anyhow::Res
 fn info(path: PathBuf) -> anyhow::Result<ExitCode> {
     let path = log_path(path);
     let info = read_log_info(&path)?;
-    println!(
+    outln!(
         "file:      {} ({} bytes)",
         info.path.display(),
         info.file_bytes
     );
     match (info.start_ns, info.end_ns) {
-        (Some(a), Some(b)) => println!(
+        (Some(a), Some(b)) => outln!(
             "time:      {} .. {} (bus time; {} long)",
             fmt_time(a),
             fmt_time(b),
             fmt_time(b.saturating_sub(a))
         ),
-        _ => println!("time:      (no messages)"),
+        _ => outln!("time:      (no messages)"),
     }
-    println!("messages:  {}", info.messages);
+    outln!("messages:  {}", info.messages);
     match &info.problem {
-        None => println!("state:     complete"),
-        Some(p) => println!("state:     truncated: {p}"),
+        None => outln!("state:     complete"),
+        Some(p) => outln!("state:     truncated: {p}"),
     }
     for (name, entries) in &info.metadata {
         let text: Vec<String> = entries.iter().map(|(k, v)| format!("{k}={v}")).collect();
-        println!("metadata:  {name}: {}", text.join(" "));
+        outln!("metadata:  {name}: {}", text.join(" "));
     }
     let w_topic = info
         .topics
@@ -156,10 +156,14 @@ fn info(path: PathBuf) -> anyhow::Result<ExitCode> {
         .max()
         .unwrap_or(6)
         .max(6);
-    println!();
-    println!(
+    outln!();
+    outln!(
         "{:<w_topic$}  {:<w_schema$}  {:>9}  {:>11}  {:>11}",
-        "topic", "schema", "messages", "first", "last"
+        "topic",
+        "schema",
+        "messages",
+        "first",
+        "last"
     );
     for t in &info.topics {
         let (first, last) = if t.messages > 0 {
@@ -167,9 +171,13 @@ fn info(path: PathBuf) -> anyhow::Result<ExitCode> {
         } else {
             ("-".into(), "-".into())
         };
-        println!(
+        outln!(
             "{:<w_topic$}  {:<w_schema$}  {:>9}  {:>11}  {:>11}",
-            t.topic, t.schema, t.messages, first, last
+            t.topic,
+            t.schema,
+            t.messages,
+            first,
+            last
         );
     }
     Ok(ExitCode::SUCCESS)

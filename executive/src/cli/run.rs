@@ -26,11 +26,11 @@ pub struct RunArgs {
     /// Seed of every random process of the run.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Run directory (default runs/<mission>-<seed>-<n>, first free n).
+    /// Run directory, new or empty (default runs/<mission>-<seed>-<n>, first free n).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// A setting (repeatable): `NODE.KEY=VALUE` is parameter KEY of the launched node NODE
-    /// (e.g. `controller.limits.max_surge_m_s=0.3`); any other `KEY=VALUE` is for the mission.
+    /// (e.g. `navigator.landmarks=false`); any other `KEY=VALUE` is for the mission.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
     /// Pace the simulation at wall-clock speed.
@@ -261,8 +261,37 @@ fn check_node_params(name: &str, p: &Params) -> anyhow::Result<()> {
     Ok(())
 }
 
-pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
+/// Parameters every launched node gets from the run's own options, not from `--set`.
+const LAUNCHER_PARAMS: [(&str, &str); 4] = [
+    ("world", "--world"),
+    ("seed", "--seed"),
+    ("out", "--out"),
+    ("dt_s", "--dt-s"),
+];
+
+/// What [`prepare`] checked and `run` launches with.
+pub(crate) struct Prepared {
+    common: Params,
+    per_node: std::collections::BTreeMap<String, Params>,
+    overrides: Vec<(String, catena_engine::Value)>,
+    visit_tolerance_m: f64,
+}
+
+/// Every check of a run that needs no process: the mission file loads and has a main tree,
+/// the `--set` values fit it and the launched nodes' parameters, the world resolves, `--out`
+/// holds no earlier run. `eval mission` calls it for each world before its first run.
+pub(crate) fn prepare(a: &RunArgs) -> anyhow::Result<Prepared> {
     check_mission_exists(&a.mission)?;
+    if let Some(bad) = a
+        .nodes
+        .iter()
+        .find(|n| !super::node::NODE_KINDS.contains(&n.as_str()))
+    {
+        bail!(
+            "--nodes: unknown node '{bad}'; known: {}",
+            super::node::NODE_KINDS.join(", ")
+        );
+    }
     if !(a.dt_s.is_finite() && (1e-4..=1.0).contains(&a.dt_s)) {
         bail!("--dt-s must be within 1e-4..=1 s, got {}", a.dt_s);
     }
@@ -274,6 +303,9 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
         let (k, v) = catena_bus::params::parse_pair(item)?;
         match k.split_once('.') {
             Some((node, key)) if a.nodes.iter().any(|n| n == node) && !key.is_empty() => {
+                if let Some((_, option)) = LAUNCHER_PARAMS.iter().find(|(p, _)| *p == key) {
+                    bail!("--set {item}: every node gets '{key}' from {option}; give that instead");
+                }
                 per_node.entry(node.to_string()).or_default().set(key, v);
             }
             _ => {
@@ -281,7 +313,6 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
             }
         }
     }
-    let started = std::time::Instant::now();
     // A mission file is loaded and checked before any process starts: its errors (and bad
     // --set values) exit here, located, with nothing started and nothing written.
     let mut overrides = Vec::new();
@@ -327,6 +358,40 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
         }
         check_node_params(name, &p).map_err(|e| anyhow::anyhow!("node '{name}': {e}"))?;
     }
+    if let Some(d) = &a.out {
+        check_out_dir(d)?;
+    }
+    Ok(Prepared {
+        common,
+        per_node,
+        overrides,
+        visit_tolerance_m,
+    })
+}
+
+/// A run never writes over another: `--out` may be a new or an empty directory.
+fn check_out_dir(d: &Path) -> anyhow::Result<()> {
+    if d.is_dir() {
+        let mut entries =
+            std::fs::read_dir(d).with_context(|| format!("reading {}", d.display()))?;
+        if entries.next().is_some() {
+            bail!(
+                "--out {}: the directory is not empty (a run never writes over another): give a new one, or remove it",
+                d.display()
+            );
+        }
+    }
+    Ok(())
+}
+
+pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
+    let started = std::time::Instant::now();
+    let Prepared {
+        common,
+        mut per_node,
+        overrides,
+        visit_tolerance_m,
+    } = prepare(&a)?;
     let out_dir = match &a.out {
         Some(d) => d.clone(),
         None => default_out_dir(&a.mission, a.seed)?,
@@ -376,7 +441,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
                 // The reserved run directory, if nothing was written into it.
                 let _ = std::fs::remove_dir(&out_dir);
             }
-            print_outcome(&out_dir, &Outcome::Failure(e.reason()), None);
+            print_outcome(&out_dir, &Outcome::Failure(e.reason()), None)?;
             return Ok(ExitCode::FAILURE);
         }
     };
@@ -407,28 +472,32 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
             None
         }
     };
-    print_outcome(&out_dir, &outcome, report.as_ref());
+    print_outcome(&out_dir, &outcome, report.as_ref())?;
     Ok(match outcome {
         Outcome::Success if report.is_some() => ExitCode::SUCCESS,
         _ => ExitCode::FAILURE,
     })
 }
 
-fn print_outcome(out_dir: &Path, o: &Outcome, report: Option<&crate::launch::SessionReport>) {
-    println!("run:      {}", out_dir.display());
+fn print_outcome(
+    out_dir: &Path,
+    o: &Outcome,
+    report: Option<&crate::launch::SessionReport>,
+) -> Result<(), super::StdoutError> {
+    outln!("run:      {}", out_dir.display());
     match o {
-        Outcome::Success => println!("outcome:  success"),
-        Outcome::Failure(r) => println!("outcome:  failure: {r}"),
+        Outcome::Success => outln!("outcome:  success"),
+        Outcome::Failure(r) => outln!("outcome:  failure: {r}"),
     }
     if let Some(r) = report {
-        println!(
+        outln!(
             "steps:    {} ({:.2} s simulated), namespace {}",
             r.steps,
             r.last_time_ns as f64 * 1e-9,
             r.namespace
         );
         if let Some(log) = &r.log {
-            println!(
+            outln!(
                 "log:      {} ({} messages)",
                 log.display(),
                 r.logged_messages
@@ -438,4 +507,5 @@ fn print_outcome(out_dir: &Path, o: &Outcome, report: Option<&crate::launch::Ses
     if let Outcome::Failure(r) = o {
         eprintln!("mission failed: {r}");
     }
+    Ok(())
 }

@@ -65,7 +65,7 @@ pub fn run(c: SimCommand) -> anyhow::Result<ExitCode> {
         SimCommand::Worlds => {
             for (name, _) in BUILTIN {
                 let w = World::builtin(name)?;
-                println!("{name:28} {}", w.description);
+                outln!("{name:28} {}", w.description);
             }
             Ok(ExitCode::SUCCESS)
         }
@@ -81,7 +81,7 @@ fn validate(a: ValidateArgs) -> anyhow::Result<ExitCode> {
     let mut bad = 0;
     for name in &a.worlds {
         match World::resolve(name) {
-            Ok(w) => println!(
+            Ok(w) => outln!(
                 "ok   {name}: '{}', {} m deep, {} links, {} objects",
                 w.name,
                 w.water_depth_m,
@@ -117,7 +117,7 @@ fn footprint(a: FootprintArgs) -> anyhow::Result<ExitCode> {
             });
         hi - lo
     };
-    println!(
+    outln!(
         "FLS tilt {:.1} deg, aperture {:.1} deg, window {}-{} m, mounted {:.2} m below the vehicle origin",
         f.tilt_rad().to_degrees(),
         f.elevation_aperture_rad.to_degrees(),
@@ -125,7 +125,7 @@ fn footprint(a: FootprintArgs) -> anyhow::Result<ExitCode> {
         f.range_end_m,
         mount_z
     );
-    println!("vehicle_alt_m  sonar_alt_m  slant_m        ground_ahead_of_sonar_m  width_near_far_m  window_used");
+    outln!("vehicle_alt_m  sonar_alt_m  slant_m        ground_ahead_of_sonar_m  width_near_far_m  window_used");
     let mut h = 0.6;
     while h <= 2.0 + 1e-9 {
         let s = h - mount_z;
@@ -136,7 +136,7 @@ fn footprint(a: FootprintArgs) -> anyhow::Result<ExitCode> {
             (f.range_start_m, f.range_end_m),
             fov,
         ) {
-            Some(fp) => println!(
+            Some(fp) => outln!(
                 "{h:13.2}  {s:11.2}  {:5.2}-{:5.2}    {:5.2}-{:5.2}              {:4.2}-{:4.2}         {:3.0} %",
                 fp.slant_near_m,
                 fp.slant_far_m,
@@ -146,7 +146,7 @@ fn footprint(a: FootprintArgs) -> anyhow::Result<ExitCode> {
                 fp.width_far_m,
                 fp.window_fraction * 100.0
             ),
-            None => println!("{h:13.2}  {s:11.2}  seabed outside the window"),
+            None => outln!("{h:13.2}  {s:11.2}  seabed outside the window"),
         }
         h += 0.1;
     }
@@ -162,7 +162,7 @@ fn render(a: RenderArgs) -> anyhow::Result<ExitCode> {
     // Everything is rendered in memory first: on any error nothing is written.
     let files = viz::render_files(&world, a.frames, seed)?;
     write_all(&a.out, &files)?;
-    println!(
+    outln!(
         "wrote {} files for {} frame(s) of '{}' (seed {seed}) to {}",
         files.len(),
         a.frames,

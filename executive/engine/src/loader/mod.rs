@@ -84,16 +84,13 @@ fn read_doc(
     let owned;
     let text = match text {
         Some(t) => t,
-        None => match std::fs::read_to_string(path) {
+        None => match crate::diag::read_source(path, &file) {
             Ok(t) => {
                 owned = t;
                 &owned
             }
             Err(e) => {
-                d.push(Diagnostic::error(
-                    &Span::file_start(&file),
-                    format!("cannot read: {e}"),
-                ));
+                d.push(e);
                 return None;
             }
         },
@@ -376,15 +373,29 @@ impl Mission {
         self.docs.iter().map(|d| d.path.clone()).collect()
     }
 
+    /// Fails, located at the file's start, when the mission file has no `main:` tree (it only
+    /// defines subtrees for others to include): what [`Mission::build`] would refuse, without
+    /// building.
+    pub fn check_runnable(&self) -> Result<(), LoadError> {
+        match self.docs[0].main {
+            Some(_) => Ok(()),
+            None => Err(self.no_main()),
+        }
+    }
+
+    fn no_main(&self) -> LoadError {
+        LoadError::new(vec![Diagnostic::error(
+            &Span::file_start(&self.docs[0].file),
+            "no main: tree to run (this file only defines subtrees)",
+        )])
+    }
+
     /// Builds a runnable tree. The registry's factories are called once per leaf; mocks in
     /// `opts` replace leaves (they must also have been given to `load`).
     pub fn build(&self, registry: &Registry, opts: &LoadOptions) -> Result<Tree, LoadError> {
         let first = &self.docs[0];
         let Some(main) = &first.main else {
-            return Err(LoadError::new(vec![Diagnostic::error(
-                &Span::file_start(&first.file),
-                "no main: tree to run (this file only defines subtrees)",
-            )]));
+            return Err(self.no_main());
         };
         let mut subtrees: BTreeMap<String, &SubtreeAst> = BTreeMap::new();
         for doc in &self.docs {
