@@ -16,7 +16,7 @@ pub fn kind(link: Shared) -> LeafKind {
         "Go to a point [north, east, down] (or at altitude_m above the seabed) and succeed when reached",
         move |_| Ok(Box::new(GoTo { link: link.clone(), stop: StopOnHalt::default() })),
     )
-    .port(PortSpec::input("target", PortType::Any, "[north, east, down] NED m").required())
+    .port(PortSpec::input("target", PortType::Point3, "[north, east, down] NED m").required())
     .port(PortSpec::input("altitude_m", PortType::F64, "keep this altitude instead of the target depth, m").optional().with_range(0.2, 100.0))
     .port(PortSpec::input("speed_m_s", PortType::F64, "speed along the line, m/s").with_default(0.3).with_range(0.01, 1.0))
     .port(PortSpec::input("tolerance_m", PortType::F64, "arrival tolerance, m").with_default(0.3).with_range(0.01, 10.0))

@@ -91,7 +91,7 @@ mod tests {
         let mut reg = catena_engine::Registry::new();
         crate::register_standard(&mut reg).unwrap();
         let opts = catena_engine::LoadOptions::default();
-        for bad in ["-1", ".nan", ".inf"] {
+        for bad in ["-1", ".inf"] {
             let src = format!("main:\n  Wait: {{ duration_s: {bad} }}\n");
             let m = catena_engine::Mission::from_source(
                 std::path::Path::new("t.yaml"),
@@ -107,5 +107,13 @@ mod tests {
             );
             assert!(e.ends_with("must be a finite number >= 0"), "{e}");
         }
+        // NaN is no number for any f64 port: refused when the file loads.
+        let src = "main:\n  Wait: { duration_s: .nan }\n";
+        let e =
+            catena_engine::Mission::from_source(std::path::Path::new("t.yaml"), src, &reg, &opts)
+                .err()
+                .unwrap()
+                .to_string();
+        assert!(e.starts_with("t.yaml:2:") && e.contains("got NaN"), "{e}");
     }
 }

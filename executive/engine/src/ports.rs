@@ -58,6 +58,8 @@ pub enum PortType {
     Points2,
     /// `[[x, y, z], ...]`
     Points3,
+    /// One point `[x, y, z]` of finite numbers.
+    Point3,
     /// Any YAML value.
     Any,
     /// One of a fixed set of words.
@@ -77,6 +79,7 @@ impl PortType {
             PortType::Str => "string".into(),
             PortType::Points2 => "points2".into(),
             PortType::Points3 => "points3".into(),
+            PortType::Point3 => "point3".into(),
             PortType::Any => "any".into(),
             PortType::Enum(words) => format!("enum({})", words.join("|")),
             PortType::Condition => "condition".into(),
@@ -92,6 +95,7 @@ impl PortType {
             "string" | "str" => PortType::Str,
             "points2" | "[[f64;2]]" => PortType::Points2,
             "points3" | "[[f64;3]]" => PortType::Points3,
+            "point3" | "[f64;3]" => PortType::Point3,
             "any" => PortType::Any,
             "condition" => PortType::Condition,
             _ => return None,
@@ -99,12 +103,13 @@ impl PortType {
     }
 
     /// Type names of subtree ports.
-    pub const NAMES: &'static [&'static str] =
-        &["f64", "i64", "bool", "string", "points2", "points3", "any"];
+    pub const NAMES: &'static [&'static str] = &[
+        "f64", "i64", "bool", "string", "points2", "points3", "point3", "any",
+    ];
     /// Every spelling [`PortType::parse`] accepts (for suggestions).
     pub const SPELLINGS: &'static [&'static str] = &[
         "f64", "float", "double", "number", "i64", "int", "integer", "bool", "boolean", "string",
-        "str", "points2", "points3", "any",
+        "str", "points2", "points3", "point3", "any",
     ];
 
     /// Whether a value of this type may flow into a port of type `to`.
@@ -123,7 +128,10 @@ impl PortType {
     /// Checks a literal; the error says what was expected.
     pub fn check(&self, v: &Value) -> Result<(), String> {
         match self {
-            PortType::F64 => f64::from_value(v).map(|_| ()),
+            PortType::F64 => match f64::from_value(v)? {
+                x if x.is_nan() => Err("expected a number, got NaN".into()),
+                _ => Ok(()),
+            },
             PortType::I64 => match v {
                 Value::Int(_) => Ok(()),
                 _ => Err(format!("expected an integer, got {} {v}", v.type_name())),
@@ -132,6 +140,10 @@ impl PortType {
             PortType::Str => String::from_value(v).map(|_| ()),
             PortType::Points2 => Vec::<[f64; 2]>::from_value(v).map(|_| ()),
             PortType::Points3 => Vec::<[f64; 3]>::from_value(v).map(|_| ()),
+            PortType::Point3 => match Vec::<f64>::from_value(v) {
+                Ok(p) if p.len() == 3 && p.iter().all(|x| x.is_finite()) => Ok(()),
+                _ => Err(format!("expected a point [x, y, z] of finite numbers, got {v}")),
+            },
             PortType::Any => Ok(()),
             PortType::Enum(words) => match v.as_str() {
                 Some(s) if words.contains(&s) => Ok(()),
@@ -431,6 +443,14 @@ mod tests {
         assert!(e.contains("did you mean 'warn'"), "{e}");
         assert!(PortType::Condition.check(&"{a} > 1.0".into()).is_ok());
         assert!(PortType::Condition.check(&"{a} >> 1.0".into()).is_err());
+        assert!(PortType::F64.check(&Value::Float(f64::NAN)).is_err());
+        assert!(PortType::F64.check(&Value::Float(f64::INFINITY)).is_ok());
+        let p = |v: Vec<f64>| Value::List(v.into_iter().map(Value::Float).collect());
+        assert!(PortType::Point3.check(&p(vec![1.0, 2.0, 3.0])).is_ok());
+        assert!(PortType::Point3.check(&p(vec![1.0, 2.0])).is_err());
+        assert!(PortType::Point3.check(&p(vec![1.0, f64::NAN, 3.0])).is_err());
+        assert!(PortType::Point3.check(&"abc".into()).is_err());
+        assert_eq!(PortType::parse("point3"), Some(PortType::Point3));
     }
 
     #[test]

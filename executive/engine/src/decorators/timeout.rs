@@ -32,7 +32,7 @@ pub(crate) fn spec() -> BuiltinSpec {
             }))
         },
     )
-    .port(PortSpec::input("timeout_s", PortType::F64, "seconds of engine time"))
+    .port(PortSpec::input("timeout_s", PortType::F64, "seconds of engine time").with_range(1e-3, 1e9))
     .check(check)
 }
 
