@@ -31,6 +31,6 @@ pub use node::{BusNode, ClockSource, NodeConfig, Step, StepWait};
 pub use params::{ParamError, Params};
 pub use pubsub::{FlsFrame, FlsPublisher, FlsSubscriber, Message, Publisher, Subscriber};
 pub use record::{
-    read_log_info, read_log_messages, LogInfo, LoggedMessage, RecordError, Recorder,
+    read_log_info, read_log_messages, LogInfo, LogProblem, LoggedMessage, RecordError, Recorder,
     RecorderOptions, TopicInfo,
 };

@@ -681,9 +681,23 @@ pub struct LogInfo {
     pub metadata: BTreeMap<String, BTreeMap<String, String>>,
     /// True when the file ends with its summary and end magic (closed cleanly).
     pub complete: bool,
-    /// Why reading stopped early (a truncated file): everything up to the last complete
-    /// chunk was read.
-    pub problem: Option<String>,
+    /// Why reading stopped early: everything up to the last complete chunk was read.
+    pub problem: Option<LogProblem>,
+}
+
+/// Why reading a log stopped before its end.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LogProblem {
+    /// The bytes read are wrong (a chunk's CRC, a record that does not parse): the file was
+    /// damaged. `false`: it only ends early, as the log of a killed run does.
+    pub damaged: bool,
+    pub message: String,
+}
+
+impl std::fmt::Display for LogProblem {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.message)
+    }
 }
 
 /// Reads `path` from start to end (streaming, not all in memory), validating each chunk's CRC
@@ -761,7 +775,7 @@ pub fn read_log_messages(
     path: &Path,
     mut want: impl FnMut(&str) -> bool,
     mut f: impl FnMut(LoggedMessage<'_>),
-) -> Result<Option<String>, RecordError> {
+) -> Result<Option<LogProblem>, RecordError> {
     let mut schemas: BTreeMap<u16, String> = BTreeMap::new();
     // channel id -> (topic, schema name, encoding), for the wanted channels only.
     let mut channels: BTreeMap<u16, (String, String, String)> = BTreeMap::new();
@@ -794,7 +808,7 @@ pub fn read_log_messages(
 fn read_records(
     path: &Path,
     mut f: impl FnMut(mcap::records::Record<'_>),
-) -> Result<(u64, Option<String>), RecordError> {
+) -> Result<(u64, Option<LogProblem>), RecordError> {
     let io_err = |e: std::io::Error| RecordError::Io {
         path: path.to_path_buf(),
         error: e,
@@ -808,19 +822,27 @@ fn read_records(
     );
     let mut problem = None;
     let mut records = 0u64;
+    // Bytes handed to the reader so far: a damage lies at or before this offset.
+    let mut fed = 0u64;
     while let Some(event) = reader.next_event() {
         match event {
             Ok(LinearReadEvent::ReadRequest(n)) => {
                 let buf = reader.insert(n);
                 let got = file.read(buf).map_err(io_err)?;
                 reader.notify_read(got);
+                fed += got as u64;
             }
             Ok(LinearReadEvent::Record { opcode, data }) => {
                 records += 1;
                 match mcap::parse_record(opcode, data) {
                     Ok(r) => f(r),
                     Err(e) => {
-                        problem = Some(format!("bad record after {records} records: {e}"));
+                        problem = Some(LogProblem {
+                            damaged: true,
+                            message: format!(
+                                "damaged: bad record after {records} records (before byte {fed}): {e}"
+                            ),
+                        });
                         break;
                     }
                 }
@@ -830,10 +852,18 @@ fn read_records(
                     return Err(mcap_err(path, e));
                 }
                 problem = Some(match e {
-                    mcap::McapError::UnexpectedEof => format!(
-                        "file ends early ({file_bytes} bytes): read up to its last complete chunk"
-                    ),
-                    e => format!("{e}: read up to the last complete chunk before it"),
+                    mcap::McapError::UnexpectedEof => LogProblem {
+                        damaged: false,
+                        message: format!(
+                            "file ends early ({file_bytes} bytes): read up to its last complete chunk"
+                        ),
+                    },
+                    e => LogProblem {
+                        damaged: true,
+                        message: format!(
+                            "damaged before byte {fed} of {file_bytes}: {e}: read up to the last complete chunk before it"
+                        ),
+                    },
                 });
                 break;
             }

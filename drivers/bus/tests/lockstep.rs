@@ -305,12 +305,30 @@ fn recorded_logs_are_deterministic_and_readable_when_cut() {
     std::fs::write(&cut, &bytes_a[..bytes_a.len() * 2 / 3]).unwrap();
     let part = read_log_info(&cut).unwrap();
     assert!(!part.complete);
-    assert!(part.problem.is_some());
+    assert!(
+        part.problem.as_ref().is_some_and(|p| !p.damaged),
+        "{:?}",
+        part.problem
+    );
     assert!(
         part.messages > 0 && part.messages < info.messages,
         "{}",
         part.messages
     );
+    // Bytes changed in the middle: read as far as it is sound, and said to be damaged.
+    let mut bad = bytes_a.clone();
+    let mid = bad.len() / 2;
+    for b in &mut bad[mid..mid + 64] {
+        *b ^= 0x5a;
+    }
+    std::fs::write(&cut, &bad).unwrap();
+    let part = read_log_info(&cut).unwrap();
+    let p = part.problem.expect("a damaged log has a problem");
+    assert!(
+        p.damaged && p.message.contains("damaged before byte"),
+        "{p}"
+    );
+    assert!(part.messages < info.messages);
     // Not MCAP at all: an error.
     std::fs::write(&cut, b"hello").unwrap();
     assert!(read_log_info(&cut).is_err());

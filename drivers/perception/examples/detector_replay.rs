@@ -332,7 +332,8 @@ fn read_log(path: &Path, lo: f64, hi: f64, from: f64) -> Res<Log> {
                 _ => {}
             }
         },
-    )?;
+    )?
+    .map(|p| p.to_string());
     if let Some(e) = err {
         return Err(e.into());
     }

@@ -448,7 +448,9 @@ mod tests {
         let p = |v: Vec<f64>| Value::List(v.into_iter().map(Value::Float).collect());
         assert!(PortType::Point3.check(&p(vec![1.0, 2.0, 3.0])).is_ok());
         assert!(PortType::Point3.check(&p(vec![1.0, 2.0])).is_err());
-        assert!(PortType::Point3.check(&p(vec![1.0, f64::NAN, 3.0])).is_err());
+        assert!(PortType::Point3
+            .check(&p(vec![1.0, f64::NAN, 3.0]))
+            .is_err());
         assert!(PortType::Point3.check(&"abc".into()).is_err());
         assert_eq!(PortType::parse("point3"), Some(PortType::Point3));
     }

@@ -8,13 +8,15 @@ use catena_bus::read_log_info;
 #[derive(clap::Subcommand, Debug)]
 pub enum LogCommand {
     /// Topics, schemas, message counts and time span of a log. A log cut short (a killed run)
-    /// is read up to its last complete chunk.
+    /// is read up to its last complete chunk; a damaged one (a bad CRC) as far as it is sound,
+    /// with exit 1.
     Info {
         /// The log, e.g. runs/<run>/log.mcap (or the run directory).
         path: PathBuf,
     },
     /// Messages of some topics as JSON lines: {"t_s": bus time, "topic": .., "msg": ..}.
-    /// A log cut short is read up to its last complete chunk (said on stderr).
+    /// A log cut short is read up to its last complete chunk (said on stderr); a damaged one
+    /// as far as it is sound, with an error and exit 1.
     Dump {
         /// The log, e.g. runs/<run>/log.mcap (or the run directory).
         path: PathBuf,
@@ -103,8 +105,13 @@ fn dump(path: PathBuf, topics: &[String], from_s: f64, to_s: f64) -> anyhow::Res
         return Ok(ExitCode::SUCCESS);
     }
     out.flush().ok();
-    if let Some(p) = problem {
-        eprintln!("{}: truncated: {p}", path.display());
+    let damaged = problem.as_ref().is_some_and(|p| p.damaged);
+    if let Some(p) = &problem {
+        if p.damaged {
+            eprintln!("error: {}: {p}", path.display());
+        } else {
+            eprintln!("{}: truncated: {p}", path.display());
+        }
     }
     if printed == 0 {
         eprintln!(
@@ -113,7 +120,12 @@ fn dump(path: PathBuf, topics: &[String], from_s: f64, to_s: f64) -> anyhow::Res
             topics.join(", ")
         );
     }
-    Ok(ExitCode::SUCCESS)
+    // A damaged log was read as far as it is sound, and the command says so: exit 1.
+    Ok(if damaged {
+        ExitCode::FAILURE
+    } else {
+        ExitCode::SUCCESS
+    })
 }
 
 fn info(path: PathBuf) -> anyhow::Result<ExitCode> {
@@ -136,6 +148,7 @@ fn info(path: PathBuf) -> anyhow::Result<ExitCode> {
     outln!("messages:  {}", info.messages);
     match &info.problem {
         None => outln!("state:     complete"),
+        Some(p) if p.damaged => outln!("state:     {p}"),
         Some(p) => outln!("state:     truncated: {p}"),
     }
     for (name, entries) in &info.metadata {
@@ -180,5 +193,8 @@ fn info(path: PathBuf) -> anyhow::Result<ExitCode> {
             last
         );
     }
-    Ok(ExitCode::SUCCESS)
+    Ok(match &info.problem {
+        Some(p) if p.damaged => ExitCode::FAILURE,
+        _ => ExitCode::SUCCESS,
+    })
 }
