@@ -391,7 +391,11 @@ fn log_info_reads_a_log_cut_short_by_kill_9_and_the_next_start_cleans_up() {
     });
     let o = catena().args(["log", "info"]).arg(&log).output().unwrap();
     let text = String::from_utf8_lossy(&o.stdout);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.success(),
+        "{}\n{text}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     assert!(text.contains("truncated"), "{text}");
     let fls_line = text
         .lines()

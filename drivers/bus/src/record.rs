@@ -852,7 +852,9 @@ fn read_records(
                     return Err(mcap_err(path, e));
                 }
                 problem = Some(match e {
-                    mcap::McapError::UnexpectedEof => LogProblem {
+                    // The log of a killed run: its last chunk is cut short, or still has the
+                    // placeholder length the writer fills in when the chunk is closed.
+                    mcap::McapError::UnexpectedEof | mcap::McapError::UnexpectedEoc => LogProblem {
                         damaged: false,
                         message: format!(
                             "file ends early ({file_bytes} bytes): read up to its last complete chunk"
