@@ -397,6 +397,18 @@ fn log_info_reads_a_log_cut_short_by_kill_9_and_the_next_start_cleans_up() {
         String::from_utf8_lossy(&o.stderr)
     );
     assert!(text.contains("truncated"), "{text}");
+    // A topic the log does not have is an error that names the log's topics.
+    let o = catena()
+        .args(["log", "dump", "-t", "sensors/fl"])
+        .arg(&log)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("no topic 'sensors/fl'") && err.contains("sensors/fls"),
+        "{err}"
+    );
     let fls_line = text
         .lines()
         .find(|l| l.starts_with("sensors/fls/image"))

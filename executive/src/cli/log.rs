@@ -75,9 +75,14 @@ fn dump(path: PathBuf, topics: &[String], from_s: f64, to_s: f64) -> anyhow::Res
     let mut out = std::io::BufWriter::new(stdout.lock());
     let mut write_error = None;
     let mut printed = 0u64;
+    // Every topic of the log, to say which pattern matches none.
+    let mut seen: std::collections::BTreeSet<String> = Default::default();
     let problem = catena_bus::read_log_messages(
         &path,
-        |t| topic_matches(topics, t),
+        |t| {
+            seen.insert(t.to_string());
+            topic_matches(topics, t)
+        },
         |m| {
             let t_s = m.log_time_ns as f64 * 1e-9;
             if write_error.is_some() || t_s < from_s || t_s > to_s {
@@ -112,6 +117,28 @@ fn dump(path: PathBuf, topics: &[String], from_s: f64, to_s: f64) -> anyhow::Res
         } else {
             eprintln!("{}: truncated: {p}", path.display());
         }
+    }
+    let unmatched: Vec<&String> = topics
+        .iter()
+        .filter(|p| {
+            !seen
+                .iter()
+                .any(|t| topic_matches(std::slice::from_ref(*p), t))
+        })
+        .collect();
+    if !unmatched.is_empty() {
+        let names: Vec<&str> = seen.iter().map(String::as_str).collect();
+        anyhow::bail!(
+            "{}: no topic {} in this log{}; its topics: {}",
+            path.display(),
+            unmatched
+                .iter()
+                .map(|p| format!("'{p}'"))
+                .collect::<Vec<_>>()
+                .join(", "),
+            catena_engine::did_you_mean(unmatched[0], names.iter().copied()),
+            names.join(", ")
+        );
     }
     if printed == 0 {
         eprintln!(
