@@ -473,6 +473,19 @@ pub fn run_test_source(path: &Path, text: &str, registry: &Registry) -> TestOutc
             "give either `tree:` or an inline `main:`, not both",
         );
     }
+    let checks_nothing = expect.status.is_none()
+        && expect.reason.is_none()
+        && expect.ticks.is_none()
+        && expect.trace.is_none()
+        && expect.ticked.is_empty()
+        && expect.halted.is_empty()
+        && expect.blackboard.is_empty();
+    if checks_nothing {
+        p.err(
+            &root.span,
+            "nothing to check: a test needs `expect:` with at least one of status, reason, ticks, trace, ticked, halted, blackboard",
+        );
+    }
     if tree_file.is_none() && !inline {
         p.err(
             &root.span,

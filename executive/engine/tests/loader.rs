@@ -254,7 +254,7 @@ fn children_shape_errors() {
         "{e}"
     );
     let e = one_error("main: { Timeout: { timeout_s: 0, child: AlwaysSuccess } }");
-    assert!(e.contains("must be > 0"), "{e}");
+    assert!(e.contains("0 is outside 0.001..="), "{e}");
 }
 
 #[test]

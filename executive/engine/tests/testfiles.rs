@@ -180,7 +180,7 @@ fn tree_and_inline_main_are_exclusive_and_one_is_needed() {
 
 #[test]
 fn controls_cannot_be_mocked_and_tree_errors_are_reported() {
-    let o = run("main: { Sequence: [ { Wiat: {} } ] }\nmocks: { Wait: [success] }\n");
+    let o = run("main: { Sequence: [ { Wiat: {} } ] }\nmocks: { Wait: [success] }\nexpect: { status: success }\n");
     assert!(
         o.report()
             .contains("unknown node kind 'Wiat' (did you mean 'Wait'?)"),
@@ -229,7 +229,7 @@ fn a_mocked_leaf_needs_no_inputs() {
     assert!(o.passed(), "{}", o.report());
     let o = run_test_source(
         Path::new("t.test.yaml"),
-        "main: { Wait: { duration_s: soon } }\nmocks: { Wait: [success] }\n",
+        "main: { Wait: { duration_s: soon } }\nmocks: { Wait: [success] }\nexpect: { status: success }\n",
         &reg,
     );
     assert!(
@@ -237,4 +237,13 @@ fn a_mocked_leaf_needs_no_inputs() {
         "given ports are still checked: {}",
         o.report()
     );
+}
+
+#[test]
+fn a_test_that_checks_nothing_is_refused() {
+    let o = run("main: AlwaysSuccess\n");
+    assert!(!o.passed());
+    assert!(o.report().contains("nothing to check"), "{}", o.report());
+    let o = run("main: AlwaysSuccess\nexpect: {}\n");
+    assert!(o.report().contains("nothing to check"), "{}", o.report());
 }

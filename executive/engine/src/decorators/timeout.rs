@@ -4,19 +4,12 @@
 //! checked before the child is ticked, so it wins a tie.
 
 use super::TIME_EPS_S;
-use crate::builtin::{BuildInput, BuiltinSpec, StaticParams};
+use crate::builtin::{BuildInput, BuiltinSpec};
 use crate::controls::Latch;
 use crate::node::{Behavior, Ctx, Node};
 use crate::ports::{Binding, PortSpec, PortType};
 use crate::status::{Failure, Halt, Status};
 use std::sync::Arc;
-
-fn check(p: &StaticParams<'_>, _n: usize) -> Result<(), String> {
-    match p.literal("timeout_s").and_then(|v| v.as_f64()) {
-        Some(t) if !(t > 0.0 && t.is_finite()) => Err(format!("timeout_s = {t}: must be > 0")),
-        _ => Ok(()),
-    }
-}
 
 pub(crate) fn spec() -> BuiltinSpec {
     BuiltinSpec::decorator(
@@ -32,8 +25,8 @@ pub(crate) fn spec() -> BuiltinSpec {
             }))
         },
     )
+    // The range also refuses a literal 0, a negative or an infinite timeout at load.
     .port(PortSpec::input("timeout_s", PortType::F64, "seconds of engine time").with_range(1e-3, 1e9))
-    .check(check)
 }
 
 pub(crate) struct Timeout {
