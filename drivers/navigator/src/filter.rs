@@ -185,6 +185,10 @@ pub struct NavigatorConfig {
     pub landmark_window_s: f64,
     /// Landmark corrections reach the published position at most this fast, m/s.
     pub landmark_max_correction_rate_m_s: f64,
+    /// A landmark updates the filter at most once in this long, s (0 = with every detection).
+    /// A link's detections from one detector cycle to the next share most of their grouping
+    /// window and their range-dependent error, so they are not independent measurements.
+    pub landmark_min_interval_s: f64,
 }
 
 impl Default for NavigatorConfig {
@@ -240,6 +244,7 @@ impl Default for NavigatorConfig {
             landmark_window_s: 1.0,
             // 2.5 mm per frame at 8 frames/s: below what the frame registration notices.
             landmark_max_correction_rate_m_s: 0.02,
+            landmark_min_interval_s: 0.0,
         }
     }
 }
@@ -311,6 +316,15 @@ impl NavigatorConfig {
             self.landmark_max_yaw_rate_rad_s,
         )?;
         positive("landmark_window_s", self.landmark_window_s)?;
+        if !(self.landmark_min_interval_s.is_finite() && self.landmark_min_interval_s >= 0.0) {
+            return Err(ConfigError::Invalid {
+                field: "landmark_min_interval_s",
+                problem: format!(
+                    "expected a finite value >= 0, got {}",
+                    self.landmark_min_interval_s
+                ),
+            });
+        }
         positive(
             "landmark_max_correction_rate_m_s",
             self.landmark_max_correction_rate_m_s,

@@ -45,6 +45,8 @@ pub(crate) struct LandmarkMeta {
     last_seen_ns: u64,
     /// Detections that updated the state through it.
     updates: u64,
+    /// Filter time of its last update, ns (`None` before the first).
+    last_update_ns: Option<u64>,
     /// Published identity ([`catena_bus::msg::Landmark::id`]).
     id: u32,
 }
@@ -301,6 +303,12 @@ impl Navigator {
         let world = [p[0] + rel[0], p[1] + rel[1]];
         let association = self.associate(world);
         match association {
+            Association::Landmark(j) if self.too_soon(j, t_ns) => {
+                // Seen, but not a new measurement yet (`landmark_min_interval_s`).
+                if let Some(meta) = self.landmarks.meta.get_mut(j) {
+                    meta.last_seen_ns = t_ns;
+                }
+            }
             Association::Landmark(j) => {
                 if self.landmark_update(j, rel, t_ns) {
                     report.updates += 1;
@@ -321,6 +329,18 @@ impl Navigator {
                 self.counters.landmark_rejected += 1;
             }
         }
+    }
+
+    /// Whether landmark `j` updated the filter less than `landmark_min_interval_s` before `t_ns`.
+    fn too_soon(&self, j: usize, t_ns: u64) -> bool {
+        let min_ns = (self.cfg.landmark_min_interval_s * 1e9) as u64;
+        min_ns > 0
+            && self
+                .landmarks
+                .meta
+                .get(j)
+                .and_then(|m| m.last_update_ns)
+                .is_some_and(|last| t_ns.saturating_sub(last) < min_ns)
     }
 
     fn associate(&self, world: [f64; 2]) -> Association {
@@ -390,6 +410,7 @@ impl Navigator {
         if let Some(meta) = self.landmarks.meta.get_mut(j) {
             meta.last_seen_ns = t_ns;
             meta.updates += 1;
+            meta.last_update_ns = Some(t_ns);
         }
         true
     }
@@ -491,6 +512,7 @@ impl Navigator {
         self.landmarks.meta.push(LandmarkMeta {
             last_seen_ns: t_ns,
             updates: 0,
+            last_update_ns: None,
             id,
         });
         tracing::debug!(

@@ -107,6 +107,7 @@ pub const PARAMS: &[&str] = &[
     "landmark_max_lag_s",
     "landmark_max_yaw_rate_deg_s",
     "landmark_window_s",
+    "landmark_min_interval_s",
     "landmark_max_correction_rate_m_s",
     "warn_interval_s",
     "wall_publish_period_s",
@@ -200,6 +201,7 @@ pub fn config_from_params(p: &Params) -> Result<NavigatorConfig, NavigatorError>
             "landmark_max_correction_rate_m_s",
             d.landmark_max_correction_rate_m_s,
         )?,
+        landmark_min_interval_s: p.get_f64("landmark_min_interval_s", d.landmark_min_interval_s)?,
     };
     cfg.validate()?;
     Ok(cfg)

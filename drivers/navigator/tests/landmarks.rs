@@ -51,6 +51,8 @@ struct Outcome {
     /// Identities of the published map at the end, in map order, and landmarks ever added.
     landmark_ids: Vec<u32>,
     landmarks_added: u64,
+    /// Detections that updated the filter through a landmark.
+    landmark_updates: u64,
 }
 
 /// 100 s along the chain. `false_at`: one spurious detection at this world point every
@@ -194,6 +196,7 @@ fn follow_with(cfg: NavigatorConfig, seed: u64, false_at: Option<[f64; 2]>) -> O
         landmark_positions: nav.landmark_positions(),
         landmark_ids: nav.landmark_map().as_slice().iter().map(|l| l.id).collect(),
         landmarks_added: nav.counters().landmarks_added,
+        landmark_updates: nav.counters().landmark_updates,
     }
 }
 
@@ -287,4 +290,32 @@ fn a_landmark_keeps_its_identity_and_a_dropped_one_is_never_renamed() {
         u64::from(*out.landmark_ids.last().expect("three")),
         out.landmarks_added - 1
     );
+}
+
+#[test]
+fn a_landmark_updates_at_most_once_per_min_interval() {
+    let every = follow(true, 1, None);
+    let spaced = follow_with(
+        NavigatorConfig {
+            landmark_min_interval_s: 2.0,
+            ..Default::default()
+        },
+        1,
+        None,
+    );
+    // ~100 s with a few links in view at a time: fewer updates, drift still held.
+    assert!(
+        spaced.landmark_updates * 2 < every.landmark_updates,
+        "{} vs {}",
+        spaced.landmark_updates,
+        every.landmark_updates
+    );
+    assert!(spaced.landmark_updates > 0);
+    assert!(spaced.max_drift_m < 0.1, "{}", spaced.max_drift_m);
+    assert!(NavigatorConfig {
+        landmark_min_interval_s: -1.0,
+        ..Default::default()
+    }
+    .validate()
+    .is_err());
 }
