@@ -299,17 +299,24 @@ fn last_line(log: &Path) -> String {
         .unwrap_or_else(|| "no output".into())
 }
 
-/// The arguments of `catena run` for one run of the batch.
-fn run_argv(a: &MissionArgs, world: &str, seed: u64, dir: &Path) -> Vec<std::ffi::OsString> {
+/// The arguments of `catena run` for one run of the batch (`dir`: its `--out`).
+fn run_argv(
+    a: &MissionArgs,
+    world: &str,
+    seed: u64,
+    dir: Option<&Path>,
+) -> Vec<std::ffi::OsString> {
     let mut v: Vec<std::ffi::OsString> = vec![
         a.mission.clone().into(),
         "--world".into(),
         world.into(),
         "--seed".into(),
         seed.to_string().into(),
-        "--out".into(),
-        dir.into(),
     ];
+    if let Some(d) = dir {
+        v.push("--out".into());
+        v.push(d.into());
+    }
     for s in &a.set {
         v.push("--set".into());
         v.push(s.into());
@@ -333,11 +340,12 @@ struct RunCommand {
 }
 
 /// What every run of the batch would refuse before starting (the mission, `--set`, the
-/// worlds, `--nodes`), checked once per world before the first run.
-fn check_runs(a: &MissionArgs, seed: u64, out: &Path) -> anyhow::Result<()> {
+/// worlds, `--nodes`), checked once per world before the first run. The run folders are the
+/// batch's own check.
+fn check_runs(a: &MissionArgs, seed: u64) -> anyhow::Result<()> {
     use clap::Parser as _;
     for w in &a.worlds {
-        let argv = run_argv(a, w, seed, &out.join(run_name(w, seed)));
+        let argv = run_argv(a, w, seed, None);
         let parsed = RunCommand::try_parse_from(
             std::iter::once(std::ffi::OsString::from("catena run")).chain(argv),
         )
@@ -355,7 +363,7 @@ fn start(exe: &Path, a: &MissionArgs, job: &Job) -> anyhow::Result<Child> {
         .with_context(|| format!("opening {}", job.log.display()))?;
     let mut cmd = Command::new(exe);
     cmd.arg("run")
-        .args(run_argv(a, &job.world, job.seed, &job.dir))
+        .args(run_argv(a, &job.world, job.seed, Some(&job.dir)))
         .stdin(Stdio::null())
         .stdout(Stdio::from(log))
         .stderr(Stdio::from(err))
@@ -408,12 +416,7 @@ pub fn run(a: MissionArgs) -> anyhow::Result<ExitCode> {
             );
         }
     }
-    let first_seed = seeds.first().copied().unwrap_or(1);
-    check_runs(
-        &a,
-        first_seed,
-        a.out.as_deref().unwrap_or(Path::new("runs")),
-    )?;
+    check_runs(&a, seeds.first().copied().unwrap_or(1))?;
     let out = match &a.out {
         Some(d) => {
             std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;

@@ -102,14 +102,11 @@ fn dump(path: PathBuf, topics: &[String], from_s: f64, to_s: f64) -> anyhow::Res
             printed += 1;
         },
     )?;
+    // Like every command's output: `main` exits quietly for a closed pipe (`| head`).
     if let Some(e) = write_error {
-        // A closed pipe (`| head`) is a normal way to stop reading.
-        if e.kind() != std::io::ErrorKind::BrokenPipe {
-            return Err(e.into());
-        }
-        return Ok(ExitCode::SUCCESS);
+        return Err(super::StdoutError(e).into());
     }
-    out.flush().ok();
+    out.flush().map_err(super::StdoutError)?;
     let damaged = problem.as_ref().is_some_and(|p| p.damaged);
     if let Some(p) = &problem {
         if p.damaged {
