@@ -10,6 +10,14 @@
 //! the second waypoint visited), still facing the first: the sonar shows the seabed only from
 //! ~1.8 m ahead of the vehicle, so a link just beyond the first waypoint is in view from
 //! there and not from on top of it.
+//!
+//! The way back runs along the chain (`route_gap_m` > 0): through the visited waypoints, from
+//! the one nearest the vehicle to the one nearest the stop, each hop between two of them at most
+//! `route_gap_m` apart, cut to its corners. Of such paths it takes the one with the least sum
+//! of squared hops: link by link where the links are a pitch apart, one hop across a stretch
+//! with no waypoint (links missed at a bend). A bent chain is not crossed at its corner, and
+//! the sonar keeps the links in view on the way. Straight to the stop when the visited
+//! waypoints do not join up (a gap longer than `route_gap_m`).
 
 use catena_engine::{Halt, Leaf, LeafCtx, LeafKind, LeafResult, PortSpec, PortType, Status};
 
@@ -17,9 +25,14 @@ use crate::vehicle::{horizontal_distance, MotionRequest, Shared, StopOnHalt};
 
 struct GoToChainStart {
     link: Shared,
-    target_ned_m: [f64; 3],
+    /// The points still to reach, NED m, the stop last; never empty while running.
+    route_ned_m: Vec<[f64; 3]>,
     stop: StopOnHalt,
 }
+
+/// A route point farther than this from the straight line between its neighbours is a corner
+/// and is kept, m.
+const CORNER_TOLERANCE_M: f64 = 0.15;
 
 pub fn kind(link: Shared) -> LeafKind {
     LeafKind::action(
@@ -28,7 +41,7 @@ pub fn kind(link: Shared) -> LeafKind {
         move |_| {
             Ok(Box::new(GoToChainStart {
                 link: link.clone(),
-                target_ned_m: [0.0; 3],
+                route_ned_m: Vec::new(),
                 stop: StopOnHalt::default(),
             }))
         },
@@ -52,6 +65,103 @@ pub fn kind(link: Shared) -> LeafKind {
         .with_default(0.0)
         .with_range(0.0, 10.0),
     )
+    .port(
+        PortSpec::input(
+            "route_gap_m",
+            PortType::F64,
+            "go back along the visited waypoints, hops of at most this (0: straight to the stop), m",
+        )
+        .with_default(3.0)
+        .with_range(0.0, 10.0),
+    )
+}
+
+/// The way back, NED m: the corners of the path through `visited` with the least sum of
+/// squared hops (each at most `gap_m`) from the visited waypoint nearest `from` to the one
+/// nearest `stop`, that last one replaced by `stop`. Just `[stop]` when `gap_m` is 0, there
+/// are fewer than two visited waypoints or the path does not exist.
+fn route_back(from: [f64; 3], visited: &[[f64; 3]], stop: [f64; 3], gap_m: f64) -> Vec<[f64; 3]> {
+    let n = visited.len();
+    if gap_m <= 0.0 || n < 2 {
+        return vec![stop];
+    }
+    let nearest = |q: [f64; 3]| {
+        (0..n).min_by(|&a, &b| {
+            horizontal_distance(q, visited[a]).total_cmp(&horizontal_distance(q, visited[b]))
+        })
+    };
+    let (Some(start), Some(goal)) = (nearest(from), nearest(stop)) else {
+        return vec![stop];
+    };
+    // Dijkstra over at most a few hundred waypoints: O(n^2) is fine.
+    let mut dist = vec![f64::INFINITY; n];
+    let mut prev = vec![usize::MAX; n];
+    let mut done = vec![false; n];
+    dist[start] = 0.0;
+    while let Some(u) = (0..n)
+        .filter(|&i| !done[i] && dist[i].is_finite())
+        .min_by(|&a, &b| dist[a].total_cmp(&dist[b]))
+    {
+        done[u] = true;
+        if u == goal {
+            break;
+        }
+        for v in 0..n {
+            let d = horizontal_distance(visited[u], visited[v]);
+            if !done[v] && d <= gap_m && dist[u] + d * d < dist[v] {
+                dist[v] = dist[u] + d * d;
+                prev[v] = u;
+            }
+        }
+    }
+    if !dist[goal].is_finite() {
+        return vec![stop];
+    }
+    let mut path = vec![visited[goal]];
+    let mut at = goal;
+    while at != start {
+        at = prev[at];
+        path.push(visited[at]);
+    }
+    path.reverse();
+    let mut route = corners(&path, CORNER_TOLERANCE_M);
+    route.pop();
+    route.push(stop);
+    route
+}
+
+/// The points of `path` (both ends always) that lie more than `tolerance_m` off the straight
+/// line their neighbours make (Douglas-Peucker, horizontal).
+fn corners(path: &[[f64; 3]], tolerance_m: f64) -> Vec<[f64; 3]> {
+    fn off_line(p: [f64; 3], a: [f64; 3], b: [f64; 3]) -> f64 {
+        let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+        let len = dx.hypot(dy);
+        if len < 1e-9 {
+            return horizontal_distance(p, a);
+        }
+        ((p[0] - a[0]) * dy - (p[1] - a[1]) * dx).abs() / len
+    }
+    fn keep(path: &[[f64; 3]], tolerance_m: f64, out: &mut Vec<[f64; 3]>) {
+        let (a, b) = (path[0], path[path.len() - 1]);
+        let far = (1..path.len() - 1)
+            .map(|i| (i, off_line(path[i], a, b)))
+            .max_by(|x, y| x.1.total_cmp(&y.1));
+        match far {
+            Some((i, d)) if d > tolerance_m => {
+                keep(&path[..=i], tolerance_m, out);
+                keep(&path[i..], tolerance_m, out);
+            }
+            _ => out.push(b),
+        }
+    }
+    let Some(&first) = path.first() else {
+        return Vec::new();
+    };
+    let mut out = vec![first];
+    if path.len() > 1 {
+        keep(path, tolerance_m, &mut out);
+    }
+    out
 }
 
 /// The stop short of `first` by `standoff_m` towards `second`; `first` itself when the two
@@ -75,13 +185,20 @@ fn standoff_point(first: [f64; 3], second: Option<[f64; 3]>, standoff_m: f64) ->
 impl Leaf for GoToChainStart {
     fn start(&mut self, ctx: &mut LeafCtx<'_>) -> LeafResult {
         let standoff_m: f64 = ctx.input("standoff_m")?;
+        let route_gap_m: f64 = ctx.input("route_gap_m")?;
         // The planner lists visited waypoints first, in the order they were visited.
-        let visited = self.link.borrow().visited_waypoints();
+        let link = self.link.borrow();
+        let visited = link.visited_waypoints();
         let (first, second) = (visited.first().copied(), visited.get(1).copied());
         let Some(first) = first else {
             return Err(ctx.failure("no_waypoint", "no link waypoint has been visited yet"));
         };
-        self.target_ned_m = standoff_point(first, second, standoff_m);
+        let Some(position) = link.nav().map(|n| n.position_ned_m) else {
+            return Err(ctx.failure("nav_unavailable", "no valid navigation estimate"));
+        };
+        drop(link);
+        let stop = standoff_point(first, second, standoff_m);
+        self.route_ned_m = route_back(position, &visited, stop, route_gap_m);
         self.running(ctx)
     }
 
@@ -93,11 +210,21 @@ impl Leaf for GoToChainStart {
         let Some(position) = link.nav().map(|n| n.position_ned_m) else {
             return Err(ctx.failure("nav_unavailable", "no valid navigation estimate"));
         };
-        if horizontal_distance(position, self.target_ned_m) <= tolerance_m {
-            return Ok(Status::Success);
+        // Reached points leave the route; the last one (the stop) ends the leaf.
+        while let Some(&next) = self.route_ned_m.first() {
+            if horizontal_distance(position, next) > tolerance_m {
+                break;
+            }
+            if self.route_ned_m.len() == 1 {
+                return Ok(Status::Success);
+            }
+            self.route_ned_m.remove(0);
         }
+        let Some(&target_ned_m) = self.route_ned_m.first() else {
+            return Ok(Status::Success);
+        };
         link.request_motion(MotionRequest::Waypoint {
-            target_ned_m: self.target_ned_m,
+            target_ned_m,
             altitude_m: Some(altitude_m),
             speed_m_s,
             tolerance_m,
@@ -112,7 +239,8 @@ impl Leaf for GoToChainStart {
 
 #[cfg(test)]
 mod tests {
-    use super::standoff_point;
+    use super::{corners, route_back, standoff_point};
+    use crate::vehicle::horizontal_distance;
 
     #[test]
     fn the_standoff_lies_on_the_chain_towards_the_second_waypoint() {
@@ -127,5 +255,97 @@ mod tests {
         assert_eq!(standoff_point(first, None, 1.5), first);
         assert_eq!(standoff_point(first, Some([1.1, 2.0, 15.0]), 1.5), first);
         assert_eq!(standoff_point(first, Some([1.0, 3.0, 15.0]), 0.0), first);
+    }
+
+    /// A chain along north from (0, 0) to (4, 0), then east to (4, 4): pitch 0.5 m.
+    fn bent_chain() -> Vec<[f64; 3]> {
+        let mut v: Vec<[f64; 3]> = (0..=8).map(|i| [0.5 * i as f64, 0.0, 15.0]).collect();
+        v.extend((1..=8).map(|i| [4.0, 0.5 * i as f64, 15.0]));
+        v
+    }
+
+    #[test]
+    fn the_way_back_follows_the_chain_round_its_bend_corner_to_corner() {
+        let visited = bent_chain();
+        let stop = standoff_point(visited[0], Some(visited[1]), 1.5);
+        // From past the far end: along the second stretch, round the corner, down the first
+        // stretch to the stop. Every point of every leg stays within 0.36 m of a link
+        // (straight across, the leg passes 2.3 m off the bend).
+        let r = route_back([4.2, 4.3, 14.0], &visited, stop, 3.0);
+        assert_eq!(r.first(), Some(&[4.0, 4.0, 15.0]), "{r:?}");
+        assert_eq!(r.last(), Some(&stop), "{r:?}");
+        assert!(r.len() <= 4, "corners only: {r:?}");
+        let off_chain = |p: [f64; 3]| {
+            visited
+                .iter()
+                .map(|v| horizontal_distance(p, *v))
+                .fold(f64::INFINITY, f64::min)
+        };
+        for leg in r.windows(2) {
+            for k in 0..=20 {
+                let f = k as f64 / 20.0;
+                let p = [
+                    leg[0][0] + f * (leg[1][0] - leg[0][0]),
+                    leg[0][1] + f * (leg[1][1] - leg[0][1]),
+                    15.0,
+                ];
+                assert!(off_chain(p) < 0.36, "{p:?} on {leg:?}");
+            }
+        }
+        // Straight when asked, or when a gap splits the visited waypoints.
+        assert_eq!(
+            route_back([4.2, 4.3, 14.0], &visited, stop, 0.0),
+            vec![stop]
+        );
+        assert_eq!(
+            route_back([4.2, 4.3, 14.0], &visited, stop, 0.4),
+            vec![stop]
+        );
+        // Already on the first stretch, nearer the start than the stop: on to the stop.
+        assert_eq!(
+            route_back([0.9, 0.1, 14.0], &visited, stop, 1.0),
+            vec![[1.0, 0.0, 15.0], stop]
+        );
+        // The links round the bend missed (no waypoint from (3, 0) to (4, 1)): one hop across
+        // that gap, the rest link by link.
+        let gapped: Vec<[f64; 3]> = visited
+            .iter()
+            .copied()
+            .filter(|p| !(p[0] > 3.2 && p[1] < 0.8))
+            .collect();
+        let r = route_back([4.2, 4.3, 14.0], &gapped, stop, 3.0);
+        assert_eq!(
+            r,
+            vec![[4.0, 4.0, 15.0], [4.0, 1.0, 15.0], [3.0, 0.0, 15.0], stop],
+            "{r:?}"
+        );
+    }
+
+    #[test]
+    fn the_way_back_skips_the_links_visited_after_a_look_at_the_start() {
+        // Visited: the crossing at (0, 0), north to (2, 0), then (after a look at the start)
+        // south to (-2, 0). From the south end the way back to the crossing goes north along
+        // the chain, not through the north end visited before.
+        let mut visited: Vec<[f64; 3]> = (0..=4).map(|i| [0.5 * i as f64, 0.0, 15.0]).collect();
+        visited.extend((1..=4).map(|i| [-0.5 * i as f64, 0.0, 15.0]));
+        let r = route_back([-2.1, 0.0, 14.0], &visited, visited[0], 1.0);
+        assert_eq!(r, vec![[-2.0, 0.0, 15.0], visited[0]], "{r:?}");
+        // The stop 1 m short of the crossing towards the second waypoint visited (north):
+        // from the south end, along the chain through the crossing to it.
+        let stop = standoff_point(visited[0], Some(visited[1]), 1.0);
+        let r = route_back([-2.1, 0.0, 14.0], &visited, stop, 1.0);
+        assert_eq!(r, vec![[-2.0, 0.0, 15.0], stop], "{r:?}");
+    }
+
+    #[test]
+    fn corners_keep_the_ends_and_the_bends_only() {
+        let c = corners(&bent_chain(), 0.15);
+        assert_eq!(
+            c,
+            vec![[0.0, 0.0, 15.0], [4.0, 0.0, 15.0], [4.0, 4.0, 15.0]],
+            "{c:?}"
+        );
+        assert!(corners(&[], 0.15).is_empty());
+        assert_eq!(corners(&[[1.0, 2.0, 3.0]], 0.15), vec![[1.0, 2.0, 3.0]]);
     }
 }

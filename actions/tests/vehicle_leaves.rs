@@ -894,3 +894,61 @@ fn turn_around_at_the_only_waypoint_sweeps_on_the_spot_then_from_backed_off() {
     assert!(goals.iter().all(|g| (g.0, g.1) == (0.0, 1.5)), "{goals:?}");
     assert_eq!(found, Some(true));
 }
+
+#[test]
+fn go_to_chain_start_goes_back_along_a_bent_chain_corner_to_corner() {
+    // Visited in this order: north from (0, 0) to (3, 0), then east to (3, 3); pitch 0.5 m.
+    let mut visited: Vec<[f64; 2]> = (0..=6).map(|i| [0.5 * i as f64, 0.0]).collect();
+    visited.extend((1..=6).map(|i| [3.0, 0.5 * i as f64]));
+    let (mut t, link) = tree(
+        "mission: t\nmain:\n  GoToChainStart: { standoff_m: 1.0, speed_m_s: 0.3, tolerance_m: 0.3 }\n",
+    );
+    let at = |t: &mut Tree, time: f64, p: [f64; 2]| {
+        let mut l = link.borrow_mut();
+        l.set_time(time);
+        l.on_nav(&nav(p[0], p[1], 0.0));
+        l.on_waypoints(&waypoints(&visited, visited.len() as u32));
+        drop(l);
+        let status = t.tick(time).status;
+        let goal = link.borrow_mut().take_outbox().goal;
+        (status, goal.map(|g| [g.pose[0], g.pose[1]]))
+    };
+    // From the far end, the vehicle reaching each goal in turn: round the corner (not to the
+    // stop straight across the bend), then the stop 1 m short of the start, on the chain;
+    // success there.
+    let mut p = [3.1, 3.1];
+    let mut goals = Vec::new();
+    for k in 0..10 {
+        let (s, g) = at(&mut t, 1.0 + k as f64, p);
+        if s == Status::Success {
+            break;
+        }
+        assert_eq!(s, Status::Running);
+        let g = g.unwrap();
+        goals.push(g);
+        p = [g[0] + 0.1, g[1]];
+    }
+    assert!((2..=4).contains(&goals.len()), "corners only: {goals:?}");
+    assert_eq!(goals.last(), Some(&[1.0, 0.0]), "the stop last: {goals:?}");
+    let near_corner = goals.iter().any(|g| (g[0] - 3.0).hypot(g[1]) < 0.55);
+    assert!(near_corner, "round the corner at (3, 0): {goals:?}");
+    // Ticked again after its success, it starts over from where the vehicle is: from the
+    // middle of the second stretch, the corner again.
+    let (s, g) = at(&mut t, 20.0, [3.0, 1.2]);
+    let g = g.unwrap();
+    assert_eq!(s, Status::Running);
+    assert!((g[0] - 3.0).hypot(g[1]) < 0.55, "{g:?}");
+
+    // route_gap_m: 0, the straight line of before.
+    let (mut t, link) =
+        tree("mission: t\nmain:\n  GoToChainStart: { standoff_m: 1.0, route_gap_m: 0.0 }\n");
+    {
+        let mut l = link.borrow_mut();
+        l.set_time(1.0);
+        l.on_nav(&nav(3.1, 3.1, 0.0));
+        l.on_waypoints(&waypoints(&visited, visited.len() as u32));
+    }
+    assert_eq!(t.tick(1.0).status, Status::Running);
+    let g = link.borrow_mut().take_outbox().goal.unwrap();
+    assert_eq!([g.pose[0], g.pose[1]], [1.0, 0.0]);
+}
