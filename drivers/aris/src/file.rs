@@ -366,6 +366,16 @@ impl ArisFile {
             ));
         }
         let delay_us = u32_at(&fh, F_SAMPLE_START_DELAY);
+        // 150 ms: a window starting 97-135 m out (1300-1800 m/s); the longest-range ARIS
+        // (1200) reaches 80 m.
+        if delay_us > 150_000 {
+            return Err(bad(
+                "SampleStartDelay",
+                F_SAMPLE_START_DELAY,
+                delay_us.to_string(),
+                "expected 0..=150000 us (a window starting within ~100 m)",
+            ));
+        }
         let sample_len_m = period_us as f64 * 1e-6 * sound_speed / 2.0;
         let window_start_m = delay_us as f64 * 1e-6 * sound_speed / 2.0;
         let window_len_m = sample_len_m * samples as f64;

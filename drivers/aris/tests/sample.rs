@@ -175,9 +175,11 @@ fn bad_fields_are_located_errors() -> Result<(), ArisError> {
         .map(|e| e.to_string())
         .unwrap_or_default();
     assert!(e.contains("no beam-angle table for 96 beams"), "{e}");
-    // Sound speed NaN in frame 1; sample period 0 in frame 4; ping mode change in frame 5.
+    // Sound speed NaN in frame 1; a sample start delay of 4.3e9 us (the window 3,000 km
+    // out) in frame 2; sample period 0 in frame 4; ping mode change in frame 5.
     let mut b = raw.clone();
     put(&mut b, 1024 + FRAME + 464, f32::NAN.to_bits());
+    put(&mut b, 1024 + 2 * FRAME + 476, u32::MAX - 7);
     put(&mut b, 1024 + 4 * FRAME + 452, 0);
     put(&mut b, 1024 + 5 * FRAME + 436, 9);
     let mut f = ArisFile::open(temp_file("fields", &b))?;
@@ -186,21 +188,28 @@ fn bad_fields_are_located_errors() -> Result<(), ArisError> {
         .filter_map(|r| r.err())
         .map(|e| e.to_string())
         .collect();
-    assert_eq!(errs.len(), 3, "{errs:?}");
+    assert_eq!(errs.len(), 4, "{errs:?}");
     assert!(
         errs[0].contains("frame 1") && errs[0].contains("SoundSpeed"),
         "{}",
         errs[0]
     );
     assert!(
-        errs[1].contains("frame 4") && errs[1].contains("SamplePeriod"),
+        errs[1].contains("frame 2")
+            && errs[1].contains("SampleStartDelay")
+            && errs[1].contains("4294967288"),
         "{}",
         errs[1]
     );
     assert!(
-        errs[2].contains("frame 5") && errs[2].contains("PingMode"),
+        errs[2].contains("frame 4") && errs[2].contains("SamplePeriod"),
         "{}",
         errs[2]
+    );
+    assert!(
+        errs[3].contains("frame 5") && errs[3].contains("PingMode"),
+        "{}",
+        errs[3]
     );
     Ok(())
 }
