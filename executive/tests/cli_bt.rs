@@ -263,3 +263,175 @@ fn a_device_or_a_binary_file_is_refused_with_its_place() {
     );
     let _ = std::fs::remove_dir_all(&tmp);
 }
+
+/// `validate` of `path`: exit code, stdout and stderr with `path` written as `M`.
+fn validate_as_m(args: &[&str], path: &Path) -> (Option<i32>, String, String) {
+    let p = path.display().to_string();
+    let mut a = args.to_vec();
+    a.push(&p);
+    let o = catena(&a);
+    (
+        o.status.code(),
+        text(&o.stdout).replace(&p, "M"),
+        text(&o.stderr).replace(&p, "M"),
+    )
+}
+
+#[test]
+fn a_utf8_bom_is_dropped_everywhere_a_text_file_is_read() {
+    let tmp = std::env::temp_dir().join(format!("catena-bom-{}", std::process::id()));
+    std::fs::create_dir_all(&tmp).unwrap();
+    let bom = |name: &str, text: &[u8]| {
+        let plain = tmp.join(format!("plain-{name}"));
+        let marked = tmp.join(format!("bom-{name}"));
+        std::fs::write(&plain, text).unwrap();
+        let mut b = b"\xEF\xBB\xBF".to_vec();
+        b.extend_from_slice(text);
+        std::fs::write(&marked, b).unwrap();
+        (plain, marked)
+    };
+    // A mission with mistakes: the same errors at the same places, the same exit code.
+    let three =
+        std::fs::read(root().join("executive/engine/tests/fixtures/three_mistakes.yaml")).unwrap();
+    let (plain, marked) = bom("three.yaml", &three);
+    let want = validate_as_m(&["validate"], &plain);
+    assert_eq!(want.0, Some(1));
+    assert!(
+        want.2.contains("M:7:9: error: unknown node kind 'Wiat'"),
+        "{}",
+        want.2
+    );
+    assert_eq!(validate_as_m(&["validate"], &marked), want);
+    // A good mission whose first key is on line 1.
+    let (plain, marked) = bom("ok.yaml", b"mission: bom\nmain: AlwaysSuccess\n");
+    let want = validate_as_m(&["validate"], &plain);
+    assert_eq!(want.0, Some(0), "{want:?}");
+    assert_eq!(validate_as_m(&["validate"], &marked), want);
+    // A tree test and a world file.
+    let test = format!(
+        "tree: {}\nmocks: {{ AlwaysSuccess: [failure] }}\nexpect: {{ status: failure }}\n",
+        tmp.join("plain-ok.yaml").display()
+    );
+    let (plain, marked) = bom("t.test.yaml", test.as_bytes());
+    let want = validate_as_m(&["test"], &plain);
+    assert_eq!(want.0, Some(0), "{want:?}");
+    assert_eq!(validate_as_m(&["test"], &marked), want);
+    let world = std::fs::read(root().join("drivers/sim/worlds/tank-horizontal.yaml")).unwrap();
+    let (plain, marked) = bom("world.yaml", &world);
+    let want = validate_as_m(&["sim", "validate"], &plain);
+    assert_eq!(want.0, Some(0), "{want:?}");
+    assert_eq!(validate_as_m(&["sim", "validate"], &marked), want);
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
+#[test]
+fn a_nul_byte_in_a_text_file_is_refused_at_its_place() {
+    let tmp = std::env::temp_dir().join(format!("catena-nul-{}", std::process::id()));
+    std::fs::create_dir_all(&tmp).unwrap();
+    let m = tmp.join("nul.yaml");
+    std::fs::write(&m, b"mission: x\nmain: Always\0Success\n").unwrap();
+    let (code, _, err) = validate_as_m(&["validate"], &m);
+    assert_eq!(code, Some(1));
+    assert!(err.contains("M:2:13: error: not text: a NUL byte"), "{err}");
+    let t = tmp.join("nul.test.yaml");
+    std::fs::write(&t, b"main: AlwaysSuccess\nexpect: { status: success }\n\0").unwrap();
+    let (code, out, err) = validate_as_m(&["test"], &t);
+    assert_eq!(code, Some(1));
+    assert!(
+        format!("{out}{err}").contains("M:3:1: error: not text: a NUL byte"),
+        "{out}{err}"
+    );
+    let mut world = std::fs::read(root().join("drivers/sim/worlds/tank-horizontal.yaml")).unwrap();
+    world.push(0);
+    let w = tmp.join("world.yaml");
+    std::fs::write(&w, &world).unwrap();
+    let lines = world.iter().filter(|&&b| b == b'\n').count() + 1;
+    let (code, _, err) = validate_as_m(&["sim", "validate"], &w);
+    assert_eq!(code, Some(1));
+    assert!(
+        err.contains(&format!("line {lines}, column 1: not text: a NUL byte")),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
+#[test]
+fn eval_detector_config_errors_are_located() {
+    let tmp = std::env::temp_dir().join(format!("catena-detcfg-{}", std::process::id()));
+    std::fs::create_dir_all(&tmp).unwrap();
+    let cfg = tmp.join("det.yaml");
+    let cfg_s = cfg.display().to_string();
+    for (yaml, says) in [
+        (
+            "grouping:\n  imags: 3\n",
+            ":2:3: error: detector config: grouping: unknown field `imags`",
+        ),
+        (
+            "# tuned\ngrouping:\n  images: 0\n",
+            ":3:11: error: invalid detector config: grouping.images: 0 is outside 1..=64",
+        ),
+    ] {
+        std::fs::write(&cfg, yaml).unwrap();
+        let o = catena(&[
+            "eval",
+            "detector",
+            "--world",
+            "tank-horizontal",
+            "--config",
+            &cfg_s,
+        ]);
+        assert_eq!(o.status.code(), Some(1));
+        let err = text(&o.stderr);
+        assert!(err.starts_with(&format!("{cfg_s}{says}")), "{err}");
+        assert!(
+            !err.contains("error: detector config: /"),
+            "located once: {err}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
+#[test]
+fn a_failed_run_prints_no_detector_config_dump() {
+    let tmp = std::env::temp_dir().join(format!("catena-faildump-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    std::fs::create_dir_all(&tmp).unwrap();
+    let mission = tmp.join("fail.yaml");
+    std::fs::write(&mission, "mission: fail-fast\nmain: AlwaysFailure\n").unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_catena"))
+        .args([
+            "run",
+            &mission.display().to_string(),
+            "--no-record",
+            "--out",
+        ])
+        .arg(tmp.join("out"))
+        .current_dir(root())
+        .env("RUST_LOG", "info")
+        .output()
+        .expect("run catena");
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o.stderr));
+    let out = text(&o.stdout);
+    let err = text(&o.stderr);
+    assert!(out.contains("outcome:  failure: always_failure"), "{out}");
+    // stdout is the run's summary only; on stderr, perception says its config in one log line.
+    for l in out.lines() {
+        assert!(
+            ["run:", "outcome:", "steps:", "log:"]
+                .iter()
+                .any(|p| l.starts_with(p)),
+            "not summary: {l:?}\n{out}"
+        );
+    }
+    assert!(
+        err.contains("perception: detector config: link bar diameter"),
+        "{err}"
+    );
+    for l in out.lines().chain(err.lines()) {
+        assert!(
+            !l.starts_with("link:") && !l.trim_start().starts_with("bar_diameter_m:"),
+            "a YAML dump line: {l:?}\n{err}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&tmp);
+}

@@ -152,10 +152,30 @@ pub const SIGINT: i32 = libc::SIGINT;
 /// like `/dev/zero` from filling the memory).
 pub const MAX_TEXT_FILE_BYTES: u64 = 16 << 20;
 
+/// The UTF-8 byte-order mark that some editors (Windows Notepad) write at the start of a file.
+const UTF8_BOM: &[u8] = b"\xEF\xBB\xBF";
+
+/// Line and column (from 1; columns count characters) just after `before`, the valid UTF-8
+/// text that precedes a place in a file.
+fn line_col_after(before: &[u8]) -> (usize, usize) {
+    let line = before.iter().filter(|&&b| b == b'\n').count() + 1;
+    let line_start = before
+        .iter()
+        .rposition(|&b| b == b'\n')
+        .map_or(0, |i| i + 1);
+    let col = String::from_utf8_lossy(&before[line_start..])
+        .chars()
+        .count()
+        + 1;
+    (line, col)
+}
+
 /// Reads a configuration file (a world, detector or controller settings) as UTF-8 text.
 /// Fails with `InvalidInput` for a path that is no regular file (a directory, a device, a
 /// pipe) or one larger than [`MAX_TEXT_FILE_BYTES`], and with `InvalidData` naming the line
-/// and column of the first byte that is not UTF-8.
+/// and column of the first byte that is not UTF-8 or of the first NUL character (no text
+/// file has one). A leading UTF-8 byte-order mark is dropped, so such a file reads (and is
+/// located) exactly like one without it.
 pub fn read_text_file(path: &std::path::Path) -> std::io::Result<String> {
     use std::io::{Error, ErrorKind, Read};
     let f = std::fs::File::open(path)?;
@@ -173,14 +193,48 @@ pub fn read_text_file(path: &std::path::Path) -> std::io::Result<String> {
             format!("larger than {} MiB", MAX_TEXT_FILE_BYTES >> 20),
         ));
     }
-    String::from_utf8(bytes).map_err(|e| {
-        let good = &e.as_bytes()[..e.utf8_error().valid_up_to()];
-        let line = good.iter().filter(|&&b| b == b'\n').count() + 1;
-        let line_start = good.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
-        let col = String::from_utf8_lossy(&good[line_start..]).chars().count() + 1;
+    if bytes.starts_with(UTF8_BOM) {
+        bytes.drain(..UTF8_BOM.len());
+    }
+    let text = String::from_utf8(bytes).map_err(|e| {
+        let (line, col) = line_col_after(&e.as_bytes()[..e.utf8_error().valid_up_to()]);
         Error::new(
             ErrorKind::InvalidData,
             format!("line {line}, column {col}: not UTF-8 text"),
         )
-    })
+    })?;
+    if let Some(at) = text.find('\0') {
+        let (line, col) = line_col_after(&text.as_bytes()[..at]);
+        return Err(Error::new(
+            ErrorKind::InvalidData,
+            format!("line {line}, column {col}: not text: a NUL byte (0x00)"),
+        ));
+    }
+    Ok(text)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn read_text_file_drops_a_utf8_bom_and_places_a_nul() {
+        let dir = std::env::temp_dir().join(format!("catena-read-text-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("world.yaml");
+        std::fs::write(&p, b"\xEF\xBB\xBFname: x\n").unwrap();
+        assert_eq!(read_text_file(&p).unwrap(), "name: x\n");
+        std::fs::write(&p, "\u{feff}a: 1\nb: \u{e9}t\0\n".as_bytes()).unwrap();
+        let e = read_text_file(&p).unwrap_err();
+        assert_eq!(e.kind(), std::io::ErrorKind::InvalidData);
+        assert_eq!(
+            e.to_string(),
+            "line 2, column 6: not text: a NUL byte (0x00)"
+        );
+        // Without a BOM the invalid-UTF-8 place is unchanged.
+        std::fs::write(&p, b"a: 1\nb: \xff").unwrap();
+        let e = read_text_file(&p).unwrap_err();
+        assert_eq!(e.to_string(), "line 2, column 4: not UTF-8 text");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }

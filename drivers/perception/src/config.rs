@@ -29,6 +29,10 @@ pub enum ConfigError {
     /// One or more fields hold invalid values (every problem, one per line).
     #[error("invalid detector config:\n{}", .0.join("\n"))]
     Invalid(Vec<String>),
+    /// Problems in a file, each at its place: `file:line:col: error: message`, one per line
+    /// (from [`DetectorConfig::from_file`]).
+    #[error("{}", .0.join("\n"))]
+    Located(Vec<String>),
 }
 
 /// Geometry of one chain link (studless by default).
@@ -424,16 +428,51 @@ impl DetectorConfig {
         Ok(cfg)
     }
 
-    /// Reads and validates a YAML file.
+    /// Reads and validates a YAML file. A syntax or type error and every invalid value is
+    /// located in the file ([`ConfigError::Located`]): an invalid value at the field that
+    /// holds it, or a derived one (a link dimension from `bar_diameter_m`) at the nearest
+    /// section the file gives.
     pub fn from_file(path: &std::path::Path) -> Result<Self, ConfigError> {
+        let file = path.display().to_string();
         let text = catena_bus::os::read_text_file(path).map_err(|e| ConfigError::Io {
-            path: path.display().to_string(),
+            path: file.clone(),
             message: e.to_string(),
         })?;
-        Self::from_yaml_str(&text).map_err(|e| match e {
-            ConfigError::Parse(m) => ConfigError::Parse(format!("{}: {m}", path.display())),
+        let cfg: DetectorConfig = if text.trim().is_empty() {
+            DetectorConfig::default()
+        } else {
+            serde_yaml::from_str(&text).map_err(|e| {
+                let (line, col) = e.location().map_or((1, 1), |l| (l.line(), l.column()));
+                // serde_yaml's message ends with " at line L column C": the place goes first.
+                let full = e.to_string();
+                let message = full.split(" at line ").next().unwrap_or(&full);
+                ConfigError::Located(vec![format!(
+                    "{file}:{line}:{col}: error: detector config: {message}"
+                )])
+            })?
+        };
+        cfg.validate().map_err(|e| match e {
+            ConfigError::Invalid(problems) => {
+                let mut at: Vec<(usize, usize, &String)> = problems
+                    .iter()
+                    .map(|p| {
+                        let (line, col) = locate_field(&text, problem_field(p));
+                        (line, col, p)
+                    })
+                    .collect();
+                // In file order, as every other located error list.
+                at.sort_by_key(|&(line, col, _)| (line, col));
+                ConfigError::Located(
+                    at.into_iter()
+                        .map(|(line, col, p)| {
+                            format!("{file}:{line}:{col}: error: invalid detector config: {p}")
+                        })
+                        .collect(),
+                )
+            }
             other => other,
-        })
+        })?;
+        Ok(cfg)
     }
 
     /// The config as YAML (every field, defaults included).
@@ -676,9 +715,116 @@ impl DetectorConfig {
     }
 }
 
+/// The dotted field path a problem of [`DetectorConfig::validate`] starts with (every
+/// problem is written `field: ...` or `field (value) ...`).
+fn problem_field(problem: &str) -> &str {
+    let end = problem.find([':', ' ']).unwrap_or(problem.len());
+    &problem[..end]
+}
+
+/// Line and column (from 1) of the dotted `field` (`grouping.images`) in the YAML `text`: of
+/// its value, or of the innermost mapping on its path that does not give the next name (the
+/// file start for a top-level field the file leaves out).
+///
+/// serde_yaml keeps no positions in a parsed value but places every error it reports, so this
+/// walks the document with a seed that fails where the field is and reads the error's place.
+fn locate_field(text: &str, field: &str) -> (usize, usize) {
+    use serde::de::{DeserializeSeed, Error as _, IgnoredAny, MapAccess, Visitor};
+
+    struct Seek<'a>(&'a [&'a str]);
+    impl<'de> DeserializeSeed<'de> for Seek<'_> {
+        type Value = ();
+        fn deserialize<D: serde::Deserializer<'de>>(self, d: D) -> Result<(), D::Error> {
+            d.deserialize_any(self)
+        }
+    }
+    impl<'de> Visitor<'de> for Seek<'_> {
+        type Value = ();
+        fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            f.write_str("the field")
+        }
+        // Every other visit fails by default: the place of that value is the answer.
+        fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<(), A::Error> {
+            if let Some((first, rest)) = self.0.split_first() {
+                while let Some(key) = map.next_key::<serde_yaml::Value>()? {
+                    if key.as_str() == Some(*first) {
+                        return map.next_value_seed(Seek(rest));
+                    }
+                    map.next_value::<IgnoredAny>()?;
+                }
+            }
+            Err(A::Error::custom("here"))
+        }
+    }
+
+    let path: Vec<&str> = field.split('.').collect();
+    let de = serde_yaml::Deserializer::from_str(text);
+    match Seek(&path).deserialize(de) {
+        Err(e) => e.location().map_or((1, 1), |l| (l.line(), l.column())),
+        Ok(()) => (1, 1),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn fields_are_located_in_the_yaml_text() {
+        let text =
+            "# detector\ngrouping:\n  stride: 2\n  images: 0\nlink: { bar_diameter_m: -1 }\n";
+        assert_eq!(locate_field(text, "grouping.images"), (4, 11));
+        assert_eq!(locate_field(text, "link.bar_diameter_m"), (5, 25));
+        // Not in the file: its section, or the start of the document.
+        assert_eq!(locate_field(text, "link.outer_length_m"), (5, 7));
+        assert_eq!(locate_field(text, "matching.min_score").0, 2);
+        assert_eq!(
+            problem_field("grouping.images: 0 is outside 1..=64"),
+            "grouping.images"
+        );
+        assert_eq!(
+            problem_field("link.outer_width_m (0.1) must exceed twice the bar diameter (0.1)"),
+            "link.outer_width_m"
+        );
+    }
+
+    #[test]
+    fn from_file_errors_are_located_file_line_col() {
+        let dir = std::env::temp_dir().join(format!("catena-det-cfg-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("det.yaml");
+        let f = p.display().to_string();
+        let err = |text: &str| {
+            std::fs::write(&p, text).unwrap();
+            DetectorConfig::from_file(&p).unwrap_err().to_string()
+        };
+        assert_eq!(
+            err("grouping:\n  images: 0\nmatching: { min_score: 2.0 }\n"),
+            format!(
+                "{f}:2:11: error: invalid detector config: grouping.images: 0 is outside 1..=64\n\
+                 {f}:3:24: error: invalid detector config: matching.min_score: 2 is outside -1..=1"
+            )
+        );
+        let e = err("grouping:\n  imags: 3\n");
+        assert!(
+            e.starts_with(&format!(
+                "{f}:2:3: error: detector config: grouping: unknown field `imags`"
+            )) && !e.contains(" at line "),
+            "{e}"
+        );
+        let e = err("link:\n  bar_diameter_m: \"x\"\n");
+        assert!(
+            e.starts_with(&format!(
+                "{f}:2:19: error: detector config: link.bar_diameter_m: invalid type"
+            )),
+            "{e}"
+        );
+        // A BOM does not shift the places.
+        std::fs::write(&p, b"\xEF\xBB\xBFgrouping: { images: 0 }\n").unwrap();
+        let e = DetectorConfig::from_file(&p).unwrap_err().to_string();
+        assert!(e.starts_with(&format!("{f}:1:21: error:")), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 
     #[test]
     fn defaults_are_the_papers_and_valid() {

@@ -51,6 +51,10 @@ pub fn config_from_params(params: &Params) -> Result<DetectorConfig, NodeError> 
     }
     own.check_known(PARAMS)?;
     let path = params.get_str("config", "")?;
+    if !path.is_empty() && !params.iter().any(|(k, _)| k.starts_with("det.")) {
+        // The file alone: its errors are located in it (`file:line:col`).
+        return Ok(DetectorConfig::from_file(std::path::Path::new(&path))?);
+    }
     let mut doc: serde_yaml::Value = if path.is_empty() {
         serde_yaml::Value::Mapping(Default::default())
     } else {
@@ -134,10 +138,20 @@ pub fn run_node(cfg: &NodeConfig, params: &Params) -> Result<(), NodeError> {
     // side by side, 11.0x real time against 9.7-10.1x with 4 steps.
     let pipeline = params.get_u64("pipeline_steps", 16)?.min(1000);
     let fallback_altitude = params.get_f64("altitude_m", config.projection.default_altitude_m)?;
+    // One log line: the whole configuration (60 lines of YAML) would bury a failed run's
+    // error on the console; it is there at debug level, on one line.
     tracing::info!(
         pipeline_steps = pipeline,
-        "perception: detector config\n{}",
-        config.to_yaml()
+        "perception: detector config: link bar diameter {} m, {} frames per enhanced image, grouping {} images (min {} detections), min score {}",
+        config.link.bar_diameter_m,
+        config.image.frames_per_enhanced,
+        config.grouping.images,
+        config.grouping.min_detections,
+        config.matching.min_score,
+    );
+    tracing::debug!(
+        "perception: detector config (full): {}",
+        serde_json::to_string(&config).unwrap_or_default()
     );
 
     let mut node = BusNode::open(cfg)?;
@@ -283,6 +297,17 @@ mod tests {
         );
         let missing = Params::new().with("config", "/nonexistent/det.yaml");
         assert!(config_from_params(&missing).is_err());
+        // The file alone: its errors are at their place in it.
+        std::fs::write(&path, "# det\ngrouping: { images: 6, imags: 3 }\n").unwrap();
+        let file = Params::new().with("config", path.display().to_string());
+        let e = config_from_params(&file).unwrap_err().to_string();
+        assert!(
+            e.starts_with(&format!(
+                "{}:2:24: error: detector config: grouping: unknown field `imags`",
+                path.display()
+            )),
+            "{e}"
+        );
         let _ = std::fs::remove_dir_all(&dir);
     }
 

@@ -159,10 +159,31 @@ pub fn did_you_mean<'a>(word: &str, candidates: impl IntoIterator<Item = &'a str
 /// Largest mission or test file read, bytes (a mission is a few kB; this stops `/dev/zero`).
 pub const MAX_SOURCE_BYTES: u64 = 16 << 20;
 
+/// The UTF-8 byte-order mark that some editors (Windows Notepad) write at the start of a file.
+const UTF8_BOM: &[u8] = b"\xEF\xBB\xBF";
+
+/// Line and column (from 1; columns count characters) just after `before`, the valid UTF-8
+/// text that precedes a place in a file.
+fn line_col_after(before: &[u8]) -> (u32, u32) {
+    let line = before.iter().filter(|&&b| b == b'\n').count() + 1;
+    let line_start = before
+        .iter()
+        .rposition(|&b| b == b'\n')
+        .map_or(0, |i| i + 1);
+    let col = String::from_utf8_lossy(&before[line_start..])
+        .chars()
+        .count()
+        + 1;
+    (line as u32, col as u32)
+}
+
 /// Reads a mission or test file as UTF-8 text, or says why not at the place it went wrong
 /// (`file` is the name the diagnostics use): a path that is no regular file (a directory, a
-/// device, a pipe), a file larger than [`MAX_SOURCE_BYTES`], or bytes that are not UTF-8 (at
-/// the line and column of the first bad byte).
+/// device, a pipe), a file larger than [`MAX_SOURCE_BYTES`], bytes that are not UTF-8 (at
+/// the line and column of the first bad byte), or a NUL character (at its line and column:
+/// no text file has one, a file that does is binary or corrupted). A leading UTF-8
+/// byte-order mark is dropped, so such a file reads (and is located) exactly like one
+/// without it.
 pub fn read_source(path: &std::path::Path, file: &Arc<str>) -> Result<String, Diagnostic> {
     use std::io::Read;
     let start = Span::file_start(file);
@@ -181,17 +202,26 @@ pub fn read_source(path: &std::path::Path, file: &Arc<str>) -> Result<String, Di
     if bytes.len() as u64 > MAX_SOURCE_BYTES {
         return Err(fail(format!("larger than {} MiB", MAX_SOURCE_BYTES >> 20)));
     }
-    String::from_utf8(bytes).map_err(|e| {
+    if bytes.starts_with(UTF8_BOM) {
+        bytes.drain(..UTF8_BOM.len());
+    }
+    let text = String::from_utf8(bytes).map_err(|e| {
         let good = &e.as_bytes()[..e.utf8_error().valid_up_to()];
-        let line = good.iter().filter(|&&b| b == b'\n').count() + 1;
-        let line_start = good.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
         // Columns count characters, as in every other diagnostic.
-        let col = String::from_utf8_lossy(&good[line_start..]).chars().count() + 1;
+        let (line, col) = line_col_after(good);
         Diagnostic::error(
-            &Span::new(file, line as u32, col as u32),
+            &Span::new(file, line, col),
             "not UTF-8 text: a byte here is no UTF-8 character",
         )
-    })
+    })?;
+    if let Some(at) = text.find('\0') {
+        let (line, col) = line_col_after(&text.as_bytes()[..at]);
+        return Err(Diagnostic::error(
+            &Span::new(file, line, col),
+            "not text: a NUL byte (0x00) here (a binary or corrupted file?)",
+        ));
+    }
+    Ok(text)
 }
 
 #[cfg(test)]
@@ -244,6 +274,30 @@ mod tests {
         assert!(d.message.contains("not a regular file"), "{d}");
         std::fs::write(&p, "mission: x\n").unwrap();
         assert_eq!(read_source(&p, &f).unwrap(), "mission: x\n");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn read_source_drops_a_utf8_bom_and_refuses_a_nul_at_its_place() {
+        let dir = std::env::temp_dir().join(format!("catena-read-bom-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let f: Arc<str> = Arc::from("m.yaml");
+        let p = dir.join("m.yaml");
+        std::fs::write(&p, b"\xEF\xBB\xBFmission: x\n").unwrap();
+        assert_eq!(read_source(&p, &f).unwrap(), "mission: x\n");
+        // A BOM alone is an empty file; one that is not at the start stays (YAML decides).
+        std::fs::write(&p, b"\xEF\xBB\xBF").unwrap();
+        assert_eq!(read_source(&p, &f).unwrap(), "");
+        std::fs::write(&p, b"a: 1\n\xEF\xBB\xBF").unwrap();
+        assert_eq!(read_source(&p, &f).unwrap(), "a: 1\n\u{feff}");
+        // The NUL is placed in characters, after a dropped BOM like every other place.
+        std::fs::write(&p, "\u{feff}a: 1\nb: \u{e9}t\0\n".as_bytes()).unwrap();
+        let d = read_source(&p, &f).unwrap_err();
+        assert_eq!((d.span.line, d.span.col), (2, 6), "{d}");
+        assert!(d.message.contains("NUL"), "{d}");
+        std::fs::write(&p, b"\0").unwrap();
+        let d = read_source(&p, &f).unwrap_err();
+        assert_eq!((d.span.line, d.span.col), (1, 1), "{d}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -72,6 +72,9 @@ pub struct MockTick {
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct MockRecord {
     pub path: String,
+    /// The ports of the replaced node (its kind's or subtree's declared ports; the given
+    /// parameters of a kind that is not registered): where `outputs` can go.
+    pub ports: Vec<String>,
     pub ticks: Vec<MockTick>,
     /// Halt requests while running.
     pub halts: u32,
@@ -206,9 +209,10 @@ pub(crate) struct MockLeaf {
 }
 
 impl MockLeaf {
-    pub(crate) fn new(rule: &MockRule, path: &Arc<str>) -> Self {
+    pub(crate) fn new(rule: &MockRule, path: &Arc<str>, ports: Vec<String>) -> Self {
         let rec = Rc::new(RefCell::new(MockRecord {
             path: path.to_string(),
+            ports,
             ..MockRecord::default()
         }));
         rule.records.borrow_mut().push(rec.clone());

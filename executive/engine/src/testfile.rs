@@ -8,6 +8,8 @@
 //! mocks:                       # by node name or leaf kind (need not be registered)
 //!   CheckBlackboard: [running, running, success]   # one status per tick of that node; the last repeats
 //!   Finder: { statuses: [failure, success], outputs: { found: true }, reason: chain_not_found, halt_ticks: 2 }
+//! # A mock must replace some node of the tree, and each of its `outputs` must name a port of
+//! # a node it replaces or a blackboard key the tree uses: otherwise an error (did you mean).
 //! set: { 5: { altitude_m: 2.0 } }  # blackboard writes before the given tick
 //! expect:
 //!   status: success            # root status when it finished, or at the tick limit
@@ -26,6 +28,7 @@ use std::path::{Path, PathBuf};
 use crate::diag::{did_you_mean, Diagnostic, LoadError, Span};
 use crate::loader::{LoadOptions, Mission};
 use crate::mock::{MockHandle, MockSpec, Mocks};
+use crate::node::Category;
 use crate::registry::Registry;
 use crate::status::{Failure, Status};
 use crate::tree::{NodeInfo, Tree};
@@ -78,7 +81,8 @@ pub struct TestOutcome {
     /// Tick on which the root finished.
     pub finished_at: Option<u64>,
     pub trace: Vec<Status>,
-    /// Problems that do not fail the test (a mock that matches no node).
+    /// Problems that do not fail the test (none at present: a mock that matches no node is
+    /// an error).
     pub warnings: Vec<Diagnostic>,
 }
 
@@ -257,11 +261,15 @@ impl Parser<'_> {
             }
         }
     }
-    fn mock(&mut self, n: &YNode) -> Option<MockSpec> {
+    /// A mock and the place of each of its `outputs` names.
+    fn mock(&mut self, n: &YNode) -> Option<(MockSpec, Vec<Span>)> {
         match &n.value {
-            YValue::Seq(_) | YValue::Str(..) => self.statuses(n, false).map(MockSpec::new),
+            YValue::Seq(_) | YValue::Str(..) => self
+                .statuses(n, false)
+                .map(|s| (MockSpec::new(s), Vec::new())),
             YValue::Map(m) => {
                 let mut spec = MockSpec::new([]);
+                let mut output_spans = Vec::new();
                 let mut ok = true;
                 for (k, v) in m {
                     match k.name.as_str() {
@@ -274,7 +282,8 @@ impl Parser<'_> {
                                 spec.outputs = o
                                     .iter()
                                     .map(|(k, v)| (k.name.clone(), v.to_value()))
-                                    .collect()
+                                    .collect();
+                                output_spans = o.iter().map(|(k, _)| k.span.clone()).collect();
                             }
                             None => {
                                 self.err(&v.span, "outputs must be a map of port or key -> value");
@@ -302,7 +311,7 @@ impl Parser<'_> {
                         }
                     }
                 }
-                ok.then_some(spec)
+                ok.then_some((spec, output_spans))
             }
             _ => {
                 self.err(&n.span, format!("a mock is a list of statuses or a map (statuses, outputs, reason, halt_ticks), got {}", n.describe()));
@@ -384,7 +393,7 @@ pub fn run_test_source(path: &Path, text: &str, registry: &Registry) -> TestOutc
     let mut tick_s = 0.1;
     let mut limit: u64 = 1000;
     let mut mocks = Mocks::new();
-    let mut handles: Vec<(String, Span, MockHandle)> = Vec::new();
+    let mut handles: Vec<MockUse> = Vec::new();
     let mut overrides: Vec<(String, Value)> = Vec::new();
     let mut sets: BTreeMap<u64, Vec<(String, Value)>> = BTreeMap::new();
     let mut expect = Expect::default();
@@ -432,9 +441,20 @@ pub fn run_test_source(path: &Path, text: &str, registry: &Registry) -> TestOutc
             "mocks" => match v.as_map() {
                 Some(m) => {
                     for (mk, mv) in m {
-                        if let Some(spec) = p.mock(mv) {
-                            let h = mocks.by_name_or_kind(&mk.name, spec);
-                            handles.push((mk.name.clone(), mk.span.clone(), h));
+                        if let Some((spec, output_spans)) = p.mock(mv) {
+                            let outputs = spec
+                                .outputs
+                                .iter()
+                                .map(|(k, _)| k.clone())
+                                .zip(output_spans)
+                                .collect();
+                            let handle = mocks.by_name_or_kind(&mk.name, spec);
+                            handles.push(MockUse {
+                                target: mk.name.clone(),
+                                span: mk.span.clone(),
+                                outputs,
+                                handle,
+                            });
                         }
                     }
                 }
@@ -521,20 +541,83 @@ pub fn run_test_source(path: &Path, text: &str, registry: &Registry) -> TestOutc
         Ok(t) => t,
         Err(e) => return error_outcome(path, e),
     };
-    // A mock for a node the tree does not have is allowed (one test file may serve several
-    // trees), but reported.
-    let mut warnings = Vec::new();
-    for (name, span, h) in &handles {
-        if h.matched() == 0 {
-            warnings.push(Diagnostic::warning(
+    let d = check_mock_uses(&handles, &tree);
+    if !d.is_empty() {
+        return error_outcome(path, LoadError::new(d));
+    }
+    run_loop(path, &mut tree, tick_s, limit, &sets, &expect)
+}
+
+/// One entry of `mocks:`: its target (node name or kind), where it is, its `outputs` names
+/// with their places, and what it replaced.
+struct MockUse {
+    target: String,
+    span: Span,
+    outputs: Vec<(String, Span)>,
+    handle: MockHandle,
+}
+
+/// A mock that replaces no node of the built tree, or whose output names neither a port of a
+/// node it replaced nor a blackboard key the tree uses, is an error at its place: a
+/// misspelt or stale mock would otherwise leave the real leaf (or nothing) in the test.
+fn check_mock_uses(uses: &[MockUse], tree: &Tree) -> Vec<Diagnostic> {
+    let mut d = Vec::new();
+    let nodes = tree.nodes();
+    // What a mock can replace: leaves and subtree uses (controls and decorators cannot be).
+    let mut targets: Vec<&str> = Vec::new();
+    for n in &nodes {
+        if matches!(
+            n.category,
+            Category::Action | Category::Condition | Category::SubTree | Category::Mock
+        ) {
+            targets.push(&n.kind);
+            if let Some(name) = &n.name {
+                targets.push(name);
+            }
+        }
+    }
+    targets.sort_unstable();
+    targets.dedup();
+    let keys: Vec<&str> = tree.blackboard().keys().collect();
+    for u in uses {
+        let instances = u.handle.instances();
+        if instances.is_empty() {
+            d.push(Diagnostic::error(
+                &u.span,
+                format!(
+                    "mock '{}' replaces nothing: no leaf or subtree use of the tree has this name or kind{}",
+                    u.target,
+                    did_you_mean(&u.target, targets.iter().copied())
+                ),
+            ));
+            continue;
+        }
+        let mut ports: Vec<&str> = instances
+            .iter()
+            .flat_map(|r| r.ports.iter().map(String::as_str))
+            .collect();
+        ports.sort_unstable();
+        ports.dedup();
+        for (out, span) in &u.outputs {
+            if ports.contains(&out.as_str()) || keys.contains(&out.as_str()) {
+                continue;
+            }
+            let declared = if ports.is_empty() {
+                "it has no ports".to_string()
+            } else {
+                format!("its ports: {}", ports.join(", "))
+            };
+            d.push(Diagnostic::error(
                 span,
-                format!("mock '{name}' matches no leaf or subtree of the tree (by name or kind)"),
+                format!(
+                    "mock '{}': output '{out}' is no port of the node it replaces ({declared}) and no blackboard key the tree uses{}",
+                    u.target,
+                    did_you_mean(out, ports.iter().chain(&keys).copied())
+                ),
             ));
         }
     }
-    let mut o = run_loop(path, &mut tree, tick_s, limit, &sets, &expect);
-    o.warnings = warnings;
-    o
+    d
 }
 
 fn run_loop(

@@ -143,21 +143,74 @@ expect:
 }
 
 #[test]
-fn a_mock_that_matches_nothing_is_a_warning() {
-    // As in the example: a mock and a zero count for a node the tree does not have.
-    let o = run("main: { Sequence: [A] }\nmocks: { A: [success], Ghost: [success] }\nexpect: { status: success, halted: { Ghost: 0 } }\n");
+fn a_mock_that_replaces_nothing_is_a_located_error() {
+    // A mock for a node the tree does not have: refused at the mock, with a did-you-mean.
+    let o = run("main: { Sequence: [A, { Finder: { name: find-it } }] }\nmocks: { A: [success], Ghost: [success], Findr: [success], find-itt: [success], find-it: [success] }\nexpect: { status: success, halted: { Ghost: 0 } }\n");
+    assert!(!o.passed(), "{}", o.report());
+    let r = o.report();
+    assert!(r.starts_with("FAIL t.test.yaml: could not run"), "{r}");
+    for want in [
+        "t.test.yaml:2:24: error: mock 'Ghost' replaces nothing: no leaf or subtree use of the tree has this name or kind\n",
+        "t.test.yaml:2:42: error: mock 'Findr' replaces nothing: no leaf or subtree use of the tree has this name or kind (did you mean 'Finder'?)",
+        "t.test.yaml:2:60: error: mock 'find-itt' replaces nothing: no leaf or subtree use of the tree has this name or kind (did you mean 'find-it'?)",
+    ] {
+        assert!(r.contains(want), "missing {want:?} in\n{r}");
+    }
+    // A zero count for a node the tree does not have is still fine; a non-zero one is not.
+    let o =
+        run("main: { Sequence: [A] }\nmocks: { A: [success] }\nexpect: { halted: { Ghost: 0 } }\n");
     assert!(o.passed(), "{}", o.report());
-    assert!(
-        o.report()
-            .contains("t.test.yaml:2:24: warning: mock 'Ghost' matches no leaf or subtree"),
-        "{}",
-        o.report()
-    );
     let o =
         run("main: { Sequence: [A] }\nmocks: { A: [success] }\nexpect: { ticked: { Ghost: 1 } }\n");
     assert!(
         o.report()
             .contains("ticked Ghost: expected 1, but no node has this name or kind"),
+        "{}",
+        o.report()
+    );
+}
+
+#[test]
+fn a_mock_output_must_be_a_port_of_the_node_or_a_key_the_tree_uses() {
+    let mut reg = Registry::new();
+    reg.register(
+        catena_engine::LeafKind::action("Finder", "", |_| Err("not in tests".into()))
+            .port(catena_engine::PortSpec::output(
+                "found",
+                catena_engine::PortType::Bool,
+                "",
+            ))
+            .port(catena_engine::PortSpec::input(
+                "range_m",
+                catena_engine::PortType::F64,
+                "",
+            )),
+    )
+    .unwrap();
+    let test = |outputs: &str| {
+        run_test_source(
+            Path::new("t.test.yaml"),
+            &format!("main: {{ Sequence: [ {{ Finder: {{ found: \"{{chain}}\" }} }}, {{ CheckBlackboard: {{ key: seen, value: \"{{seen}}\" }} }} ] }}\nmocks:\n  CheckBlackboard: [success]\n  Finder: {{ outputs: {outputs} }}\nexpect: {{ status: success, blackboard: {{ chain: true }} }}\n"),
+            &reg,
+        )
+    };
+    // A declared port, a blackboard key the tree uses.
+    let o = test("{ found: true, seen: true }");
+    assert!(o.passed(), "{}", o.report());
+    // A misspelt port: no port, no key: refused with its place and the closest name.
+    let o = test("{ fuond: true, chian: true }");
+    let r = o.report();
+    assert!(r.starts_with("FAIL t.test.yaml: could not run"), "{r}");
+    for want in [
+        "t.test.yaml:4:24: error: mock 'Finder': output 'fuond' is no port of the node it replaces (its ports: found, range_m) and no blackboard key the tree uses (did you mean 'found'?)",
+        "t.test.yaml:4:37: error: mock 'Finder': output 'chian' is no port of the node it replaces (its ports: found, range_m) and no blackboard key the tree uses (did you mean 'chain'?)",
+    ] {
+        assert!(r.contains(want), "missing {want:?} in\n{r}");
+    }
+    // An unregistered mocked kind: its given parameters are its ports.
+    let o = run("main: { Finder: { found: \"{chain}\" } }\nmocks: { Finder: { outputs: { fond: true } } }\nexpect: { status: success }\n");
+    assert!(
+        o.report().contains("t.test.yaml:2:31: error: mock 'Finder': output 'fond' is no port of the node it replaces (its ports: found) and no blackboard key the tree uses (did you mean 'found'?)"),
         "{}",
         o.report()
     );

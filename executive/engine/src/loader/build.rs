@@ -183,7 +183,8 @@ impl Builder<'_> {
 
     fn mock_node(&mut self, node: &NodeAst, path: &Arc<str>, ports: PortTable) -> Option<Node> {
         let rule = self.mocks.find(node.name(), &node.kind)?;
-        let leaf = MockLeaf::new(rule, path);
+        let port_names = ports.ports.iter().map(|p| p.name.to_string()).collect();
+        let leaf = MockLeaf::new(rule, path, port_names);
         let meta = self.meta(node, path, Category::Mock);
         Some(Node::new(
             meta,
