@@ -173,8 +173,10 @@ impl FollowLinkWaypoints {
     /// The point to head for instead of `goal` when the vehicle at `p` crosses a gap (`goal`
     /// more than `hop_m` away) where the chain bends: the corner, until the vehicle has been
     /// within `reached_m` of it, or within `hop_m` of the far side. The near side of the gap is
-    /// the last visited waypoint, when the vehicle is within `hop_m` of it as the crossing
-    /// starts. (A bend is an arc inside the corner of its two straight stretches: keeping on to
+    /// the visited waypoint nearest the vehicle, when it is within `hop_m` as the crossing
+    /// starts (not the last visited: after a turn-around that found links beyond the start,
+    /// the vehicle comes back over links visited long before; bend world, seed 1, with
+    /// landmark anchoring, the crossing at 440 s went straight, 0.73 m inside the corner). (A bend is an arc inside the corner of its two straight stretches: keeping on to
     /// the corner point within 0.1 m, even within a hop of the far side, overshot it and lost
     /// links on bend seeds 1-3: 17, 17, 15 -> 15, 15, 11 visited.)
     fn by_the_corner(
@@ -194,7 +196,7 @@ impl FollowLinkWaypoints {
             .is_some_and(|g| horizontal_distance(g.to, goal) <= GAP_SAME_M);
         if !same {
             let corner = link
-                .last_visited_link_axis()
+                .nearest_visited_link_axis(p)
                 .filter(|(v, _)| horizontal_distance(*v, p) <= hop_m)
                 .and_then(|(v, axis_v)| {
                     let axis_w = link.link_axis_at(goal)?;

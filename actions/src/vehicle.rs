@@ -257,6 +257,18 @@ impl VehicleLink {
         Some((last, self.link_axis_at(last)?))
     }
 
+    /// The visited waypoint nearest `p` (NED m, horizontally) and the chain's axis there
+    /// ([`Self::link_axis_at`]); `None` without a visited waypoint or without an axis there.
+    /// The near side of a gap the vehicle is about to cross: after a turn-around that found
+    /// links beyond the start, the vehicle comes back over links visited long before the last.
+    pub fn nearest_visited_link_axis(&self, p: [f64; 3]) -> Option<([f64; 3], f64)> {
+        let nearest = self
+            .visited_waypoints()
+            .into_iter()
+            .min_by(|a, b| horizontal_distance(*a, p).total_cmp(&horizontal_distance(*b, p)))?;
+        Some((nearest, self.link_axis_at(nearest)?))
+    }
+
     /// The chain's axis at the link waypoint `p` (NED m; rad, modulo pi): the orientation of
     /// that link's own detections (within [`OWN_LINK_RADIUS_M`]), however old, as long as
     /// they are remembered ([`LINK_MEMORY_S`]).

@@ -952,3 +952,33 @@ fn go_to_chain_start_goes_back_along_a_bent_chain_corner_to_corner() {
     let g = link.borrow_mut().take_outbox().goal.unwrap();
     assert_eq!([g.pose[0], g.pose[1]], [1.0, 0.0]);
 }
+
+#[test]
+fn a_gap_is_crossed_by_the_corner_from_the_visited_link_nearest_not_the_last() {
+    // Visited east of (0, 0) first... then, after a turn-around, back west over them: the last
+    // visited waypoint is (0, -3), 3 m behind. From (0, 0) (its link along east) the next
+    // waypoint (1, 1.5), its link along north, is across a gap at a bend: by the corner (0, 1.5).
+    let (mut t, link) = tree("mission: t\nmain:\n  FollowLinkWaypoints: {}\n");
+    let east = 90f64.to_radians();
+    let mut points: Vec<[f64; 2]> = (0..=6).map(|i| [0.0, -0.5 * i as f64]).collect();
+    points.push([1.0, 1.5]);
+    {
+        let mut l = link.borrow_mut();
+        l.set_time(1.0);
+        l.on_detections(&detections_with_orientations(&[
+            ([0.02, 0.0], east),
+            ([-0.02, 0.01], east + 0.03),
+            ([1.0, 1.52], 0.0),
+            ([1.01, 1.5], 0.02),
+        ]));
+        l.on_nav(&nav(0.0, 0.0, east));
+        l.on_waypoints(&waypoints(&points, 7));
+    }
+    assert_eq!(t.tick(1.0).status, Status::Running);
+    let g = link.borrow_mut().take_outbox().goal.unwrap();
+    assert!(
+        g.pose[0].abs() < 0.05 && (g.pose[1] - 1.5).abs() < 0.05,
+        "the corner, not straight to the far side: {:?}",
+        &g.pose[..2]
+    );
+}
