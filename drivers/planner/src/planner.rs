@@ -94,8 +94,8 @@ pub struct PlannerConfig {
     /// landmarks with every correction of the vehicle estimate (a learnt DVL bias moves the
     /// whole map, decimetres at once), while a detection keeps the estimate of its own time;
     /// without anchors, a pass over the chain before a large correction and one after it
-    /// make two chains of waypoints side by side. Off by default (see the crate README for
-    /// what it changed on the simulated runs).
+    /// make two chains of waypoints side by side. 0.2 m by default, as the snap (see the crate
+    /// README for what it changed on the simulated runs).
     pub landmark_anchor_m: f64,
 }
 
@@ -131,8 +131,9 @@ impl Default for PlannerConfig {
             // Less than half a pitch: a landmark is only ever its own link's.
             landmark_snap_m: 0.2,
             landmark_snap_min_updates: 5,
-            // Off: measured mixed (see the crate README); 0.2 m (as the snap) to try it.
-            landmark_anchor_m: 0.0,
+            // As the snap: under half a pitch, a detection is only ever anchored to its own
+            // link's landmark.
+            landmark_anchor_m: 0.2,
         }
     }
 }

@@ -791,7 +791,13 @@ fn landmark_map(landmarks: &[([f64; 2], u32)]) -> LandmarkMap {
 
 #[test]
 fn waypoints_take_the_position_of_a_nearby_landmark_and_follow_it_when_it_moves() {
-    let mut planner = Planner::new(PlannerConfig::default()).expect("config");
+    // Snapping alone: anchored detections would move with the landmark too, and stay moved
+    // when it leaves the map (anchoring has its own test below).
+    let mut planner = Planner::new(PlannerConfig {
+        landmark_anchor_m: 0.0,
+        ..PlannerConfig::default()
+    })
+    .expect("config");
     // Two links 0.48 m apart, each detected 8 times 4 cm off the landmark the filter holds.
     let mut pts = Vec::new();
     for _ in 0..8 {
