@@ -894,9 +894,11 @@ fn init_iceoryx_logging() {
     ONCE.call_once(|| set_log_level_from_env_or(LogLevel::Warn));
 }
 
-/// Spin time before blocking in lockstep waits (env `CATENA_BUS_SPIN_US`, default 20 us:
-/// measured to cut the per-step overhead of a 5-process lockstep by more than half; the spin
-/// yields the CPU to runnable work).
+/// Spin time before blocking in lockstep waits (env `CATENA_BUS_SPIN_US`, default 0: block at
+/// once). A 20 us spin (yielding the CPU between polls) halves the per-step overhead of an idle
+/// 5-process lockstep (the bus bench), but in a mission the processes have work for both cores
+/// and the spinning takes CPU from it: the horizontal main job ran 12 % faster without it (six
+/// runs each, bus README).
 pub(crate) fn spin_duration() -> Duration {
     let us = std::env::var("CATENA_BUS_SPIN_US")
         .ok()
@@ -905,7 +907,7 @@ pub(crate) fn spin_duration() -> Duration {
     Duration::from_micros(us.min(10_000))
 }
 
-const DEFAULT_SPIN_US: u64 = 20;
+const DEFAULT_SPIN_US: u64 = 0;
 
 pub(crate) fn create_iox_node(config: &Config, name: &str) -> Result<Node<ipc::Service>, BusError> {
     let node_name = NodeName::new(name).map_err(|e| BusError::InvalidName {
