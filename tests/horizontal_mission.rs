@@ -215,7 +215,7 @@ fn a_sharp_bend_is_followed_through_turn_arounds() {
 // `cargo test -p catena --test horizontal_mission -- --ignored`.
 
 #[test]
-#[ignore = "mean waypoint error <= 5 cm not met: the landmark map carries the navigation error of the first sighting (dead reckoning, 0.1-0.26 m; report: nav_error_at_detections_mean_m); seeds 1-3 give 0.148, 0.168 and 0.139 m, and 0.059, 0.069 and 0.069 m in the vehicle's own frame at the visits (mean_visit_error_nav_frame_m); with ideal navigation sensors seeds 1-4 give 0.044, 0.156, 0.040 and 0.159 m, the landmarks learning a DVL bias from correlated detections (README)"]
+#[ignore = "mean waypoint error <= 5 cm not met: the waypoints carry the navigation error of the survey before the chain is seen (report: nav_error_at_detections_mean_m; in the vehicle's own frame at the visits they are under 0.1 m off, mean_visit_error_nav_frame_m); measured per seed, and with ideal navigation sensors, in the README"]
 fn the_main_job_meets_the_papers_targets() {
     let _g = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let (ok, r, dir) = run_mission("targets", &[]);
