@@ -541,3 +541,35 @@ fn a_frozen_child_is_lost_when_its_heartbeat_stops() {
     assert!(children_of(run_pid, "catena").is_empty());
     assert_no_files(&ns);
 }
+
+/// A node killed with SIGKILL leaves its iceoryx2 node behind, dead; the next node created in
+/// the namespace removes it (the bus does this itself: iceoryx2's automatic cleanup is off,
+/// see `catena_bus::node::iceoryx_config`).
+#[test]
+fn a_node_killed_hard_is_removed_when_the_next_node_of_its_namespace_starts() {
+    use catena_bus::cleanup::node_census;
+    let ns = ns("dead");
+    let echo = node("fls-echo", &ns, &[]);
+    let pid = echo.id();
+    let mut kids = Kids(vec![echo]);
+    // Its bus node and its heartbeat node.
+    wait_for(Duration::from_secs(20), || {
+        node_census(&ns).ok().filter(|c| c.alive == 2).map(|_| ())
+    });
+    catena_bus::os::send_signal(pid, catena_bus::os::SIGKILL).unwrap();
+    let _ = kids.0[0].wait();
+    kids.0.clear();
+    let census = wait_for(Duration::from_secs(5), || {
+        node_census(&ns).ok().filter(|c| c.alive == 0)
+    });
+    assert_eq!(census.dead, 2, "{census:?}");
+
+    let probe = BusNode::open(&NodeConfig::lockstep("probe", &ns)).unwrap();
+    let census = node_census(&ns).unwrap();
+    assert_eq!(census.dead, 0, "dead nodes left: {census:?}");
+    assert_eq!(census.alive, 2, "{census:?}");
+    drop(probe);
+    let r = catena_bus::cleanup::clean_namespace(&ns).unwrap();
+    assert_eq!(r.alive_nodes, 0);
+    assert_no_files(&ns);
+}
