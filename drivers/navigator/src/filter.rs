@@ -244,6 +244,8 @@ impl Default for NavigatorConfig {
             landmark_window_s: 1.0,
             // 2.5 mm per frame at 8 frames/s: below what the frame registration notices.
             landmark_max_correction_rate_m_s: 0.02,
+            // 1.5 s helps with ideal navigation sensors but, on the README's 14 runs with the
+            // realistic ones, visited 163 links of 210 against 182 (README of this crate).
             landmark_min_interval_s: 0.0,
         }
     }
