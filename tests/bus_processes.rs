@@ -1,6 +1,8 @@
 //! Issue 3 acceptance: real processes on the bus (`catena node ...`, `catena run ...` with the
 //! diagnostic nodes standing in for the simulator).
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -572,4 +574,58 @@ fn a_node_killed_hard_is_removed_when_the_next_node_of_its_namespace_starts() {
     let r = catena_bus::cleanup::clean_namespace(&ns).unwrap();
     assert_eq!(r.alive_nodes, 0);
     assert_no_files(&ns);
+}
+
+/// Processes of a namespace stopping together must not trip over each other's shutdown: with
+/// iceoryx2's automatic dead-node cleanup, a node caught between the removal of its details
+/// and of its monitor was cleaned with iceoryx2's global config, which warned "No config file
+/// was loaded" (8 times in 40 rounds of six; the bus now does the cleanup itself).
+#[test]
+fn nodes_stopped_together_print_no_warnings() {
+    use catena_bus::cleanup::node_census;
+    const NODES: [&str; 6] = [
+        "navigator",
+        "planner",
+        "controller",
+        "perception",
+        "listener",
+        "fls-echo",
+    ];
+    for round in 0..20 {
+        let ns = ns(&format!("stop{round}"));
+        let mut kids = Kids(
+            NODES
+                .iter()
+                .map(|name| {
+                    catena()
+                        .args(["node", name, "--namespace", &ns, "--clock", "lockstep"])
+                        .env("RUST_LOG", "warn")
+                        .stdin(Stdio::null())
+                        .stdout(Stdio::null())
+                        .stderr(Stdio::piped())
+                        .spawn()
+                        .unwrap()
+                })
+                .collect(),
+        );
+        // Each process: its bus node and its heartbeat node.
+        wait_for(Duration::from_secs(30), || {
+            node_census(&ns)
+                .ok()
+                .filter(|c| c.alive == 2 * NODES.len())
+                .map(|_| ())
+        });
+        // Let them connect to each other's ports first: a subscriber connecting to a publisher
+        // that is being created or removed is another iceoryx2 warning (of the start, not of
+        // the shutdown this test is about).
+        std::thread::sleep(Duration::from_millis(500));
+        for c in &kids.0 {
+            catena_bus::os::send_signal(c.id(), catena_bus::os::SIGTERM).unwrap();
+        }
+        for (c, name) in kids.0.drain(..).zip(NODES) {
+            let out = c.wait_with_output().unwrap();
+            common::assert_quiet_success(&out, &format!("round {round}, {name}"));
+        }
+        assert_no_files(&ns);
+    }
 }

@@ -889,9 +889,12 @@ pub fn iceoryx_config(namespace: &str) -> Result<Config, BusError> {
     // Dead nodes are removed by `cleanup::remove_dead_nodes` when a node is created (and by
     // `cleanup::clean_namespace` after a run), not by iceoryx2 itself: its cleanup of a dead
     // node without details (one caught in the instant of a clean shutdown) falls back to the
-    // global config, another prefix, and warns that no config file was loaded.
+    // global config, another prefix, and warns that no config file was loaded; its check of a
+    // service's nodes on open warns when another process is creating that service at the
+    // same instant (processes started together).
     config.global.node.cleanup_dead_nodes_on_creation = false;
     config.global.node.cleanup_dead_nodes_on_destruction = false;
+    config.global.service.cleanup_dead_nodes_on_open = false;
     Ok(config)
 }
 
