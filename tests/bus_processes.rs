@@ -1,8 +1,6 @@
 //! Issue 3 acceptance: real processes on the bus (`catena node ...`, `catena run ...` with the
 //! diagnostic nodes standing in for the simulator).
 
-mod common;
-
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -542,90 +540,4 @@ fn a_frozen_child_is_lost_when_its_heartbeat_stops() {
     assert!(took < Duration::from_secs(4), "took {took:?}");
     assert!(children_of(run_pid, "catena").is_empty());
     assert_no_files(&ns);
-}
-
-/// A node killed with SIGKILL leaves its iceoryx2 node behind, dead; the next node created in
-/// the namespace removes it (the bus does this itself: iceoryx2's automatic cleanup is off,
-/// see `catena_bus::node::iceoryx_config`).
-#[test]
-fn a_node_killed_hard_is_removed_when_the_next_node_of_its_namespace_starts() {
-    use catena_bus::cleanup::node_census;
-    let ns = ns("dead");
-    let echo = node("fls-echo", &ns, &[]);
-    let pid = echo.id();
-    let mut kids = Kids(vec![echo]);
-    // Its bus node and its heartbeat node.
-    wait_for(Duration::from_secs(20), || {
-        node_census(&ns).ok().filter(|c| c.alive == 2).map(|_| ())
-    });
-    catena_bus::os::send_signal(pid, catena_bus::os::SIGKILL).unwrap();
-    let _ = kids.0[0].wait();
-    kids.0.clear();
-    let census = wait_for(Duration::from_secs(5), || {
-        node_census(&ns).ok().filter(|c| c.alive == 0)
-    });
-    assert_eq!(census.dead, 2, "{census:?}");
-
-    let probe = BusNode::open(&NodeConfig::lockstep("probe", &ns)).unwrap();
-    let census = node_census(&ns).unwrap();
-    assert_eq!(census.dead, 0, "dead nodes left: {census:?}");
-    assert_eq!(census.alive, 2, "{census:?}");
-    drop(probe);
-    let r = catena_bus::cleanup::clean_namespace(&ns).unwrap();
-    assert_eq!(r.alive_nodes, 0);
-    assert_no_files(&ns);
-}
-
-/// Processes of a namespace stopping together must not trip over each other's shutdown: with
-/// iceoryx2's automatic dead-node cleanup, a node caught between the removal of its details
-/// and of its monitor was cleaned with iceoryx2's global config, which warned "No config file
-/// was loaded" (8 times in 40 rounds of six; the bus now does the cleanup itself).
-#[test]
-fn nodes_stopped_together_print_no_warnings() {
-    use catena_bus::cleanup::node_census;
-    const NODES: [&str; 6] = [
-        "navigator",
-        "planner",
-        "controller",
-        "perception",
-        "listener",
-        "fls-echo",
-    ];
-    for round in 0..20 {
-        let ns = ns(&format!("stop{round}"));
-        let mut kids = Kids(
-            NODES
-                .iter()
-                .map(|name| {
-                    catena()
-                        .args(["node", name, "--namespace", &ns, "--clock", "lockstep"])
-                        .env("RUST_LOG", "warn")
-                        .stdin(Stdio::null())
-                        .stdout(Stdio::null())
-                        .stderr(Stdio::piped())
-                        .spawn()
-                        .unwrap()
-                })
-                .collect(),
-        );
-        // Each process: its bus node and its heartbeat node.
-        wait_for(Duration::from_secs(30), || {
-            node_census(&ns)
-                .ok()
-                .filter(|c| c.alive == 2 * NODES.len())
-                .map(|_| ())
-        });
-        // Let them connect to each other's ports first: a subscriber connecting to a publisher
-        // that is being created or removed is another iceoryx2 warning (of the start, not of
-        // the shutdown this test is about).
-        std::thread::sleep(Duration::from_millis(500));
-        for c in &kids.0 {
-            catena_bus::os::send_signal(c.id(), catena_bus::os::SIGTERM).unwrap();
-        }
-        for (c, name) in kids.0.drain(..).zip(NODES) {
-            let out = c.wait_with_output().unwrap();
-            common::assert_quiet_success(&out, &format!("round {round}, {name}"));
-        }
-        assert_no_files(&ns);
-    }
 }

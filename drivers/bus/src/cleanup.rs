@@ -9,7 +9,6 @@ use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, SystemTime};
 
-use iceoryx2::config::Config;
 use iceoryx2::node::{Node, NodeState, NodeView};
 use iceoryx2::prelude::*;
 
@@ -104,92 +103,38 @@ fn remove_files(files: &[PathBuf]) -> usize {
     n
 }
 
-/// The nodes of a namespace, by state.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct NodeCensus {
-    pub alive: usize,
-    /// Dead nodes whose details (their config among them) can be read.
-    pub dead: usize,
-    /// Dead nodes without details: killed while being created, or in the instant of a clean
-    /// shutdown between the removal of their details and of their monitor.
-    pub dead_without_details: usize,
-    /// Inaccessible or undefined.
-    pub other: usize,
-}
-
-/// Counts the nodes of `namespace` by state (nothing is removed).
-pub fn node_census(namespace: &str) -> Result<NodeCensus, BusError> {
+/// Cleans `namespace`: removes the stale resources of its dead nodes (iceoryx2's own
+/// cleanup) and, if no node of it is alive any more, every remaining file of its prefix.
+pub fn clean_namespace(namespace: &str) -> Result<CleanupReport, BusError> {
+    validate_namespace(namespace)?;
     let config = iceoryx_config(namespace)?;
-    let mut census = NodeCensus::default();
-    Node::<ipc::Service>::list(&config, |state| {
+    let mut report = CleanupReport::default();
+    let mut unclear = 0usize;
+    let listed = Node::<ipc::Service>::list(&config, |state| {
         match state {
-            NodeState::Alive(_) => census.alive += 1,
-            NodeState::Dead(dead) if dead.details().is_none() => census.dead_without_details += 1,
-            NodeState::Dead(_) => census.dead += 1,
-            NodeState::Inaccessible(_) | NodeState::Undefined(_) => census.other += 1,
-        }
-        CallbackProgression::Continue
-    })
-    .map_err(|e| BusError::iox(format!("listing the nodes of namespace '{namespace}'"), e))?;
-    Ok(census)
-}
-
-/// What a pass over a namespace's nodes removed.
-#[derive(Debug, Default)]
-pub(crate) struct DeadNodeSweep {
-    pub alive: usize,
-    pub removed: usize,
-    /// Nodes whose state or resources could not be dealt with (listing failed, inaccessible,
-    /// removal failed).
-    pub unclear: usize,
-}
-
-/// Removes the stale resources of the dead nodes of the namespace of `config` (iceoryx2's own
-/// cleanup); `label` names the caller in debug logs. A dead node without details is left alone: iceoryx2 would clean it with the global
-/// config, whose prefix is not the namespace's, and warn that no config file was loaded; the
-/// file sweep of [`clean_namespace`] removes its files once the namespace is idle.
-///
-/// This replaces iceoryx2's automatic cleanup on node creation and destruction, which
-/// [`iceoryx_config`] turns off: nodes stopping together see each other in that instant and
-/// each printed the warning.
-pub(crate) fn remove_dead_nodes(config: &Config, label: &str) -> DeadNodeSweep {
-    let mut sweep = DeadNodeSweep::default();
-    let listed = Node::<ipc::Service>::list(config, |state| {
-        match state {
-            NodeState::Alive(_) => sweep.alive += 1,
+            NodeState::Alive(_) => report.alive_nodes += 1,
+            // A node killed before it wrote its details (its config among them): iceoryx2's
+            // cleanup would fall back to the global config, not this namespace's (and warn
+            // that no config file was loaded); the sweep below removes its files.
             NodeState::Dead(dead) if dead.details().is_none() => {
-                tracing::debug!("{label}: dead node without details");
+                tracing::debug!("namespace {namespace}: dead node without details");
             }
             NodeState::Dead(dead) => match dead.try_remove_stale_resources() {
-                Ok(()) => sweep.removed += 1,
+                Ok(()) => report.dead_nodes_removed += 1,
                 Err(e) => {
-                    tracing::debug!("{label}: dead node not removed: {e:?}");
-                    sweep.unclear += 1;
+                    tracing::debug!("namespace {namespace}: dead node not removed: {e:?}");
+                    unclear += 1;
                 }
             },
-            NodeState::Inaccessible(_) | NodeState::Undefined(_) => sweep.unclear += 1,
+            NodeState::Inaccessible(_) | NodeState::Undefined(_) => unclear += 1,
         }
         CallbackProgression::Continue
     });
     if let Err(e) = listed {
-        tracing::debug!("{label}: listing nodes failed: {e:?}");
-        sweep.unclear += 1;
+        tracing::debug!("namespace {namespace}: listing nodes failed: {e:?}");
+        unclear += 1;
     }
-    sweep
-}
-
-/// Cleans `namespace`: removes the stale resources of its dead nodes and, if no node of it is
-/// alive any more, every remaining file of its prefix.
-pub fn clean_namespace(namespace: &str) -> Result<CleanupReport, BusError> {
-    validate_namespace(namespace)?;
-    let config = iceoryx_config(namespace)?;
-    let sweep = remove_dead_nodes(&config, &format!("namespace {namespace}"));
-    let mut report = CleanupReport {
-        alive_nodes: sweep.alive,
-        dead_nodes_removed: sweep.removed,
-        files_removed: 0,
-    };
-    if report.alive_nodes == 0 && sweep.unclear == 0 {
+    if report.alive_nodes == 0 && unclear == 0 {
         report.files_removed = remove_files(&namespace_files(namespace));
     }
     Ok(report)
@@ -220,13 +165,24 @@ pub fn clean_stale_namespaces(except: &[&str], min_orphan_age: Duration) -> Vec<
         if except.contains(&ns.as_str()) {
             continue;
         }
-        let Ok(census) = node_census(&ns) else {
+        let Ok(config) = iceoryx_config(&ns) else {
             continue;
         };
-        if census.alive > 0 || census.other > 0 {
+        let mut alive = 0usize;
+        let mut dead = 0usize;
+        let mut other = 0usize;
+        let _ = Node::<ipc::Service>::list(&config, |state| {
+            match state {
+                NodeState::Alive(_) => alive += 1,
+                NodeState::Dead(_) => dead += 1,
+                _ => other += 1,
+            }
+            CallbackProgression::Continue
+        });
+        if alive > 0 || other > 0 {
             continue;
         }
-        if census.dead + census.dead_without_details == 0 {
+        if dead == 0 {
             let now = SystemTime::now();
             let young = namespace_files(&ns).iter().any(|f| {
                 std::fs::metadata(f)

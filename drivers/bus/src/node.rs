@@ -886,15 +886,6 @@ pub fn iceoryx_config(namespace: &str) -> Result<Config, BusError> {
         value: namespace.to_string(),
         reason: format!("not usable as a file prefix: {e:?}"),
     })?;
-    // Dead nodes are removed by `cleanup::remove_dead_nodes` when a node is created (and by
-    // `cleanup::clean_namespace` after a run), not by iceoryx2 itself: its cleanup of a dead
-    // node without details (one caught in the instant of a clean shutdown) falls back to the
-    // global config, another prefix, and warns that no config file was loaded; its check of a
-    // service's nodes on open warns when another process is creating that service at the
-    // same instant (processes started together).
-    config.global.node.cleanup_dead_nodes_on_creation = false;
-    config.global.node.cleanup_dead_nodes_on_destruction = false;
-    config.global.service.cleanup_dead_nodes_on_open = false;
     Ok(config)
 }
 
@@ -924,19 +915,12 @@ pub(crate) fn create_iox_node(config: &Config, name: &str) -> Result<Node<ipc::S
         value: name.to_string(),
         reason: format!("{e:?}"),
     })?;
-    let node = NodeBuilder::new()
+    NodeBuilder::new()
         .name(&node_name)
         .config(config)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
-        .map_err(|e| BusError::iox(format!("creating iceoryx2 node '{name}'"), e))?;
-    // What iceoryx2 would do on creation (turned off in `iceoryx_config`): a node restarted
-    // after a kill -9 takes over the ports the dead one held.
-    let sweep = crate::cleanup::remove_dead_nodes(config, name);
-    if sweep.removed > 0 {
-        tracing::debug!("node '{name}': removed {} dead node(s)", sweep.removed);
-    }
-    Ok(node)
+        .map_err(|e| BusError::iox(format!("creating iceoryx2 node '{name}'"), e))
 }
 
 pub(crate) fn service_name(full: &str) -> Result<ServiceName, BusError> {
