@@ -541,3 +541,69 @@ fn a_frozen_child_is_lost_when_its_heartbeat_stops() {
     assert!(children_of(run_pid, "catena").is_empty());
     assert_no_files(&ns);
 }
+
+/// Processes of a namespace stopping together must not trip over each other's shutdown. A node
+/// caught between the removal of its details and of its monitor looks dead to a peer's
+/// automatic cleanup, which then cleans it with iceoryx2's global configuration; unset, that
+/// was loaded with a `WARN No config file was loaded` line (16 such lines in 50 rounds of
+/// these six nodes). The bus now sets the namespace's configuration as the global one.
+#[test]
+fn nodes_stopped_together_print_no_warnings() {
+    const NODES: [&str; 6] = [
+        "navigator",
+        "planner",
+        "controller",
+        "perception",
+        "listener",
+        "fls-echo",
+    ];
+    for round in 0..20 {
+        let ns = ns(&format!("stop{round}"));
+        let mut kids = Kids(
+            NODES
+                .iter()
+                .map(|name| {
+                    catena()
+                        .args(["node", name, "--namespace", &ns, "--clock", "lockstep"])
+                        .env("RUST_LOG", "warn")
+                        .stdin(Stdio::null())
+                        .stdout(Stdio::null())
+                        .stderr(Stdio::piped())
+                        .spawn()
+                        .unwrap()
+                })
+                .collect(),
+        );
+        // Each process: its bus node and its heartbeat node.
+        wait_for(Duration::from_secs(30), || {
+            catena_bus::cleanup::alive_nodes(&ns)
+                .ok()
+                .filter(|&n| n == 2 * NODES.len())
+        });
+        // Let them connect to each other's ports first: a subscriber connecting to a publisher
+        // that is being created is another iceoryx2 warning (of the start, not of the shutdown
+        // this test is about).
+        std::thread::sleep(Duration::from_millis(500));
+        for c in &kids.0 {
+            catena_bus::os::send_signal(c.id(), catena_bus::os::SIGTERM).unwrap();
+        }
+        for (c, name) in kids.0.drain(..).zip(NODES) {
+            let out = c.wait_with_output().unwrap();
+            let stderr = String::from_utf8_lossy(&out.stderr);
+            assert!(
+                out.status.success(),
+                "round {round}, {name} failed:\n{stderr}"
+            );
+            let noisy: Vec<&str> = stderr
+                .lines()
+                .filter(|l| l.contains("WARN") || l.contains("ERROR"))
+                .collect();
+            assert!(
+                noisy.is_empty(),
+                "round {round}, {name}: warnings at a normal stop:\n{}",
+                noisy.join("\n")
+            );
+        }
+        assert_no_files(&ns);
+    }
+}

@@ -140,6 +140,21 @@ pub fn clean_namespace(namespace: &str) -> Result<CleanupReport, BusError> {
     Ok(report)
 }
 
+/// How many nodes of `namespace` are alive now (read only: nothing is cleaned). Every bus
+/// process has two: its node and its heartbeat thread's.
+pub fn alive_nodes(namespace: &str) -> Result<usize, BusError> {
+    let config = iceoryx_config(namespace)?;
+    let mut alive = 0usize;
+    Node::<ipc::Service>::list(&config, |state| {
+        if matches!(state, NodeState::Alive(_)) {
+            alive += 1;
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| BusError::iox(format!("listing the nodes of namespace {namespace}"), e))?;
+    Ok(alive)
+}
+
 /// Namespaces that have files now (from file names `catena_<ns>_...`), sorted.
 pub fn namespaces_present() -> Vec<String> {
     let mut set = BTreeSet::new();

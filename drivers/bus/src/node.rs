@@ -374,6 +374,7 @@ impl BusNode {
         init_iceoryx_logging();
         os::install_signal_handlers();
         let iox_config = iceoryx_config(&cfg.namespace)?;
+        install_global_config(&iox_config);
         let iox = create_iox_node(&iox_config, &cfg.name)?;
         let status = Arc::new(Status::new());
         let heartbeat = HeartbeatThread::spawn(
@@ -889,6 +890,65 @@ pub fn iceoryx_config(namespace: &str) -> Result<Config, BusError> {
     Ok(config)
 }
 
+/// Makes `config` (a namespace's, see [`iceoryx_config`]) iceoryx2's process-wide global
+/// configuration, once per process; later calls do nothing.
+///
+/// iceoryx2 falls back on its global configuration when it cleans up a dead node whose details
+/// are already gone, which happens when a peer's node is stopping in the same instant (its
+/// details are removed before its monitor). Left unset, the global configuration is looked up in
+/// config files and, none being there, loaded with defaults and a `WARN No config file was
+/// loaded` line; the defaults also carry iceoryx2's own file prefix, not the namespace's, so
+/// such a cleanup looked in the wrong place. iceoryx2 0.10 sets its global configuration only
+/// from a file: the namespace's prefix is written to a private temporary file, loaded and the
+/// file removed. On any failure the global configuration stays unset (iceoryx2's own lookup, as
+/// before) and the reason is logged at debug level.
+fn install_global_config(config: &Config) {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        if let Err(reason) = write_and_load_global_config(config) {
+            tracing::debug!("iceoryx2 global config not set from the namespace: {reason}");
+        }
+    });
+}
+
+/// The TOML of `config`'s settings that differ from iceoryx2's defaults (every section of an
+/// iceoryx2 config file defaults field by field).
+fn global_config_toml(config: &Config) -> String {
+    let prefix = String::from_utf8_lossy(config.global.prefix.as_bytes()).into_owned();
+    format!("[global]\nprefix = \"{prefix}\"\n")
+}
+
+fn write_and_load_global_config(config: &Config) -> Result<(), String> {
+    use std::io::Write;
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.subsec_nanos())
+        .unwrap_or(0);
+    let path = std::env::temp_dir().join(format!(
+        "catena-iceoryx2-{}-{nanos}.toml",
+        std::process::id()
+    ));
+    let write = (|| {
+        let mut f = std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&path)?;
+        f.write_all(global_config_toml(config).as_bytes())?;
+        f.sync_all()
+    })();
+    let loaded = write
+        .map_err(|e| format!("writing {}: {e}", path.display()))
+        .and_then(|()| {
+            let file = iceoryx2::prelude::FilePath::new(path.as_os_str().as_encoded_bytes())
+                .map_err(|e| format!("{} as an iceoryx2 file path: {e:?}", path.display()))?;
+            Config::setup_global_config_from_file(&file)
+                .map(|_| ())
+                .map_err(|e| format!("loading {}: {e:?}", path.display()))
+        });
+    let _ = std::fs::remove_file(&path);
+    loaded
+}
+
 fn init_iceoryx_logging() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| set_log_level_from_env_or(LogLevel::Warn));
@@ -1012,6 +1072,21 @@ mod tests {
             full_service_name("ns1", "nav/state"),
             "catena/ns1/nav/state"
         );
+    }
+
+    #[test]
+    fn the_global_config_file_holds_the_namespace_prefix_and_iceoryx2_defaults_otherwise() {
+        let config = iceoryx_config("gcfg-1").expect("valid namespace");
+        let path =
+            std::env::temp_dir().join(format!("catena-gcfg-test-{}.toml", std::process::id()));
+        std::fs::write(&path, global_config_toml(&config)).expect("temp file");
+        let file = FilePath::new(path.as_os_str().as_encoded_bytes()).expect("path");
+        let loaded = Config::from_file(&file);
+        let _ = std::fs::remove_file(&path);
+        let loaded = loaded.expect("iceoryx2 reads the file");
+        assert_eq!(loaded.global.prefix.as_bytes(), b"catena_gcfg-1_");
+        assert_eq!(loaded, config);
+        assert_ne!(loaded, Config::default());
     }
 
     #[test]
