@@ -42,6 +42,16 @@ blackboard:
   # Back at the chain start, stop this far short of it (on the chain, facing it): the FLS shows
   # the seabed from ~1.8 m ahead of the vehicle, so a link just beyond the start is in view.
   start_standoff_m: 1.5
+  # Off (180, 0): at the stop, turn to face the chain start when the vehicle arrives heading
+  # farther than this off it; the look at the start then approaches links it saw that gave no
+  # waypoint (seen from one standing viewpoint, the planner confirms none) to this distance,
+  # facing them, and looks again. Measured with 90 and 2.5 on the README's 14 runs (issue 6
+  # note): 181 links visited against 182. Bend seeds 4 and 5, 12 -> 14 and 5 -> 11 of 17;
+  # bend seed 6, 17 -> 8 (turned away from the corner it had reached, and never looked at the
+  # stretch beyond it again); bend seed 1, the links at the corner found again and followed
+  # across it, cross-track RMS 0.14 -> 0.21 m. 90 and 2.5 to try it.
+  start_face_within_deg: 180.0
+  start_approach_m: 0.0
   new_links: false
   # Written by the looks at the chain start (LookAtTheStart): they found links.
   look_again: false
@@ -91,11 +101,13 @@ subtrees:
               speed_m_s: "{survey_speed_m_s}"
               tolerance_m: "{arrival_tolerance_m}"
               standoff_m: "{start_standoff_m}"
+              face_within_deg: "{start_face_within_deg}"
           - SetBlackboard: { key: phase, value: turn-around }
           - TurnAround:
               angle_deg: "{turn_angle_deg}"
               step_deg: "{turn_step_deg}"
               altitude_m: "{altitude_m}"
+              approach_m: "{start_approach_m}"
               new_links: "{look_again}"
           - Precondition:
               if: "{look_again}"

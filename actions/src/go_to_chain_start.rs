@@ -7,9 +7,17 @@
 //! when no waypoint has been visited, `nav_unavailable` without a navigation estimate.
 //!
 //! With `standoff_m` > 0 it stops that far short of the first waypoint, on the chain (towards
-//! the second waypoint visited), still facing the first: the sonar shows the seabed only from
-//! ~1.8 m ahead of the vehicle, so a link just beyond the first waypoint is in view from
-//! there and not from on top of it.
+//! the second waypoint visited), facing the first: the sonar shows the seabed only from ~1.8 m
+//! ahead of the vehicle, so a link just beyond the first waypoint is in view from there and
+//! not from on top of it. It arrives facing along its way; when that is more than
+//! `face_within_deg` off the first waypoint (default 180: never), it turns there to face it
+//! before it succeeds. Bend world, seed 5: the vehicle came to the stop from the start's side,
+//! heading away from it, and the look-around about that heading (+-90 deg) never looked past
+//! the start. Measured in `trees/horizontal.yaml` with the look's approach (`TurnAround`'s
+//! `approach_m`): with 90 deg, bend seed 5 went from 5 to 11 of 17 links visited, but bend
+//! seed 6 from 17 to 8 (it turned away from the corner it had just reached, and the northern
+//! stretch beyond it was never looked at again); turning always (0), straight seed 5 visited
+//! 9 of 13 links instead of 12 as well.
 //!
 //! The way back runs along the chain (`route_gap_m` > 0): through the visited waypoints, from
 //! the one nearest the vehicle to the one nearest the stop, each hop between two of them at most
@@ -21,14 +29,23 @@
 
 use catena_engine::{Halt, Leaf, LeafCtx, LeafKind, LeafResult, PortSpec, PortType, Status};
 
-use crate::vehicle::{horizontal_distance, MotionRequest, Shared, StopOnHalt};
+use crate::vehicle::{horizontal_distance, wrap_pi, MotionRequest, Shared, StopOnHalt};
 
 struct GoToChainStart {
     link: Shared,
     /// The points still to reach, NED m, the stop last; never empty while running.
     route_ned_m: Vec<[f64; 3]>,
+    /// With a standoff: the heading from the stop to the first waypoint (NED yaw, rad), which
+    /// the vehicle turns to at the stop when it arrives more than `face_within_deg` off it.
+    face_yaw_rad: Option<f64>,
+    /// At the stop, turning to face the first waypoint.
+    turning: bool,
     stop: StopOnHalt,
 }
+
+/// Turning at the stop, the vehicle faces the first waypoint within this before the leaf
+/// succeeds, rad (10 deg; the ARIS window is 30 deg wide).
+const FACE_TOLERANCE_RAD: f64 = 10.0 * std::f64::consts::PI / 180.0;
 
 /// A route point farther than this from the straight line between its neighbours is a corner
 /// and is kept, m.
@@ -42,6 +59,8 @@ pub fn kind(link: Shared) -> LeafKind {
             Ok(Box::new(GoToChainStart {
                 link: link.clone(),
                 route_ned_m: Vec::new(),
+                face_yaw_rad: None,
+                turning: false,
                 stop: StopOnHalt::default(),
             }))
         },
@@ -64,6 +83,15 @@ pub fn kind(link: Shared) -> LeafKind {
         )
         .with_default(0.0)
         .with_range(0.0, 10.0),
+    )
+    .port(
+        PortSpec::input(
+            "face_within_deg",
+            PortType::F64,
+            "at the stop, turn to face the first waypoint when heading farther than this off it (180: never), deg",
+        )
+        .with_default(180.0)
+        .with_range(0.0, 180.0),
     )
     .port(
         PortSpec::input(
@@ -198,7 +226,10 @@ impl Leaf for GoToChainStart {
         };
         drop(link);
         let stop = standoff_point(first, second, standoff_m);
+        self.face_yaw_rad = (horizontal_distance(stop, first) > 1e-9)
+            .then(|| (first[1] - stop[1]).atan2(first[0] - stop[0]));
         self.route_ned_m = route_back(position, &visited, stop, route_gap_m);
+        self.turning = false;
         self.running(ctx)
     }
 
@@ -206,17 +237,41 @@ impl Leaf for GoToChainStart {
         let altitude_m: f64 = ctx.input("altitude_m")?;
         let speed_m_s: f64 = ctx.input("speed_m_s")?;
         let tolerance_m: f64 = ctx.input("tolerance_m")?;
+        let face_within = ctx.input::<f64>("face_within_deg")?.to_radians();
         let mut link = self.link.borrow_mut();
-        let Some(position) = link.nav().map(|n| n.position_ned_m) else {
+        let Some((position, yaw_rad)) =
+            link.nav().map(|n| (n.position_ned_m, n.orientation_rad[2]))
+        else {
             return Err(ctx.failure("nav_unavailable", "no valid navigation estimate"));
         };
-        // Reached points leave the route; the last one (the stop) ends the leaf.
+        // Reached points leave the route; the last one (the stop) ends the leaf, once the
+        // vehicle faces the first waypoint from there closely enough. It arrives facing along
+        // its way, which may be away from the start (it came from the start's side: a
+        // turn-around backed off past it), and the look-around that follows sweeps about that
+        // heading.
         while let Some(&next) = self.route_ned_m.first() {
             if horizontal_distance(position, next) > tolerance_m {
                 break;
             }
             if self.route_ned_m.len() == 1 {
-                return Ok(Status::Success);
+                let Some(face) = self.face_yaw_rad else {
+                    return Ok(Status::Success);
+                };
+                let off = wrap_pi(yaw_rad - face).abs();
+                if !self.turning && off <= face_within {
+                    return Ok(Status::Success);
+                }
+                self.turning = true;
+                if off <= FACE_TOLERANCE_RAD {
+                    return Ok(Status::Success);
+                }
+                link.request_motion(MotionRequest::Pose {
+                    target_ned_m: next,
+                    altitude_m: Some(altitude_m),
+                    yaw_rad: face,
+                    tolerance_m,
+                });
+                return Ok(Status::Running);
             }
             self.route_ned_m.remove(0);
         }

@@ -27,6 +27,12 @@
 //! the 20 %-drop run backed off that way, and their cross-track RMS went from 0.05 and 0.12 m
 //! to 0.56 and 0.63 m).
 //!
+//! With `approach_m` > 0 (the look at the chain start), a sweep that saw links that gave no
+//! waypoint, and found nothing new, is followed by an approach: the vehicle moves straight
+//! towards those links, to `approach_m` short of them, facing them, and sweeps once more from
+//! there (see [`TurnAround::approach`]). A waypoint that comes on the way ends the leaf where
+//! the vehicle is.
+//!
 //! With `backoff_m` > 0 and more waypoints visited, a turn-around that starts on the last one first backs
 //! off that far along the chain, over the links already followed, still facing the end, and
 //! sweeps from there. The FLS sees the seabed only from ~1.8 m ahead of the vehicle: from on
@@ -114,6 +120,11 @@ struct TurnAround {
     angle_rad: f64,
     /// The `backoff_m` port, m.
     backoff_m: f64,
+    /// The `approach_m` port, m (0: no approach).
+    approach_m: f64,
+    /// Approaching links seen and not confirmed: the heading that faces them (NED yaw, rad).
+    /// The path is then the approach, and a new waypoint ends the leaf where it is.
+    approach_facing_rad: Option<f64>,
     step_rad: Option<f64>,
     stop: StopOnHalt,
 }
@@ -134,6 +145,8 @@ pub fn kind(link: Shared) -> LeafKind {
                 unconfirmed_sum: ([0.0; 2], 0),
                 angle_rad: 0.0,
                 backoff_m: 0.0,
+                approach_m: 0.0,
+                approach_facing_rad: None,
                 step_rad: None,
                 headings_rad: Vec::new(),
                 stop: StopOnHalt::default(),
@@ -166,6 +179,15 @@ pub fn kind(link: Shared) -> LeafKind {
             "backoff_m",
             PortType::F64,
             "on the last waypoint visited, first back off this far along the chain, facing the end (0 = sweep where it stands, the paper's turn-around), m",
+        )
+        .with_default(0.0)
+        .with_range(0.0, 5.0),
+    )
+    .port(
+        PortSpec::input(
+            "approach_m",
+            PortType::F64,
+            "when the sweep saw links that gave no waypoint, move to this far short of them, facing them, and sweep again, once (0 = no approach), m",
         )
         .with_default(0.0)
         .with_range(0.0, 5.0),
@@ -390,6 +412,31 @@ impl TurnAround {
         Some((vec![point], dir))
     }
 
+    /// The approach to the links the sweep saw and no waypoint holds (their mean position over
+    /// the dwells that saw some): from the sweep point straight towards them, to `approach_m`
+    /// short of them, facing them; back away from them to that distance when nearer. The
+    /// vehicle moves while they stay in view, so the planner gets detections of them from
+    /// viewpoints apart, which it needs to confirm them (`VIEW_SEPARATION_M`, 0.2 m); from one
+    /// standing viewpoint it confirms nothing (bend world, seed 5: the look at the chain start
+    /// saw links 12-14 nine times and no waypoint came). `None`: nothing seen, no approach
+    /// asked, or the links lie within 0.3 m of the sweep point's distance already.
+    fn approach(&self, z_m: f64) -> Option<(Vec<[f64; 3]>, f64)> {
+        let (sum, n) = self.unconfirmed_sum;
+        if n == 0 || self.approach_m <= 0.0 {
+            return None;
+        }
+        let seen = [sum[0] / n as f64, sum[1] / n as f64];
+        let p = self.sweep_point();
+        let (dx, dy) = (seen[0] - p[0], seen[1] - p[1]);
+        let d = dx.hypot(dy);
+        if d < 1e-6 || (d - self.approach_m).abs() < 0.3 {
+            return None;
+        }
+        let k = (d - self.approach_m) / d;
+        let point = [p[0] + k * dx, p[1] + k * dy, z_m];
+        Some((vec![point], dy.atan2(dx)))
+    }
+
     fn set_stage(&mut self, stage: Stage, now: f64) {
         self.stage = stage;
         self.stage_since_s = now;
@@ -418,6 +465,7 @@ impl Leaf for TurnAround {
         let angle = ctx.input::<f64>("angle_deg")?.to_radians();
         let step = ctx.opt_input::<f64>("step_deg")?.map(f64::to_radians);
         let backoff_m: f64 = ctx.input("backoff_m")?;
+        let approach_m: f64 = ctx.input("approach_m")?;
         if !(angle.is_finite() && angle > 0.0 && angle <= PI) {
             return Err(ctx.failure(
                 "bad_input",
@@ -455,6 +503,8 @@ impl Leaf for TurnAround {
             self.unconfirmed_sum = ([0.0; 2], 0);
             self.angle_rad = angle;
             self.backoff_m = backoff_m;
+            self.approach_m = approach_m;
+            self.approach_facing_rad = None;
             self.step_rad = step;
             self.headings_rad = self.sweep_headings(&link, yaw0);
         }
@@ -489,6 +539,11 @@ impl Leaf for TurnAround {
             )
         };
         let timed_out = now - self.stage_since_s > stage_timeout_s;
+        if unvisited && self.approach_facing_rad.is_some() {
+            // Found by the approach: the following goes on from here.
+            ctx.output("new_links", true)?;
+            return Ok(Status::Success);
+        }
         if unvisited {
             // Backed off: back to where the turn-around began first, the way it came.
             let returning_to = match self.stage {
@@ -618,6 +673,17 @@ impl Leaf for TurnAround {
                             self.set_stage(Stage::BackingOff(0), now);
                             return Ok(Status::Running);
                         }
+                        if self.approach_facing_rad.is_none() {
+                            if let Some((path, facing)) = self.approach(position[2]) {
+                                self.backoff_path = path;
+                                self.approach_facing_rad = Some(facing);
+                                let headings = self.sweep_headings(&self.link.borrow(), facing);
+                                self.headings_rad = headings;
+                                self.unconfirmed_sum = ([0.0; 2], 0);
+                                self.set_stage(Stage::BackingOff(0), now);
+                                return Ok(Status::Running);
+                            }
+                        }
                         ctx.output("new_links", false)?;
                         return Ok(Status::Success);
                     }
@@ -639,7 +705,10 @@ impl Leaf for TurnAround {
             Stage::Stopping => None,
             Stage::BackingOff(k) => {
                 let target = self.backoff_path[k];
-                Some((target, facing_start(target, self.headings_rad[0])))
+                let facing = self
+                    .approach_facing_rad
+                    .unwrap_or_else(|| facing_start(target, self.headings_rad[0]));
+                Some((target, facing))
             }
             Stage::Returning(k) => {
                 let target = self.return_target(k);

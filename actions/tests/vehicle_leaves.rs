@@ -746,42 +746,68 @@ fn backoff_goals(new_waypoint_after: Option<usize>) -> (Vec<(f64, f64, i64)>, Op
 /// and a link detected 2.5 m east of the last one, no waypoint, on every tick while the leaf
 /// is at goal `detect_at` (1 = the first).
 fn backoff_goals_from(
-    mut visited: Vec<[f64; 2]>,
+    visited: Vec<[f64; 2]>,
     new_waypoint_after: Option<usize>,
     detect_at: Option<usize>,
     seen_from_last_m: [f64; 2],
 ) -> (Vec<(f64, f64, i64)>, Option<bool>) {
-    let (mut t, link) = tree(
-        "mission: t\nmain:\n  Sequence:\n    children:\n      - TurnAround: { angle_deg: 30.0, step_deg: 15.0, backoff_m: 1.5, dwell_s: 0.5, new_links: \"{found}\" }\n",
-    );
-    let east = 90f64.to_radians();
-    let n = visited.len() as u32;
     let last = visited[visited.len() - 1];
+    turn_goals(TurnScene {
+        leaf: "TurnAround: { angle_deg: 30.0, step_deg: 15.0, backoff_m: 1.5, dwell_s: 0.5, new_links: \"{found}\" }",
+        visited,
+        start: [last[0], last[1], 90f64.to_radians()],
+        seen: detect_at.map(|k| (k, [last[0] + seen_from_last_m[0], last[1] + seen_from_last_m[1]])),
+        new_waypoint: new_waypoint_after.map(|k| (k, [0.0, 3.0])),
+    })
+}
+
+/// A `TurnAround` scene: the leaf's YAML (writing `new_links` to `found`), the waypoints
+/// visited, the vehicle's start `[north, east, yaw rad]`, a link (no waypoint) detected at a
+/// point on every tick while the leaf is at goal `k` (1 = the first), and a new waypoint the
+/// planner publishes after `k` distinct goals.
+struct TurnScene {
+    leaf: &'static str,
+    visited: Vec<[f64; 2]>,
+    start: [f64; 3],
+    seen: Option<(usize, [f64; 2])>,
+    new_waypoint: Option<(usize, [f64; 2])>,
+}
+
+/// Ticks the scene every 0.5 s, the vehicle reaching each pose goal at once. Returns the
+/// distinct pose goals `(north, east, heading deg)` until the leaf ends, and `new_links`.
+fn turn_goals(scene: TurnScene) -> (Vec<(f64, f64, i64)>, Option<bool>) {
+    let TurnScene {
+        leaf,
+        mut visited,
+        start,
+        seen,
+        new_waypoint,
+    } = scene;
+    let (mut t, link) = tree(&format!(
+        "mission: t\nmain:\n  Sequence:\n    children:\n      - {leaf}\n"
+    ));
+    let n = visited.len() as u32;
     {
         let mut l = link.borrow_mut();
         l.set_time(1.0);
-        l.on_nav(&nav(last[0], last[1], east));
+        l.on_nav(&nav(start[0], start[1], start[2]));
         l.on_controller_status(&still());
         l.on_waypoints(&waypoints(&visited, n));
     }
     let mut goals: Vec<(f64, f64, i64)> = Vec::new();
     let mut time = 1.0;
-    for _ in 0..200 {
+    for _ in 0..400 {
         time += 0.5;
         link.borrow_mut().set_time(time);
         if t.tick(time).status != Status::Running {
             break;
         }
-        if detect_at.is_some() && detect_at == Some(goals.len()) {
+        if let Some((_, at)) = seen.filter(|(k, _)| *k == goals.len()) {
             let mut d = LinkDetections {
                 count: 1,
                 ..Default::default()
             };
-            d.detections[0].center_world_ned_m = [
-                last[0] + seen_from_last_m[0],
-                last[1] + seen_from_last_m[1],
-                15.0,
-            ];
+            d.detections[0].center_world_ned_m = [at[0], at[1], 15.0];
             link.borrow_mut().on_detections(&d);
         }
         let Some(g) = link.borrow_mut().take_outbox().goal else {
@@ -791,16 +817,16 @@ fn backoff_goals_from(
             continue;
         }
         let goal = (
-            (g.pose[0] * 100.0).round() / 100.0,
-            (g.pose[1] * 100.0).round() / 100.0,
+            (g.pose[0] * 100.0).round() / 100.0 + 0.0,
+            (g.pose[1] * 100.0).round() / 100.0 + 0.0,
             g.pose[3].to_degrees().round() as i64,
         );
         if goals.last() != Some(&goal) {
             goals.push(goal);
             link.borrow_mut()
                 .on_nav(&nav(g.pose[0], g.pose[1], g.pose[3]));
-            if new_waypoint_after == Some(goals.len()) {
-                visited.push([0.0, 3.0]);
+            if let Some((_, w)) = new_waypoint.filter(|(k, _)| *k == goals.len()) {
+                visited.push(w);
                 link.borrow_mut().on_waypoints(&waypoints(&visited, n));
             }
         }
@@ -895,46 +921,139 @@ fn turn_around_at_the_only_waypoint_sweeps_on_the_spot_then_from_backed_off() {
     assert_eq!(found, Some(true));
 }
 
+/// A `TurnAround` with `approach_m: 2`, as the look at the chain start makes it: five
+/// waypoints visited eastwards from (0, 0), the vehicle stopped on the chain 1.5 m east of the
+/// first, facing it (west). A link 4.5 m west of the vehicle, no waypoint, is detected on every
+/// tick of the first dwell when `seen`; the planner publishes a new waypoint after
+/// `new_waypoint_after` distinct goals. Returns the distinct pose goals `(north, east, heading
+/// deg)` and `new_links`.
+fn approach_goals(
+    seen: bool,
+    new_waypoint_after: Option<usize>,
+) -> (Vec<(f64, f64, i64)>, Option<bool>) {
+    turn_goals(TurnScene {
+        leaf: "TurnAround: { angle_deg: 30.0, step_deg: 15.0, approach_m: 2.0, dwell_s: 0.5, new_links: \"{found}\" }",
+        visited: (0..5).map(|k| [0.0, 0.5 * k as f64]).collect(),
+        start: [0.0, 1.5, -90f64.to_radians()],
+        seen: seen.then_some((1, [0.0, -3.0])),
+        new_waypoint: new_waypoint_after.map(|k| (k, [0.0, -1.5])),
+    })
+}
+
+#[test]
+fn turn_around_with_an_approach_moves_towards_links_it_saw_unconfirmed() {
+    // Nothing seen: the sweep on the spot, and no approach.
+    let (goals, found) = approach_goals(false, None);
+    assert!(goals.iter().all(|g| (g.0, g.1) == (0.0, 1.5)), "{goals:?}");
+    assert_eq!(found, Some(false));
+    // The link seen 4.5 m west, no waypoint of it: after the sweep, straight towards it to
+    // 2 m short of it (0, -1), facing it (west), and a sweep again from there.
+    let (goals, found) = approach_goals(true, None);
+    let k = goals
+        .iter()
+        .position(|g| (g.0, g.1) != (0.0, 1.5))
+        .expect("an approach");
+    assert_eq!(goals[k], (0.0, -1.0, -90), "{goals:?}");
+    let after: Vec<i64> = goals[k..].iter().map(|g| g.2).collect();
+    assert!(
+        goals[k..].iter().all(|g| (g.0, g.1) == (0.0, -1.0)),
+        "{goals:?}"
+    );
+    assert_eq!(after[..5], [-90, -105, -120, -75, -60], "{goals:?}");
+    assert_eq!(after.last(), Some(&-90), "{goals:?}");
+    assert_eq!(found, Some(false));
+    // A waypoint that comes on the way ends the leaf there: no way back to the stop.
+    let (goals, found) = approach_goals(true, Some(k + 1));
+    assert_eq!(goals.last(), Some(&(0.0, -1.0, -90)), "{goals:?}");
+    assert_eq!(found, Some(true));
+}
+
 #[test]
 fn go_to_chain_start_goes_back_along_a_bent_chain_corner_to_corner() {
     // Visited in this order: north from (0, 0) to (3, 0), then east to (3, 3); pitch 0.5 m.
     let mut visited: Vec<[f64; 2]> = (0..=6).map(|i| [0.5 * i as f64, 0.0]).collect();
     visited.extend((1..=6).map(|i| [3.0, 0.5 * i as f64]));
     let (mut t, link) = tree(
-        "mission: t\nmain:\n  GoToChainStart: { standoff_m: 1.0, speed_m_s: 0.3, tolerance_m: 0.3 }\n",
+        "mission: t\nmain:\n  GoToChainStart: { standoff_m: 1.0, face_within_deg: 90.0, speed_m_s: 0.3, tolerance_m: 0.3 }\n",
     );
-    let at = |t: &mut Tree, time: f64, p: [f64; 2]| {
+    let at = |t: &mut Tree, time: f64, p: [f64; 2], yaw: f64| {
         let mut l = link.borrow_mut();
         l.set_time(time);
-        l.on_nav(&nav(p[0], p[1], 0.0));
+        l.on_nav(&nav(p[0], p[1], yaw));
         l.on_waypoints(&waypoints(&visited, visited.len() as u32));
         drop(l);
         let status = t.tick(time).status;
         let goal = link.borrow_mut().take_outbox().goal;
-        (status, goal.map(|g| [g.pose[0], g.pose[1]]))
+        (status, goal)
     };
     // From the far end, the vehicle reaching each goal in turn: round the corner (not to the
-    // stop straight across the bend), then the stop 1 m short of the start, on the chain;
-    // success there.
-    let mut p = [3.1, 3.1];
+    // stop straight across the bend), then the stop 1 m short of the start, on the chain; it
+    // arrives heading north, away from the start, and turns there to face it (south, pi)
+    // before it succeeds.
+    let (mut p, mut yaw) = ([3.1, 3.1], 0.0);
     let mut goals = Vec::new();
+    let mut turns = Vec::new();
     for k in 0..10 {
-        let (s, g) = at(&mut t, 1.0 + k as f64, p);
+        let (s, g) = at(&mut t, 1.0 + k as f64, p, yaw);
         if s == Status::Success {
             break;
         }
         assert_eq!(s, Status::Running);
         let g = g.unwrap();
-        goals.push(g);
-        p = [g[0] + 0.1, g[1]];
+        if g.mode == ControlMode::Pose as u8 {
+            turns.push(g.pose);
+            yaw = g.pose[3];
+            continue;
+        }
+        goals.push([g.pose[0], g.pose[1]]);
+        p = [g.pose[0] + 0.1, g.pose[1]];
     }
     assert!((2..=4).contains(&goals.len()), "corners only: {goals:?}");
     assert_eq!(goals.last(), Some(&[1.0, 0.0]), "the stop last: {goals:?}");
     let near_corner = goals.iter().any(|g| (g[0] - 3.0).hypot(g[1]) < 0.55);
     assert!(near_corner, "round the corner at (3, 0): {goals:?}");
+    assert_eq!(turns.len(), 1, "one turn at the stop: {turns:?}");
+    assert_eq!([turns[0][0], turns[0][1]], [1.0, 0.0]);
+    assert!(
+        (turns[0][3].abs() - std::f64::consts::PI).abs() < 1e-9,
+        "facing the start: {turns:?}"
+    );
+    // At the stop already, heading within face_within_deg (90 here) of the start: no turn
+    // (the look-around's sweep covers it); farther off: the turn.
+    for (yaw, turns) in [(2.2, false), (-2.2, false), (0.5, true), (-1.4, true)] {
+        let (mut t2, link2) = tree(
+            "mission: t\nmain:\n  GoToChainStart: { standoff_m: 1.0, face_within_deg: 90.0, speed_m_s: 0.3, tolerance_m: 0.3 }\n",
+        );
+        let mut l = link2.borrow_mut();
+        l.set_time(1.0);
+        l.on_nav(&nav(1.1, 0.0, yaw));
+        l.on_waypoints(&waypoints(&visited, visited.len() as u32));
+        drop(l);
+        let s = t2.tick(1.0).status;
+        let goal = link2.borrow_mut().take_outbox().goal;
+        if turns {
+            assert_eq!(s, Status::Running, "heading {yaw}");
+            let g = goal.unwrap();
+            assert_eq!(g.mode, ControlMode::Pose as u8);
+            assert!((g.pose[3].abs() - std::f64::consts::PI).abs() < 1e-9);
+        } else {
+            assert_eq!(s, Status::Success, "heading {yaw}: {goal:?}");
+        }
+    }
+    // By default it never turns: at the stop heading away from the start, success.
+    let (mut t2, link2) = tree(
+        "mission: t\nmain:\n  GoToChainStart: { standoff_m: 1.0, speed_m_s: 0.3, tolerance_m: 0.3 }\n",
+    );
+    link2.borrow_mut().set_time(1.0);
+    link2.borrow_mut().on_nav(&nav(1.1, 0.0, 0.0));
+    link2
+        .borrow_mut()
+        .on_waypoints(&waypoints(&visited, visited.len() as u32));
+    assert_eq!(t2.tick(1.0).status, Status::Success);
     // Ticked again after its success, it starts over from where the vehicle is: from the
     // middle of the second stretch, the corner again.
-    let (s, g) = at(&mut t, 20.0, [3.0, 1.2]);
+    let (s, g) = at(&mut t, 20.0, [3.0, 1.2], yaw);
+    let g = g.map(|g| [g.pose[0], g.pose[1]]);
     let g = g.unwrap();
     assert_eq!(s, Status::Running);
     assert!((g[0] - 3.0).hypot(g[1]) < 0.55, "{g:?}");
