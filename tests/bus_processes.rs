@@ -1,6 +1,8 @@
 //! Issue 3 acceptance: real processes on the bus (`catena node ...`, `catena run ...` with the
 //! diagnostic nodes standing in for the simulator).
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -589,20 +591,7 @@ fn nodes_stopped_together_print_no_warnings() {
         }
         for (c, name) in kids.0.drain(..).zip(NODES) {
             let out = c.wait_with_output().unwrap();
-            let stderr = String::from_utf8_lossy(&out.stderr);
-            assert!(
-                out.status.success(),
-                "round {round}, {name} failed:\n{stderr}"
-            );
-            let noisy: Vec<&str> = stderr
-                .lines()
-                .filter(|l| l.contains("WARN") || l.contains("ERROR"))
-                .collect();
-            assert!(
-                noisy.is_empty(),
-                "round {round}, {name}: warnings at a normal stop:\n{}",
-                noisy.join("\n")
-            );
+            common::assert_quiet_success(&out, &format!("round {round}, {name}"));
         }
         assert_no_files(&ns);
     }

@@ -8,6 +8,8 @@
 //! sign or frame between the simulator's sensors and thrusters, the navigator and the
 //! controller, a navigator that gates the DVL out, or a badly tuned loop fails it.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -105,19 +107,9 @@ fn the_vehicle_flies_a_square_in_the_real_loop() {
         .env("RUST_LOG", "warn")
         .output()
         .expect("start catena");
-    let stderr = String::from_utf8_lossy(&output.stderr);
-    assert!(output.status.success(), "catena run failed:\n{stderr}");
     // A normal run prints nothing at WARN level (spurious navigator resets, controller
     // refusals, halts that do not stop the vehicle...).
-    let warnings: Vec<&str> = stderr
-        .lines()
-        .filter(|l| l.contains("WARN") || l.contains("ERROR"))
-        .collect();
-    assert!(
-        warnings.is_empty(),
-        "warnings in a normal run:\n{}",
-        warnings.join("\n")
-    );
+    let stderr = common::assert_quiet_success(&output, "catena run");
 
     let read = |name: &str| -> Value {
         let path = out.join(name);

@@ -384,11 +384,10 @@ impl TurnAround {
     /// nothing.) `None`: nothing seen, or seen within 0.5 m of the link, or no link to back
     /// off from.
     fn toward_unconfirmed(&self, z_m: f64) -> Option<(Vec<[f64; 3]>, f64)> {
-        let (sum, n) = self.unconfirmed_sum;
-        if n == 0 || self.backoff_m <= 0.0 {
+        if self.backoff_m <= 0.0 {
             return None;
         }
-        let seen = [sum[0] / n as f64, sum[1] / n as f64];
+        let seen = self.unconfirmed_mean()?;
         let link = self.link.borrow();
         let last = *link.visited_waypoints().last()?;
         let (dx, dy) = (seen[0] - last[0], seen[1] - last[1]);
@@ -419,13 +418,13 @@ impl TurnAround {
     /// viewpoints apart, which it needs to confirm them (`VIEW_SEPARATION_M`, 0.2 m); from one
     /// standing viewpoint it confirms nothing (bend world, seed 5: the look at the chain start
     /// saw links 12-14 nine times and no waypoint came). `None`: nothing seen, no approach
-    /// asked, or the links lie within 0.3 m of the sweep point's distance already.
+    /// asked, approached already, or the links lie within 0.3 m of the sweep point's distance
+    /// already.
     fn approach(&self, z_m: f64) -> Option<(Vec<[f64; 3]>, f64)> {
-        let (sum, n) = self.unconfirmed_sum;
-        if n == 0 || self.approach_m <= 0.0 {
+        if self.approach_m <= 0.0 || self.approach_facing_rad.is_some() {
             return None;
         }
-        let seen = [sum[0] / n as f64, sum[1] / n as f64];
+        let seen = self.unconfirmed_mean()?;
         let p = self.sweep_point();
         let (dx, dy) = (seen[0] - p[0], seen[1] - p[1]);
         let d = dx.hypot(dy);
@@ -435,6 +434,13 @@ impl TurnAround {
         let k = (d - self.approach_m) / d;
         let point = [p[0] + k * dx, p[1] + k * dy, z_m];
         Some((vec![point], dy.atan2(dx)))
+    }
+
+    /// The mean position of the links the sweep saw that no waypoint holds (NED m, x y), over
+    /// the dwells that saw some; `None` when none did.
+    fn unconfirmed_mean(&self) -> Option<[f64; 2]> {
+        let (sum, n) = self.unconfirmed_sum;
+        (n > 0).then(|| [sum[0] / n as f64, sum[1] / n as f64])
     }
 
     fn set_stage(&mut self, stage: Stage, now: f64) {
@@ -673,16 +679,14 @@ impl Leaf for TurnAround {
                             self.set_stage(Stage::BackingOff(0), now);
                             return Ok(Status::Running);
                         }
-                        if self.approach_facing_rad.is_none() {
-                            if let Some((path, facing)) = self.approach(position[2]) {
-                                self.backoff_path = path;
-                                self.approach_facing_rad = Some(facing);
-                                let headings = self.sweep_headings(&self.link.borrow(), facing);
-                                self.headings_rad = headings;
-                                self.unconfirmed_sum = ([0.0; 2], 0);
-                                self.set_stage(Stage::BackingOff(0), now);
-                                return Ok(Status::Running);
-                            }
+                        if let Some((path, facing)) = self.approach(position[2]) {
+                            self.backoff_path = path;
+                            self.approach_facing_rad = Some(facing);
+                            let headings = self.sweep_headings(&self.link.borrow(), facing);
+                            self.headings_rad = headings;
+                            self.unconfirmed_sum = ([0.0; 2], 0);
+                            self.set_stage(Stage::BackingOff(0), now);
+                            return Ok(Status::Running);
                         }
                         ctx.output("new_links", false)?;
                         return Ok(Status::Success);

@@ -114,8 +114,9 @@ pub fn clean_namespace(namespace: &str) -> Result<CleanupReport, BusError> {
         match state {
             NodeState::Alive(_) => report.alive_nodes += 1,
             // A node killed before it wrote its details (its config among them): iceoryx2's
-            // cleanup would fall back to the global config, not this namespace's (and warn
-            // that no config file was loaded); the sweep below removes its files.
+            // cleanup would fall back to the process's global config, which is this
+            // namespace's only in a process that opened a node of it; the sweep below
+            // removes its files.
             NodeState::Dead(dead) if dead.details().is_none() => {
                 tracing::debug!("namespace {namespace}: dead node without details");
             }

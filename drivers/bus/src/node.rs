@@ -918,7 +918,9 @@ fn global_config_toml(config: &Config) -> String {
     format!("[global]\nprefix = \"{prefix}\"\n")
 }
 
-fn write_and_load_global_config(config: &Config) -> Result<(), String> {
+/// Writes [`global_config_toml`] of `config` to a new private file in the temporary directory
+/// and returns its path (the caller removes it).
+fn write_global_config_file(config: &Config) -> Result<std::path::PathBuf, String> {
     use std::io::Write;
     let nanos = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
@@ -928,7 +930,7 @@ fn write_and_load_global_config(config: &Config) -> Result<(), String> {
         "catena-iceoryx2-{}-{nanos}.toml",
         std::process::id()
     ));
-    let write = (|| {
+    let written = (|| {
         let mut f = std::fs::OpenOptions::new()
             .write(true)
             .create_new(true)
@@ -936,15 +938,27 @@ fn write_and_load_global_config(config: &Config) -> Result<(), String> {
         f.write_all(global_config_toml(config).as_bytes())?;
         f.sync_all()
     })();
-    let loaded = write
-        .map_err(|e| format!("writing {}: {e}", path.display()))
-        .and_then(|()| {
-            let file = iceoryx2::prelude::FilePath::new(path.as_os_str().as_encoded_bytes())
-                .map_err(|e| format!("{} as an iceoryx2 file path: {e:?}", path.display()))?;
-            Config::setup_global_config_from_file(&file)
-                .map(|_| ())
-                .map_err(|e| format!("loading {}: {e:?}", path.display()))
-        });
+    match written {
+        Ok(()) => Ok(path),
+        Err(e) => {
+            let _ = std::fs::remove_file(&path);
+            Err(format!("writing {}: {e}", path.display()))
+        }
+    }
+}
+
+fn iceoryx_file_path(path: &std::path::Path) -> Result<FilePath, String> {
+    FilePath::new(path.as_os_str().as_encoded_bytes())
+        .map_err(|e| format!("{} as an iceoryx2 file path: {e:?}", path.display()))
+}
+
+fn write_and_load_global_config(config: &Config) -> Result<(), String> {
+    let path = write_global_config_file(config)?;
+    let loaded = iceoryx_file_path(&path).and_then(|file| {
+        Config::setup_global_config_from_file(&file)
+            .map(|_| ())
+            .map_err(|e| format!("loading {}: {e:?}", path.display()))
+    });
     let _ = std::fs::remove_file(&path);
     loaded
 }
@@ -1077,13 +1091,10 @@ mod tests {
     #[test]
     fn the_global_config_file_holds_the_namespace_prefix_and_iceoryx2_defaults_otherwise() {
         let config = iceoryx_config("gcfg-1").expect("valid namespace");
-        let path =
-            std::env::temp_dir().join(format!("catena-gcfg-test-{}.toml", std::process::id()));
-        std::fs::write(&path, global_config_toml(&config)).expect("temp file");
-        let file = FilePath::new(path.as_os_str().as_encoded_bytes()).expect("path");
-        let loaded = Config::from_file(&file);
+        let path = write_global_config_file(&config).expect("temp file");
+        let loaded = iceoryx_file_path(&path).map(|file| Config::from_file(&file));
         let _ = std::fs::remove_file(&path);
-        let loaded = loaded.expect("iceoryx2 reads the file");
+        let loaded = loaded.expect("path").expect("iceoryx2 reads the file");
         assert_eq!(loaded.global.prefix.as_bytes(), b"catena_gcfg-1_");
         assert_eq!(loaded, config);
         assert_ne!(loaded, Config::default());
