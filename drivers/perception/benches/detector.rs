@@ -1,6 +1,8 @@
 //! Per-frame cost of the whole FLS link detector (`LinkDetector::process`: polar to
 //! Cartesian, registration, enhancement, all templates, grouping, identification) at 128 x 500
-//! with the default configuration and template set, on one thread. Thread CPU time.
+//! with the default configuration and template set: on one thread in thread CPU time, and
+//! with the template matching on the default threads (the machine's parallelism, at most 4)
+//! in wall time (`_threads`: what the lockstep waits for; noisier on a shared machine).
 //!
 //! The frames are a synthetic speckled seabed (no chain: the cost does not depend on the
 //! content), 8 fps at 0.1 m/s; every benchmark iteration is one frame of the stream, which
@@ -22,14 +24,23 @@ fn bench(c: &mut Criterion) {
         .sample_size(20)
         .warm_up_time(Duration::from_secs(1))
         .measurement_time(Duration::from_secs(6));
-    for (name, reg) in [
-        ("process_frame_128x500", RegistrationConfig::default()),
+    for (name, reg, one_thread) in [
+        ("process_frame_128x500", RegistrationConfig::default(), true),
+        (
+            "process_frame_128x500_threads",
+            RegistrationConfig::default(),
+            false,
+        ),
         (
             "process_frame_128x500_accurate_registration",
             RegistrationConfig::accurate(),
+            true,
         ),
     ] {
         let mut det = LinkDetector::with_registration(DetectorConfig::default(), reg);
+        if one_thread {
+            det = det.with_threads(1);
+        }
         // The first frame builds the geometry (polar map, FFT plans, templates): a one-off
         // cost kept out of the per-frame figure.
         let (h0, s0) = &stream.frames[0];
@@ -37,7 +48,7 @@ fn bench(c: &mut Criterion) {
         let mut k = 1usize;
         group.bench_function(name, |b| {
             b.iter_custom(|n| {
-                common::timed(n, || {
+                let (cpu, wall) = common::timed(n, || {
                     if k == stream.frames.len() {
                         k = 0;
                         det.reset();
@@ -46,8 +57,12 @@ fn bench(c: &mut Criterion) {
                     k += 1;
                     // Frames are valid by construction; an error would be a bench bug.
                     det.process(h, s).expect("synthetic frame accepted")
-                })
-                .0
+                });
+                if one_thread {
+                    cpu
+                } else {
+                    wall
+                }
             })
         });
         let t = det.stage_times();

@@ -162,6 +162,8 @@ pub struct LinkDetector {
     last_matching: Vec<f32>,
     stats: DetectorStats,
     times: StageTimes,
+    /// Threads of the template matching (`None`: the matcher's default).
+    threads: Option<usize>,
 }
 
 impl std::fmt::Debug for LinkDetector {
@@ -197,7 +199,18 @@ impl LinkDetector {
             last_matching: Vec::new(),
             stats: DetectorStats::default(),
             times: StageTimes::default(),
+            threads: None,
         }
+    }
+
+    /// Runs the template matching, the costliest stage, on `threads` threads (at least 1;
+    /// default: the available parallelism, at most 4). The detections do not depend on it.
+    pub fn with_threads(mut self, threads: usize) -> Self {
+        self.threads = Some(threads.max(1));
+        if let Some(g) = self.geometry.as_mut() {
+            g.matcher.set_threads(threads);
+        }
+        self
     }
 
     pub fn config(&self) -> &DetectorConfig {
@@ -438,7 +451,10 @@ impl LinkDetector {
             &self.cfg.templates,
             grid.resolution_m * ds as f64,
         );
-        let matcher = Matcher::new(ds_rows, ds_cols, &templates.templates);
+        let mut matcher = Matcher::new(ds_rows, ds_cols, &templates.templates);
+        if let Some(n) = self.threads {
+            matcher.set_threads(n);
+        }
         let ds_mask = downsample(&p2c.mask().data, grid.rows, grid.cols, ds);
         tracing::info!(
             rows = grid.rows,
@@ -447,6 +463,7 @@ impl LinkDetector {
             matching_rows = ds_rows,
             matching_cols = ds_cols,
             templates = templates.templates.len(),
+            matching_threads = matcher.threads(),
             "FLS detector geometry"
         );
         Ok(Geometry {

@@ -140,17 +140,34 @@ impl Fft2d {
     }
 
     /// Inverse transform of a transposed spectrum; writes the first `rows_needed` rows of the
-    /// (unnormalised) result into `out` (`rows_needed x pcols`).
-    fn inverse(&mut self, spec: &mut [Complex32], rows_needed: usize, out: &mut Vec<Complex32>) {
+    /// (unnormalised) result into `out` (`rows_needed x pcols`). `spec` is overwritten; the
+    /// buffers of `w` are the caller's, so threads can share one `Fft2d`.
+    fn inverse(&self, spec: &mut [Complex32], rows_needed: usize, w: &mut InverseBuffers) {
         let (pr, pc) = (self.prows, self.pcols);
-        self.col_inv.process_with_scratch(spec, &mut self.scratch);
-        transpose(spec, &mut self.tmp, pc, pr);
+        w.scratch
+            .resize(self.scratch.len(), Complex32::new(0.0, 0.0));
+        w.tmp.resize(pr * pc, Complex32::new(0.0, 0.0));
+        self.col_inv.process_with_scratch(spec, &mut w.scratch);
+        transpose(spec, &mut w.tmp, pc, pr);
         let n = rows_needed.min(pr) * pc;
         self.row_inv
-            .process_with_scratch(&mut self.tmp[..n], &mut self.scratch);
-        out.clear();
-        out.extend_from_slice(&self.tmp[..n]);
+            .process_with_scratch(&mut w.tmp[..n], &mut w.scratch);
+        w.out.clear();
+        w.out.extend_from_slice(&w.tmp[..n]);
     }
+}
+
+/// Buffers of one thread's inverse transforms and score maps in [`Matcher::match_all`].
+#[derive(Default)]
+struct InverseBuffers {
+    scratch: Vec<Complex32>,
+    tmp: Vec<Complex32>,
+    /// Spectrum product of one template pair.
+    work: Vec<Complex32>,
+    /// Its inverse transform, the rows that hold valid windows.
+    out: Vec<Complex32>,
+    /// Score map of one template.
+    score: Vec<f32>,
 }
 
 /// `dst[c * rows + r] = src[r * cols + c]`, blocked for the cache.
@@ -230,10 +247,8 @@ pub struct Matcher {
     templates: Vec<Prepared>,
     /// Pair spectra: conj(F T_a) + i conj(F T_b), transposed layout.
     pairs: Vec<Vec<Complex32>>,
-    work: Vec<Complex32>,
-    out: Vec<Complex32>,
-    /// Score map of one template (reused).
-    score: Vec<f32>,
+    /// One set of buffers per thread.
+    buffers: Vec<InverseBuffers>,
 }
 
 impl Matcher {
@@ -282,10 +297,29 @@ impl Matcher {
             fft,
             templates: prepared,
             pairs,
-            work: Vec::new(),
-            out: Vec::new(),
-            score: Vec::new(),
+            buffers: (0..default_threads())
+                .map(|_| InverseBuffers::default())
+                .collect(),
         }
+    }
+
+    /// Matches on `threads` threads (at least 1; default: the available parallelism, at
+    /// most 4). The peaks do not depend on it.
+    pub fn with_threads(mut self, threads: usize) -> Self {
+        self.set_threads(threads);
+        self
+    }
+
+    /// See [`Matcher::with_threads`].
+    pub fn set_threads(&mut self, threads: usize) {
+        self.buffers = (0..threads.max(1))
+            .map(|_| InverseBuffers::default())
+            .collect();
+    }
+
+    /// Threads [`Matcher::match_all`] runs on.
+    pub fn threads(&self) -> usize {
+        self.buffers.len().max(1)
     }
 
     pub fn rows(&self) -> usize {
@@ -348,19 +382,24 @@ impl Matcher {
             }
             inv_den.push(((t.rows, t.cols), map));
         }
-        for (pi, pair) in self.pairs.iter().enumerate() {
+        // Template pairs, on the threads: each thread takes the next pair when it is free and
+        // writes the peaks of that pair's templates alone, so the result is the same for any
+        // thread count.
+        let pair_peaks = |pi: usize, w: &mut InverseBuffers| -> [Option<Vec<Peak>>; 2] {
+            let mut found = [None, None];
             let ia = 2 * pi;
             let ib = 2 * pi + 1;
             let need_a = self.templates[ia].norm > 0.0;
             let need_b = self.templates.get(ib).is_some_and(|t| t.norm > 0.0);
             if !need_a && !need_b {
-                continue;
+                return found;
             }
-            self.work.clear();
-            self.work
-                .extend(spec.iter().zip(pair.iter()).map(|(x, y)| x * y));
-            self.fft.inverse(&mut self.work, max_rows, &mut self.out);
-            for (ti, imag) in [(ia, false), (ib, true)] {
+            let mut work = std::mem::take(&mut w.work);
+            work.clear();
+            work.extend(spec.iter().zip(&self.pairs[pi]).map(|(x, y)| x * y));
+            self.fft.inverse(&mut work, max_rows, w);
+            w.work = work;
+            for (slot, (ti, imag)) in found.iter_mut().zip([(ia, false), (ib, true)]) {
                 let Some(t) = self.templates.get(ti) else {
                     continue;
                 };
@@ -373,11 +412,11 @@ impl Matcher {
                 let vr = rows + 1 - t.rows;
                 let vc = cols + 1 - t.cols;
                 let k = (scale / t.norm) as f32;
-                let score = &mut self.score;
+                let score = &mut w.score;
                 score.clear();
                 score.resize(vr * vc, f32::NEG_INFINITY);
                 for u in 0..vr {
-                    let row = &self.out[u * pcols..u * pcols + vc];
+                    let row = &w.out[u * pcols..u * pcols + vc];
                     let drow = &den[u * vc..(u + 1) * vc];
                     let srow = &mut score[u * vc..(u + 1) * vc];
                     for ((sc, z), &dv) in srow.iter_mut().zip(row).zip(drow) {
@@ -387,11 +426,61 @@ impl Matcher {
                         }
                     }
                 }
-                result[ti] = peaks(score, vr, vc, opt);
+                *slot = Some(peaks(score, vr, vc, opt));
+            }
+            found
+        };
+        let next_pair = std::sync::atomic::AtomicUsize::new(0);
+        let n_pairs = self.pairs.len();
+        let run = |w: &mut InverseBuffers| {
+            let mut mine = Vec::new();
+            loop {
+                let pi = next_pair.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                if pi >= n_pairs {
+                    break mine;
+                }
+                mine.push((pi, pair_peaks(pi, w)));
+            }
+        };
+        let mut buffers = std::mem::take(&mut self.buffers);
+        let mut done: Vec<(usize, [Option<Vec<Peak>>; 2])> = Vec::with_capacity(n_pairs);
+        match buffers.split_first_mut() {
+            Some((own, others)) if !others.is_empty() => std::thread::scope(|s| {
+                let handles: Vec<_> = others
+                    .iter_mut()
+                    .filter_map(|w| {
+                        std::thread::Builder::new()
+                            .name("ncc-pairs".into())
+                            .spawn_scoped(s, || run(w))
+                            .ok()
+                    })
+                    .collect();
+                done.extend(run(own));
+                for h in handles {
+                    match h.join() {
+                        Ok(found) => done.extend(found),
+                        Err(panic) => std::panic::resume_unwind(panic),
+                    }
+                }
+            }),
+            Some((own, _)) => done.extend(run(own)),
+            None => done.extend(run(&mut InverseBuffers::default())),
+        }
+        self.buffers = buffers;
+        for (pi, found) in done {
+            for (k, peaks) in found.into_iter().enumerate() {
+                if let Some(p) = peaks {
+                    result[2 * pi + k] = p;
+                }
             }
         }
         result
     }
+}
+
+/// The default thread count of a matcher: the machine's parallelism, at most 4.
+fn default_threads() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get().min(4))
 }
 
 /// Strongest locations of a score map (NEG_INFINITY = no score), separated by
@@ -747,6 +836,42 @@ mod tests {
             assert!((p[0].score - smax).abs() < 1e-4, "{} vs {smax}", p[0].score);
             assert!(
                 (p[0].row.round() as usize, p[0].col.round() as usize) == (imax / vc, imax % vc)
+            );
+        }
+    }
+
+    #[test]
+    fn any_thread_count_gives_the_same_peaks() {
+        let mut rng = ChaCha8Rng::seed_from_u64(13);
+        let (rows, cols) = (41, 53);
+        let image = random(&mut rng, rows * cols, 255.0);
+        let mut mask = vec![1.0; rows * cols];
+        mask[..3 * cols].iter_mut().for_each(|m| *m = 0.0);
+        // Seven templates of two sizes: three pairs and a single; one larger than the image.
+        let mut ts: Vec<Template> = (0..6)
+            .map(|i| {
+                let (r, c) = if i % 2 == 0 { (5, 7) } else { (7, 5) };
+                template(r, c, random(&mut rng, r * c, 1.0))
+            })
+            .collect();
+        ts.push(template(60, 3, random(&mut rng, 180, 1.0)));
+        let opt = MatchOptions {
+            peaks: 3,
+            ..Default::default()
+        };
+        let want = Matcher::new(rows, cols, &ts)
+            .with_threads(1)
+            .match_all(&image, &mask, &opt);
+        assert!(want[..6].iter().all(|p| !p.is_empty()));
+        assert!(want[6].is_empty());
+        for threads in [2, 3, 8] {
+            let mut m = Matcher::new(rows, cols, &ts).with_threads(threads);
+            assert_eq!(m.match_all(&image, &mask, &opt), want, "{threads} threads");
+            // The buffers are reused from call to call.
+            assert_eq!(
+                m.match_all(&image, &mask, &opt),
+                want,
+                "{threads} threads, again"
             );
         }
     }

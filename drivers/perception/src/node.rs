@@ -16,7 +16,9 @@
 //! - `det.<section>.<field>`: overrides one config field (e.g. `det.grouping.min_detections=3`);
 //! - `pipeline_steps`: L (0..=1000);
 //! - `altitude_m`: altitude used when neither the frame nor `nav/state` gives one (default:
-//!   the config's `projection.default_altitude_m`).
+//!   the config's `projection.default_altitude_m`);
+//! - `threads`: threads of the template matching (1..=64; default 0: the machine's
+//!   parallelism, at most 4); the detections do not depend on it.
 
 use crate::config::{ConfigError, DetectorConfig};
 use crate::detector::{FrameError, LinkDetector};
@@ -40,7 +42,7 @@ pub enum NodeError {
 }
 
 /// The node's own parameters besides the `det.*` overrides; any other is refused.
-pub const PARAMS: &[&str] = &["config", "pipeline_steps", "altitude_m"];
+pub const PARAMS: &[&str] = &["config", "pipeline_steps", "altitude_m", "threads"];
 
 /// The detector configuration from the node parameters: `config` file, then `det.*` overrides.
 /// A key that is neither a `det.*` override nor in [`PARAMS`] is an error that names it.
@@ -138,6 +140,7 @@ pub fn run_node(cfg: &NodeConfig, params: &Params) -> Result<(), NodeError> {
     // side by side, 11.0x real time against 9.7-10.1x with 4 steps.
     let pipeline = params.get_u64("pipeline_steps", 16)?.min(1000);
     let fallback_altitude = params.get_f64("altitude_m", config.projection.default_altitude_m)?;
+    let threads = params.get_u64("threads", 0)?.min(64) as usize;
     // One log line: the whole configuration (60 lines of YAML) would bury a failed run's
     // error on the console; it is there at debug level, on one line.
     tracing::info!(
@@ -166,6 +169,9 @@ pub fn run_node(cfg: &NodeConfig, params: &Params) -> Result<(), NodeError> {
         .name("perception-detector".into())
         .spawn(move || {
             let mut det = LinkDetector::new(config);
+            if threads > 0 {
+                det = det.with_threads(threads);
+            }
             for job in job_rx {
                 det.set_altitude(job.altitude_m);
                 let frame_index = job.header.frame_index;
@@ -190,6 +196,8 @@ pub fn run_node(cfg: &NodeConfig, params: &Params) -> Result<(), NodeError> {
     // Due step of every job sent, oldest first.
     let mut due: VecDeque<u64> = VecDeque::new();
     let mut rejected_logged = 0u32;
+    // Wall time the steps waited for the worker, and in how many frames (diagnostic only).
+    let mut wait = (std::time::Duration::ZERO, 0u64);
     let outcome = (|| -> Result<(), NodeError> {
         while let Some(step) = node.next_step()? {
             if let Some(n) = nav.latest(&step) {
@@ -214,6 +222,7 @@ pub fn run_node(cfg: &NodeConfig, params: &Params) -> Result<(), NodeError> {
                 &mut links,
                 &mut node,
                 &mut rejected_logged,
+                &mut wait,
             )?;
             node.step_done(&step)?;
         }
@@ -221,6 +230,13 @@ pub fn run_node(cfg: &NodeConfig, params: &Params) -> Result<(), NodeError> {
     })();
     drop(job_tx);
     let _ = worker.join();
+    if wait.1 > 0 {
+        tracing::info!(
+            "perception: the steps waited {:.2} s of wall time for the detector, in {} frames",
+            wait.0.as_secs_f64(),
+            wait.1
+        );
+    }
     outcome
 }
 
@@ -232,10 +248,20 @@ fn publish_due(
     links: &mut catena_bus::Publisher<LinkDetections>,
     node: &mut BusNode,
     rejected_logged: &mut u32,
+    wait: &mut (std::time::Duration, u64),
 ) -> Result<(), NodeError> {
     while due.front().is_some_and(|&d| d <= step.index) {
         due.pop_front();
-        let done = done_rx.recv().map_err(|_| NodeError::Worker)?;
+        let done = match done_rx.try_recv() {
+            Ok(d) => d,
+            Err(_) => {
+                let t0 = std::time::Instant::now();
+                let d = done_rx.recv().map_err(|_| NodeError::Worker)?;
+                wait.0 += t0.elapsed();
+                wait.1 += 1;
+                d
+            }
+        };
         match done.result {
             Ok(Some((header, dets))) => {
                 let msg = detections_message(&header, &dets);

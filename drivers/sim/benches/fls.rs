@@ -1,7 +1,8 @@
 //! FLS rendering speed: one 128 x 500 frame (paper settings) of a chain on the seabed.
 //!
 //! Run: `cargo bench -p catena-sim --bench fls`. The floor is 60 frames/s on one core
-//! (16.7 ms); the target 5 ms.
+//! (16.7 ms); the target 5 ms. `_threads`: the same frame on the renderer's default threads
+//! (the machine's parallelism, at most 4), wall time.
 
 use catena_sim::fls::{FlsConfig, FlsRenderer};
 use catena_sim::scene::{Link, Scene, Seabed};
@@ -52,10 +53,11 @@ fn chain_scene() -> Scene {
 fn bench(c: &mut Criterion) {
     let scene = chain_scene();
     let cfg = FlsConfig::default();
-    let renderer = match FlsRenderer::new(cfg.clone()) {
+    let threaded = match FlsRenderer::new(cfg.clone()) {
         Ok(r) => r,
         Err(e) => panic!("default FLS config rejected: {e}"),
     };
+    let renderer = threaded.clone().with_threads(1);
     // Vehicle 1 m above the seabed, 1.5 m behind the first link, looking along the chain.
     let vehicle = Isometry3::from_parts(
         Translation3::new(-1.5, 0.0, 10.0 - 1.0 - cfg.mounting_position_body_m[2]),
@@ -65,6 +67,9 @@ fn bench(c: &mut Criterion) {
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     c.bench_function("fls_render_128x500_chain", |b| {
         b.iter(|| renderer.render(&scene, &pose, 0.0, &mut rng))
+    });
+    c.bench_function("fls_render_128x500_chain_threads", |b| {
+        b.iter(|| threaded.render(&scene, &pose, 0.0, &mut rng))
     });
     c.bench_function("fls_render_128x500_noiseless", |b| {
         b.iter(|| renderer.render_noiseless(&scene, &pose, 0.0))

@@ -215,6 +215,13 @@ pub fn run_node(cfg: &NodeConfig, params: &Params) -> Result<(), SimNodeError> {
         ClockSource::Lockstep => run_lockstep(&mut node, &mut ports, &mut sim, &p, max_steps),
         ClockSource::Wall { .. } => run_wall(&mut node, &mut ports, &mut sim, max_steps),
     };
+    let (wait, frames) = sim.fls_wait();
+    if frames > 0 {
+        tracing::info!(
+            "sim: the steps waited {:.2} s of wall time for the FLS renderer, in {frames} frames",
+            wait.as_secs_f64()
+        );
+    }
     if let Some(dir) = &p.out {
         let t = sim.final_truth();
         t.write_atomic(&dir.join("truth.json"))?;

@@ -142,6 +142,9 @@ pub struct Simulator {
     drop_rng: ChaCha8Rng,
     /// Frames submitted to the worker: (delivery step, frame index).
     in_flight: std::collections::VecDeque<u64>,
+    /// Wall time the step loop waited for the FLS worker, and in how many frames (a
+    /// diagnostic of what bounds the speed-up; no logic depends on it).
+    fls_wait: (std::time::Duration, u64),
     fls_frame_index: u64,
     last_links_in_fls: Vec<usize>,
     inline_ready: Option<FlsFrameOut>,
@@ -246,6 +249,7 @@ impl Simulator {
             fls,
             drop_rng: rng_stream(cfg.seed, streams::FLS_DROP),
             in_flight: Default::default(),
+            fls_wait: Default::default(),
             fls_frame_index: 0,
             last_links_in_fls: Vec::new(),
             inline_ready: None,
@@ -541,11 +545,25 @@ impl Simulator {
         if let Some(FlsEngine::Threaded(w)) = &self.fls {
             if self.in_flight.front().is_some_and(|&due| due <= k) {
                 self.in_flight.pop_front();
-                let f = w.results.recv().map_err(|_| SimError::Worker)?;
+                let f = match w.results.try_recv() {
+                    Ok(f) => f,
+                    Err(_) => {
+                        let t0 = std::time::Instant::now();
+                        let f = w.results.recv().map_err(|_| SimError::Worker)?;
+                        self.fls_wait.0 += t0.elapsed();
+                        self.fls_wait.1 += 1;
+                        f
+                    }
+                };
                 return Ok(Some(f));
             }
         }
         Ok(None)
+    }
+
+    /// Wall time the step loop has waited for the FLS render worker, and in how many frames.
+    pub fn fls_wait(&self) -> (std::time::Duration, u64) {
+        self.fls_wait
     }
 
     /// Renders one FLS frame now at the current true pose, outside the schedule (for

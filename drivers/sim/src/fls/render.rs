@@ -112,9 +112,12 @@ pub struct FlsRenderer {
     arc: f32,
     speckle: QuantileTable,
     expo: QuantileTable,
+    /// Threads a frame is rendered on (the caller's included); any count gives the same bytes.
+    threads: usize,
 }
 
 /// A link or object that may be seen in a frame, with its bounding cone in the sonar frame.
+#[derive(Debug, Clone, Copy)]
 struct Candidate {
     /// Bearing and elevation intervals the bounding sphere can cover, rad.
     brg_lo: f64,
@@ -149,6 +152,101 @@ fn bounding_cone(c_s: &Vector3<f64>, radius: f64) -> Candidate {
         el_lo: el - alpha,
         el_hi: el + alpha,
     }
+}
+
+/// What every beam of one frame shares: the sonar pose and the surfaces that can appear.
+struct Frame<'a> {
+    scene: &'a Scene,
+    /// Links that may appear, nearest first, with their bounding cones and glint factors.
+    links: Vec<(PreparedLink, Candidate, f64)>,
+    /// Objects present at the ping (index into `scene.objects`), with their bounding cones.
+    objects: Vec<(usize, Shape, Candidate)>,
+    /// Sonar -> world rotation and the sonar origin in the world, NED m.
+    rot: Matrix3<f64>,
+    origin: Vector3<f64>,
+    /// Seabed plane seen from the sonar: a ray `d` (sonar frame) meets it at
+    /// `t = num / (n_s . d)`; `seabed_normal` faces the sonar (world frame).
+    n_s: Vector3<f64>,
+    num: f64,
+    seabed_normal: Vector3<f64>,
+    /// Rays stop here, m.
+    max_t: f64,
+}
+
+/// Per-thread buffers of [`FlsRenderer::trace_beam`], reused from beam to beam.
+struct BeamScratch {
+    beam_links: Vec<usize>,
+    beam_objs: Vec<usize>,
+    hits: Vec<(f64, u32, f64, f64)>,
+    first_hits: Vec<(f64, u32, f64, f64)>,
+    need: Vec<bool>,
+}
+
+impl BeamScratch {
+    fn new(nel: usize) -> BeamScratch {
+        BeamScratch {
+            beam_links: Vec::new(),
+            beam_objs: Vec::new(),
+            hits: Vec::with_capacity(nel),
+            first_hits: Vec::with_capacity(nel),
+            need: Vec::with_capacity(nel),
+        }
+    }
+}
+
+/// Beams per unit of work handed to a render thread.
+const BEAM_CHUNK: usize = 8;
+
+/// Runs `work(first_beam, chunk)` over `data`, beam-major with `n` values per beam, cut into
+/// chunks of [`BEAM_CHUNK`] beams, on up to `threads` threads (the calling one included),
+/// each taking the next chunk when it is free. Every chunk is written by one call from
+/// read-only inputs, so the result is the same for any thread count; a thread that cannot be
+/// started leaves its share to the others.
+fn for_each_beam_chunk<T: Send>(
+    threads: usize,
+    data: &mut [T],
+    n: usize,
+    work: impl Fn(usize, &mut [T]) + Sync,
+) {
+    let chunks = data
+        .chunks_mut((BEAM_CHUNK * n).max(1))
+        .enumerate()
+        .map(|(i, c)| (i * BEAM_CHUNK, c));
+    if threads <= 1 {
+        for (first, chunk) in chunks {
+            work(first, chunk);
+        }
+        return;
+    }
+    let queue = std::sync::Mutex::new(chunks);
+    let run = || loop {
+        // A poisoned lock means another thread panicked; the scope re-raises that panic.
+        let next = match queue.lock() {
+            Ok(mut q) => q.next(),
+            Err(_) => None,
+        };
+        match next {
+            Some((first, chunk)) => work(first, chunk),
+            None => break,
+        }
+    };
+    std::thread::scope(|s| {
+        for _ in 1..threads {
+            if std::thread::Builder::new()
+                .name("fls-render-beams".into())
+                .spawn_scoped(s, run)
+                .is_err()
+            {
+                break;
+            }
+        }
+        run();
+    });
+}
+
+/// The default thread count of a renderer: the machine's parallelism, at most 4.
+fn default_threads() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get().min(4))
 }
 
 /// Surface id of a hit, for the continuity test between neighbouring rays.
@@ -274,8 +372,16 @@ impl FlsRenderer {
             arc,
             speckle,
             expo: QuantileTable::exponential(),
+            threads: default_threads(),
             cfg,
         })
+    }
+
+    /// Renders frames on `threads` threads (at least 1; default: the available parallelism,
+    /// at most 4). The images do not depend on it.
+    pub fn with_threads(mut self, threads: usize) -> FlsRenderer {
+        self.threads = threads.max(1);
+        self
     }
 
     pub fn config(&self) -> &FlsConfig {
@@ -354,9 +460,7 @@ impl FlsRenderer {
     ) -> Vec<f32> {
         let nb = self.bearings.len();
         let n = self.cfg.num_samples;
-        let naz = self.cfg.azimuth_subrays;
         let nel = self.cfg.elevation_rays;
-        let start = self.cfg.range_start_m;
         let bin = self.cfg.sample_len_m();
         let max_t = self.cfg.range_end_m + 2.0 * bin;
         let rot: Matrix3<f64> = *pose.rotation.to_rotation_matrix().matrix();
@@ -438,149 +542,24 @@ impl FlsRenderer {
             n_w * inv_nw
         };
 
-        let b = &self.cfg.backscatter;
+        let frame = Frame {
+            scene,
+            links,
+            objects,
+            rot,
+            origin,
+            n_s,
+            num,
+            seabed_normal,
+            max_t,
+        };
         let mut acc = vec![0.0f32; nb * n];
-        let mut beam_links: Vec<usize> = Vec::new();
-        let mut beam_objs: Vec<usize> = Vec::new();
-        let mut hits: Vec<(f64, u32, f64, f64)> = Vec::with_capacity(nel);
-        let mut first_hits: Vec<(f64, u32, f64, f64)> = Vec::with_capacity(nel);
-        let mut need: Vec<bool> = Vec::with_capacity(nel);
-        let del = (self.el_max - self.el_min) / nel as f64;
-        for beam in 0..nb {
-            let (lo, hi) = self.beam_span[beam];
-            beam_links.clear();
-            beam_links.extend(
-                (0..links.len()).filter(|&k| links[k].1.brg_hi >= lo && links[k].1.brg_lo <= hi),
-            );
-            beam_objs.clear();
-            beam_objs.extend(
-                (0..objects.len())
-                    .filter(|&k| objects[k].2.brg_hi >= lo && objects[k].2.brg_lo <= hi),
-            );
-            let out = &mut acc[beam * n..(beam + 1) * n];
-            let nsub = if beam_links.is_empty() && beam_objs.is_empty() {
-                1
-            } else {
-                naz
-            };
-            // Elevation rays that may meet a link or an object of this beam: only those are
-            // cast for every sub-ray; elsewhere (open seabed, water) the sub-rays reuse the
-            // first sub-ray's hit, which differs by a fraction of a beam width.
-            if nsub > 1 {
-                need.clear();
-                need.resize(nel, false);
-                let cands = beam_links
-                    .iter()
-                    .map(|&k| &links[k].1)
-                    .chain(beam_objs.iter().map(|&k| &objects[k].2));
-                for c in cands {
-                    let j0 = ((c.el_lo - self.el_min) / del).floor() - 1.0;
-                    let j1 = ((c.el_hi - self.el_min) / del).ceil() + 1.0;
-                    let j0 = j0.clamp(0.0, nel as f64) as usize;
-                    let j1 = j1.clamp(0.0, nel as f64) as usize;
-                    for flag in &mut need[j0..j1] {
-                        *flag = true;
-                    }
-                }
+        for_each_beam_chunk(self.threads, &mut acc, n, |first_beam, chunk| {
+            let mut scratch = BeamScratch::new(nel);
+            for (i, out) in chunk.chunks_mut(n).enumerate() {
+                self.trace_beam(&frame, first_beam + i, out, &mut scratch);
             }
-            for k in 0..nsub {
-                if k == 1 {
-                    std::mem::swap(&mut hits, &mut first_hits);
-                }
-                hits.clear();
-                let fan = if nsub == 1 {
-                    &self.centre_rays[beam * nel..(beam + 1) * nel]
-                } else {
-                    &self.rays[(beam * naz + k) * nel..(beam * naz + k + 1) * nel]
-                };
-                for (j, ray) in fan.iter().enumerate() {
-                    if k > 0 && !need[j] {
-                        hits.push(first_hits[j]);
-                        continue;
-                    }
-                    let d = rot * ray.dir;
-                    let mut best: Option<Hit> = None;
-                    let mut glint = 1.0;
-                    // The seabed first (cheap): links and objects behind it are then rejected
-                    // by their bounding spheres.
-                    let den = n_s.dot(&ray.dir);
-                    let t_seabed = if den.abs() > 1e-12 { num / den } else { -1.0 };
-                    let seabed_hit = t_seabed > 1e-6 && t_seabed <= max_t;
-                    let mut limit = if seabed_hit { t_seabed } else { max_t };
-                    // Elevation of this ray (all rays of index j share it).
-                    let el = self.el_min + (j as f64 + 0.5) * del;
-                    for &li in &beam_links {
-                        let c = &links[li].1;
-                        if el < c.el_lo || el > c.el_hi {
-                            continue;
-                        }
-                        if let Some(h) = links[li].0.intersect(&origin, &d, limit) {
-                            limit = h.t;
-                            glint = links[li].2;
-                            best = Some(h);
-                        }
-                    }
-                    for &oi in &beam_objs {
-                        let (idx, shape, _) = &objects[oi];
-                        if let Some((t, nrm)) = shape.intersect(&origin, &d, limit) {
-                            let obj = &scene.objects[*idx];
-                            limit = t;
-                            glint = 1.0;
-                            best = Some(Hit {
-                                t,
-                                normal: if nrm.dot(&d) > 0.0 { -nrm } else { nrm },
-                                kind: HitKind::Object(*idx),
-                                reflectivity: obj.reflectivity,
-                                roughness: obj.roughness,
-                            });
-                        }
-                    }
-                    if seabed_hit && best.is_none() {
-                        let p = origin + d * t_seabed;
-                        best = Some(Hit {
-                            t: t_seabed,
-                            normal: seabed_normal,
-                            kind: HitKind::Seabed,
-                            reflectivity: sb.reflectivity_at(p.x, p.y),
-                            roughness: sb.roughness,
-                        });
-                    }
-                    match best {
-                        Some(h) => {
-                            let cos_b = -h.normal.dot(&d);
-                            let e = ray.weight * backscatter_over_cos(b, &h, cos_b, glint);
-                            let gap = match h.kind {
-                                // A plane is continuous between any two of its hits.
-                                HitKind::Seabed => f64::INFINITY,
-                                HitKind::Link(i) => scene.links[i].bar_diameter_m,
-                                HitKind::Object(_) => 0.3,
-                            };
-                            hits.push((h.t, surface_id(h.kind), e, gap));
-                        }
-                        None => hits.push((f64::INFINITY, 0, 0.0, 0.0)),
-                    }
-                }
-                // Spread each ray's energy over half the way to its neighbours on the same surface.
-                for j in 0..hits.len() {
-                    let (t, id, e, gap) = hits[j];
-                    if id == 0 || e <= 0.0 {
-                        continue;
-                    }
-                    let mut r_lo = t;
-                    let mut r_hi = t;
-                    for nbr in [j.wrapping_sub(1), j + 1] {
-                        if let Some(&(tn, idn, _, _)) = hits.get(nbr) {
-                            if idn == id && (tn - t).abs() < gap {
-                                let m = 0.5 * (t + tn);
-                                r_lo = r_lo.min(m);
-                                r_hi = r_hi.max(m);
-                            }
-                        }
-                    }
-                    deposit(out, (r_lo - start) / bin, (r_hi - start) / bin, e as f32);
-                }
-            }
-        }
+        });
         // Transient particles (no shadow), uniformly in the window.
         if let Some(r) = rng {
             let count = noise::poisson(r, nz.particles_per_frame);
@@ -601,29 +580,187 @@ impl FlsRenderer {
         acc
     }
 
+    /// Casts the rays of one beam into `out` (its `num_samples` range bins).
+    fn trace_beam(&self, f: &Frame<'_>, beam: usize, out: &mut [f32], scratch: &mut BeamScratch) {
+        let naz = self.cfg.azimuth_subrays;
+        let nel = self.cfg.elevation_rays;
+        let start = self.cfg.range_start_m;
+        let bin = self.cfg.sample_len_m();
+        let b = &self.cfg.backscatter;
+        let (scene, links, objects) = (f.scene, &f.links, &f.objects);
+        let (rot, origin, n_s, num, seabed_normal, max_t) =
+            (f.rot, f.origin, f.n_s, f.num, f.seabed_normal, f.max_t);
+        let sb = &scene.seabed;
+        let del = (self.el_max - self.el_min) / nel as f64;
+        let BeamScratch {
+            beam_links,
+            beam_objs,
+            hits,
+            first_hits,
+            need,
+        } = scratch;
+        let (lo, hi) = self.beam_span[beam];
+        beam_links.clear();
+        beam_links.extend(
+            (0..links.len()).filter(|&k| links[k].1.brg_hi >= lo && links[k].1.brg_lo <= hi),
+        );
+        beam_objs.clear();
+        beam_objs.extend(
+            (0..objects.len()).filter(|&k| objects[k].2.brg_hi >= lo && objects[k].2.brg_lo <= hi),
+        );
+        let nsub = if beam_links.is_empty() && beam_objs.is_empty() {
+            1
+        } else {
+            naz
+        };
+        // Elevation rays that may meet a link or an object of this beam: only those are
+        // cast for every sub-ray; elsewhere (open seabed, water) the sub-rays reuse the
+        // first sub-ray's hit, which differs by a fraction of a beam width.
+        if nsub > 1 {
+            need.clear();
+            need.resize(nel, false);
+            let cands = beam_links
+                .iter()
+                .map(|&k| &links[k].1)
+                .chain(beam_objs.iter().map(|&k| &objects[k].2));
+            for c in cands {
+                let j0 = ((c.el_lo - self.el_min) / del).floor() - 1.0;
+                let j1 = ((c.el_hi - self.el_min) / del).ceil() + 1.0;
+                let j0 = j0.clamp(0.0, nel as f64) as usize;
+                let j1 = j1.clamp(0.0, nel as f64) as usize;
+                for flag in &mut need[j0..j1] {
+                    *flag = true;
+                }
+            }
+        }
+        for k in 0..nsub {
+            if k == 1 {
+                std::mem::swap(hits, first_hits);
+            }
+            hits.clear();
+            let fan = if nsub == 1 {
+                &self.centre_rays[beam * nel..(beam + 1) * nel]
+            } else {
+                &self.rays[(beam * naz + k) * nel..(beam * naz + k + 1) * nel]
+            };
+            for (j, ray) in fan.iter().enumerate() {
+                if k > 0 && !need[j] {
+                    hits.push(first_hits[j]);
+                    continue;
+                }
+                let d = rot * ray.dir;
+                let mut best: Option<Hit> = None;
+                let mut glint = 1.0;
+                // The seabed first (cheap): links and objects behind it are then rejected
+                // by their bounding spheres.
+                let den = n_s.dot(&ray.dir);
+                let t_seabed = if den.abs() > 1e-12 { num / den } else { -1.0 };
+                let seabed_hit = t_seabed > 1e-6 && t_seabed <= max_t;
+                let mut limit = if seabed_hit { t_seabed } else { max_t };
+                // Elevation of this ray (all rays of index j share it).
+                let el = self.el_min + (j as f64 + 0.5) * del;
+                for &li in beam_links.iter() {
+                    let c = &links[li].1;
+                    if el < c.el_lo || el > c.el_hi {
+                        continue;
+                    }
+                    if let Some(h) = links[li].0.intersect(&origin, &d, limit) {
+                        limit = h.t;
+                        glint = links[li].2;
+                        best = Some(h);
+                    }
+                }
+                for &oi in beam_objs.iter() {
+                    let (idx, shape, _) = &objects[oi];
+                    if let Some((t, nrm)) = shape.intersect(&origin, &d, limit) {
+                        let obj = &scene.objects[*idx];
+                        limit = t;
+                        glint = 1.0;
+                        best = Some(Hit {
+                            t,
+                            normal: if nrm.dot(&d) > 0.0 { -nrm } else { nrm },
+                            kind: HitKind::Object(*idx),
+                            reflectivity: obj.reflectivity,
+                            roughness: obj.roughness,
+                        });
+                    }
+                }
+                if seabed_hit && best.is_none() {
+                    let p = origin + d * t_seabed;
+                    best = Some(Hit {
+                        t: t_seabed,
+                        normal: seabed_normal,
+                        kind: HitKind::Seabed,
+                        reflectivity: sb.reflectivity_at(p.x, p.y),
+                        roughness: sb.roughness,
+                    });
+                }
+                match best {
+                    Some(h) => {
+                        let cos_b = -h.normal.dot(&d);
+                        let e = ray.weight * backscatter_over_cos(b, &h, cos_b, glint);
+                        let gap = match h.kind {
+                            // A plane is continuous between any two of its hits.
+                            HitKind::Seabed => f64::INFINITY,
+                            HitKind::Link(i) => scene.links[i].bar_diameter_m,
+                            HitKind::Object(_) => 0.3,
+                        };
+                        hits.push((h.t, surface_id(h.kind), e, gap));
+                    }
+                    None => hits.push((f64::INFINITY, 0, 0.0, 0.0)),
+                }
+            }
+            // Spread each ray's energy over half the way to its neighbours on the same surface.
+            for j in 0..hits.len() {
+                let (t, id, e, gap) = hits[j];
+                if id == 0 || e <= 0.0 {
+                    continue;
+                }
+                let mut r_lo = t;
+                let mut r_hi = t;
+                for nbr in [j.wrapping_sub(1), j + 1] {
+                    if let Some(&(tn, idn, _, _)) = hits.get(nbr) {
+                        if idn == id && (tn - t).abs() < gap {
+                            let m = 0.5 * (t + tn);
+                            r_lo = r_lo.min(m);
+                            r_hi = r_hi.max(m);
+                        }
+                    }
+                }
+                deposit(out, (r_lo - start) / bin, (r_hi - start) / bin, e as f32);
+            }
+        }
+    }
+
     /// PSF, cross-talk, gains, noise and log compression; returns bus-layout u8 samples.
-    fn finish<R: RngCore + ?Sized>(&self, acc: Vec<f32>, mut rng: Option<&mut R>) -> Vec<u8> {
+    ///
+    /// The random draws are made first, in one sequence (beam by beam: that beam's speckle,
+    /// then its exponential noise); the beams are then computed independently from them, on
+    /// [`FlsRenderer::with_threads`] threads.
+    fn finish<R: RngCore + ?Sized>(&self, acc: Vec<f32>, rng: Option<&mut R>) -> Vec<u8> {
         let nb = self.bearings.len();
         let n = self.cfg.num_samples;
         // Range PSF.
         let acc = if self.psf.len() > 1 {
             let half = self.psf.len() / 2;
             let mut out = vec![0.0f32; nb * n];
-            for beam in 0..nb {
-                let src = &acc[beam * n..(beam + 1) * n];
-                let dst = &mut out[beam * n..(beam + 1) * n];
-                for (s, &v) in src.iter().enumerate() {
-                    if v == 0.0 {
-                        continue;
-                    }
-                    let lo = s.saturating_sub(half);
-                    let hi = (s + half).min(n - 1);
-                    let taps = &self.psf[lo + half - s..=hi + half - s];
-                    for (d, &w) in dst[lo..=hi].iter_mut().zip(taps) {
-                        *d += v * w;
+            for_each_beam_chunk(self.threads, &mut out, n, |first_beam, chunk| {
+                for (i, dst) in chunk.chunks_mut(n).enumerate() {
+                    let beam = first_beam + i;
+                    let src = &acc[beam * n..(beam + 1) * n];
+                    for (s, &v) in src.iter().enumerate() {
+                        if v == 0.0 {
+                            continue;
+                        }
+                        let lo = s.saturating_sub(half);
+                        let hi = (s + half).min(n - 1);
+                        let taps = &self.psf[lo + half - s..=hi + half - s];
+                        for (d, &w) in dst[lo..=hi].iter_mut().zip(taps) {
+                            *d += v * w;
+                        }
                     }
                 }
-            }
+            });
             out
         } else {
             acc
@@ -640,43 +777,12 @@ impl FlsRenderer {
                 *a *= self.arc;
             }
         }
-        let a = self.cfg.noise.range_correlation as f32;
-        let c = self.cfg.noise.beam_correlation as f32;
-        let norm = 1.0 / (1.0 + a + c);
-        let to_count = (10.0 / std::f64::consts::LN_10 * 255.0 / IMAGE_DB_RANGE) as f32;
-        let mut prev_col = vec![1.0f32; n];
-        let mut col = vec![0.0f32; n];
-        let mut xbuf = vec![0.0f32; n];
-        let mut out = vec![0u8; nb * n];
-        for beam in 0..nb {
-            // Own return, arc and leakage from the neighbouring beams, times the gains.
-            let gb = self.beam_gain[beam];
-            for ((x, &o), (&a, &g)) in xbuf
-                .iter_mut()
-                .zip(&acc[beam * n..(beam + 1) * n])
-                .zip(arc.iter().zip(&self.range_gain))
-            {
-                *x = (o + a) * g * gb;
-            }
-            for (k, &ct) in self.crosstalk.iter().enumerate() {
-                if ct == 0.0 {
-                    continue;
-                }
-                let d = k + 1;
-                for nbr in [beam.wrapping_sub(d), beam + d] {
-                    if nbr < nb {
-                        let f = ct * gb;
-                        for ((x, &v), &g) in xbuf
-                            .iter_mut()
-                            .zip(&acc[nbr * n..(nbr + 1) * n])
-                            .zip(&self.range_gain)
-                        {
-                            *x += f * v * g;
-                        }
-                    }
-                }
-            }
-            if let Some(r) = rng.as_deref_mut() {
+        // Speckle and exponential noise of every sample, beam-major.
+        let draws = rng.map(|r| {
+            let mut speckle = vec![0.0f32; nb * n];
+            let mut expo = vec![0.0f32; nb * n];
+            for beam in 0..nb {
+                let col = &mut speckle[beam * n..(beam + 1) * n];
                 for s in (0..n).step_by(2) {
                     let (u0, u1) = noise::two_u32(r);
                     col[s] = self.speckle.value(u0);
@@ -684,28 +790,89 @@ impl FlsRenderer {
                         col[s + 1] = self.speckle.value(u1);
                     }
                 }
+                for e in &mut expo[beam * n..(beam + 1) * n] {
+                    *e = self.expo.value(r.next_u32());
+                }
             }
-            let mut prev_s = 1.0f32;
-            for s in 0..n {
-                let y = xbuf[s];
-                let intensity = match rng.as_deref_mut() {
-                    Some(r) => {
-                        let raw = col[s];
-                        let sp = (raw + a * prev_s + c * prev_col[s]) * norm;
-                        prev_s = raw;
-                        let e = self.expo.value(r.next_u32());
-                        y * sp + self.noise_level[s] * e
+            (speckle, expo)
+        });
+        let a = self.cfg.noise.range_correlation as f32;
+        let c = self.cfg.noise.beam_correlation as f32;
+        let norm = 1.0 / (1.0 + a + c);
+        let to_count = (10.0 / std::f64::consts::LN_10 * 255.0 / IMAGE_DB_RANGE) as f32;
+        let ones = vec![1.0f32; n];
+        let mut beam_major = vec![0u8; nb * n];
+        for_each_beam_chunk(self.threads, &mut beam_major, n, |first_beam, chunk| {
+            let mut xbuf = vec![0.0f32; n];
+            for (i, dst) in chunk.chunks_mut(n).enumerate() {
+                let beam = first_beam + i;
+                // Own return, arc and leakage from the neighbouring beams, times the gains.
+                let gb = self.beam_gain[beam];
+                for ((x, &o), (&a, &g)) in xbuf
+                    .iter_mut()
+                    .zip(&acc[beam * n..(beam + 1) * n])
+                    .zip(arc.iter().zip(&self.range_gain))
+                {
+                    *x = (o + a) * g * gb;
+                }
+                for (k, &ct) in self.crosstalk.iter().enumerate() {
+                    if ct == 0.0 {
+                        continue;
                     }
-                    None => y + self.noise_level[s],
-                };
-                let v = if intensity > 0.0 {
-                    fast_ln(intensity) * to_count + 0.5
-                } else {
-                    0.0
-                };
-                out[s * nb + beam] = v.clamp(0.0, 255.0) as u8;
+                    let d = k + 1;
+                    for nbr in [beam.wrapping_sub(d), beam + d] {
+                        if nbr < nb {
+                            let f = ct * gb;
+                            for ((x, &v), &g) in xbuf
+                                .iter_mut()
+                                .zip(&acc[nbr * n..(nbr + 1) * n])
+                                .zip(&self.range_gain)
+                            {
+                                *x += f * v * g;
+                            }
+                        }
+                    }
+                }
+                // Speckle correlated along range (previous sample) and across beams (the
+                // previous beam's raw speckle; 1 before the first beam).
+                let noise = draws.as_ref().map(|(speckle, expo)| {
+                    let prev_col = match beam.checked_sub(1) {
+                        Some(p) => &speckle[p * n..(p + 1) * n],
+                        None => &ones[..],
+                    };
+                    (
+                        &speckle[beam * n..(beam + 1) * n],
+                        prev_col,
+                        &expo[beam * n..(beam + 1) * n],
+                    )
+                });
+                let mut prev_s = 1.0f32;
+                for s in 0..n {
+                    let y = xbuf[s];
+                    let intensity = match noise {
+                        Some((col, prev_col, expo)) => {
+                            let raw = col[s];
+                            let sp = (raw + a * prev_s + c * prev_col[s]) * norm;
+                            prev_s = raw;
+                            y * sp + self.noise_level[s] * expo[s]
+                        }
+                        None => y + self.noise_level[s],
+                    };
+                    let v = if intensity > 0.0 {
+                        fast_ln(intensity) * to_count + 0.5
+                    } else {
+                        0.0
+                    };
+                    dst[s] = v.clamp(0.0, 255.0) as u8;
+                }
             }
-            std::mem::swap(&mut prev_col, &mut col);
+        });
+        // Bus layout: sample-major.
+        let mut out = vec![0u8; nb * n];
+        for (beam, col) in beam_major.chunks_exact(n).enumerate() {
+            for (s, &v) in col.iter().enumerate() {
+                out[s * nb + beam] = v;
+            }
         }
         out
     }

@@ -637,3 +637,32 @@ fn speckle_spread_and_averaging() {
     let s8 = std(&v);
     assert!(s8 < 0.6 * s1, "8-frame average std {s8} vs single {s1}");
 }
+
+#[test]
+fn any_thread_count_gives_the_same_bytes() {
+    let cfg = FlsConfig::default();
+    let mut scene = chain_scene(8);
+    // A rock beside the chain: objects, links and open seabed in one frame.
+    scene.objects.push(Object {
+        kind: ObjectKind::Rock,
+        shape: Shape::Box {
+            center_ned_m: Vector3::new(2.5, 0.4, 9.85),
+            half_extents_m: Vector3::new(0.15, 0.25, 0.15),
+            rotation: Rotation3::from_euler_angles(0.0, 0.0, 0.3),
+        },
+        reflectivity: 0.8,
+        roughness: 0.5,
+        velocity_ned_m_s: Vector3::zeros(),
+        visible_s: None,
+    });
+    let pose = sonar_pose(cfg.tilt_rad(), 9.0);
+    let one = renderer(cfg.clone()).with_threads(1);
+    let want = one.render(&scene, &pose, 1.0, &mut ChaCha8Rng::seed_from_u64(7));
+    let want_clean = one.render_noiseless(&scene, &pose, 1.0);
+    for threads in [2, 3, 5, 64] {
+        let r = renderer(cfg.clone()).with_threads(threads);
+        let got = r.render(&scene, &pose, 1.0, &mut ChaCha8Rng::seed_from_u64(7));
+        assert_eq!(got.samples, want.samples, "{threads} threads");
+        assert_eq!(r.render_noiseless(&scene, &pose, 1.0), want_clean);
+    }
+}
