@@ -63,6 +63,53 @@ pub fn clear_shutdown() {
     SHUTDOWN.store(false, Ordering::SeqCst);
 }
 
+/// Makes the calling thread a background worker: raises its nice value by `increment`
+/// (Linux: per thread; threads it starts inherit it). A lockstep step waits for every
+/// process's main thread in turn, each woken by the one before; a CPU-bound worker (the FLS
+/// renderer, the detector) that runs at the same priority delays every one of those wake-ups
+/// on a busy host, while a niced one yields the core at once and takes it back when the step
+/// waits. Raising the nice value needs no privilege; the new value is returned, or the OS
+/// error (the thread then runs as before).
+pub fn make_background_thread(increment: i32) -> Result<i32, std::io::Error> {
+    // SAFETY: plain syscalls on the calling thread, no pointers.
+    unsafe {
+        let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
+        *libc::__errno_location() = 0;
+        let current = libc::getpriority(libc::PRIO_PROCESS, tid);
+        if current == -1 && *libc::__errno_location() != 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        let target = (current + increment).clamp(-20, 19);
+        if libc::setpriority(libc::PRIO_PROCESS, tid, target) != 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        Ok(target)
+    }
+}
+
+/// The nice increment of the background workers of a lockstep run: `CATENA_WORKER_NICE`
+/// (0..=19; 0 leaves them at the main threads' priority), default 19. Main job, seed 1,
+/// `--no-record`, 2-core VM, six pairs alternating: 0 gave 42.1-54.9 s (mean 48.5 s), 19 gave
+/// 41.1-52.2 s (mean 43.9 s), 19 faster in every pair.
+pub fn worker_nice() -> i32 {
+    std::env::var("CATENA_WORKER_NICE")
+        .ok()
+        .and_then(|v| v.trim().parse::<i32>().ok())
+        .map_or(19, |v| v.clamp(0, 19))
+}
+
+/// [`make_background_thread`] by `nice` (nothing for 0), for the thread named `what` (logged
+/// at debug level; a failure changes nothing but the speed).
+pub fn background_worker(what: &str, nice: i32) {
+    if nice <= 0 {
+        return;
+    }
+    match make_background_thread(nice) {
+        Ok(v) => tracing::debug!("{what}: worker thread at nice {v}"),
+        Err(e) => tracing::debug!("{what}: worker thread priority unchanged: {e}"),
+    }
+}
+
 /// CLOCK_MONOTONIC in ns: system-wide, so usable to measure latency between processes.
 pub fn monotonic_ns() -> u64 {
     let mut ts = libc::timespec {
@@ -236,5 +283,42 @@ mod tests {
         let e = read_text_file(&p).unwrap_err();
         assert_eq!(e.to_string(), "line 2, column 4: not UTF-8 text");
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    fn own_nice() -> i32 {
+        // SAFETY: plain syscalls on the calling thread.
+        unsafe {
+            let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
+            libc::getpriority(libc::PRIO_PROCESS, tid)
+        }
+    }
+
+    #[test]
+    fn a_background_thread_is_niced_alone_and_its_threads_inherit_it() {
+        let main_before = own_nice();
+        let (worker, child) = std::thread::spawn(move || {
+            let before = own_nice();
+            let set = make_background_thread(5).unwrap();
+            assert_eq!(set, (before + 5).min(19));
+            assert_eq!(own_nice(), set);
+            let child = std::thread::spawn(own_nice).join().unwrap();
+            (set, child)
+        })
+        .join()
+        .unwrap();
+        assert_eq!(
+            child, worker,
+            "a thread started by the worker inherits its nice value"
+        );
+        assert_eq!(own_nice(), main_before, "only the calling thread is niced");
+        // Nothing to do for 0, and the value saturates at 19.
+        std::thread::spawn(|| {
+            let before = own_nice();
+            background_worker("test", 0);
+            assert_eq!(own_nice(), before);
+            assert_eq!(make_background_thread(100).unwrap(), 19);
+        })
+        .join()
+        .unwrap();
     }
 }

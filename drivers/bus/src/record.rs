@@ -505,9 +505,17 @@ impl Recorder {
         // most 64 steps wait (0.64 s at 100 Hz): what a crash of this process can lose.
         let (tx, rx) = std::sync::mpsc::sync_channel::<Vec<Cmd>>(64);
         let wpath = path.to_path_buf();
+        // In lockstep the writer (zstd) is a background worker like the FLS renderer.
+        let nice = match node.config().clock {
+            crate::node::ClockSource::Lockstep => crate::os::worker_nice(),
+            crate::node::ClockSource::Wall { .. } => 0,
+        };
         let handle = std::thread::Builder::new()
             .name("mcap-writer".into())
-            .spawn(move || write_loop(writer, rx, &wpath))
+            .spawn(move || {
+                crate::os::background_worker("mcap-writer", nice);
+                write_loop(writer, rx, &wpath)
+            })
             .map_err(|e| RecordError::Io {
                 path: path.to_path_buf(),
                 error: e,

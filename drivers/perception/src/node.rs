@@ -141,6 +141,12 @@ pub fn run_node(cfg: &NodeConfig, params: &Params) -> Result<(), NodeError> {
     let pipeline = params.get_u64("pipeline_steps", 16)?.min(1000);
     let fallback_altitude = params.get_f64("altitude_m", config.projection.default_altitude_m)?;
     let threads = params.get_u64("threads", 0)?.min(64) as usize;
+    // A lockstep step waits for every main thread in turn: the detector yields to them (on a
+    // vehicle, wall clock, it keeps its priority).
+    let nice = match cfg.clock {
+        catena_bus::ClockSource::Lockstep => catena_bus::os::worker_nice(),
+        catena_bus::ClockSource::Wall { .. } => 0,
+    };
     // One log line: the whole configuration (60 lines of YAML) would bury a failed run's
     // error on the console; it is there at debug level, on one line.
     tracing::info!(
@@ -168,6 +174,7 @@ pub fn run_node(cfg: &NodeConfig, params: &Params) -> Result<(), NodeError> {
     let worker = std::thread::Builder::new()
         .name("perception-detector".into())
         .spawn(move || {
+            catena_bus::os::background_worker("perception-detector", nice);
             let mut det = LinkDetector::new(config);
             if threads > 0 {
                 det = det.with_threads(threads);

@@ -47,6 +47,9 @@ pub struct SimConfig {
     pub fls_latency_steps: u64,
     /// `false`: no FLS at all (faster tests of the other sensors).
     pub fls_enabled: bool,
+    /// Nice increment of the FLS worker thread ([`catena_bus::os::make_background_thread`];
+    /// 0 = none): a lockstep run sets it, a wall-clock one does not.
+    pub fls_worker_nice: i32,
     /// Rate of the true trajectory kept in the ground truth, Hz.
     pub trajectory_rate_hz: f64,
 }
@@ -59,6 +62,7 @@ impl Default for SimConfig {
             fls_fps: None,
             fls_drop: 0.0,
             fls_latency_steps: 0,
+            fls_worker_nice: 0,
             fls_enabled: true,
             trajectory_rate_hz: 10.0,
         }
@@ -204,9 +208,11 @@ impl Simulator {
             let (rtx, rrx) = mpsc::channel::<FlsFrameOut>();
             let r = renderer.clone();
             let mut rng = fls_rng;
+            let nice = cfg.fls_worker_nice;
             let handle = std::thread::Builder::new()
                 .name("fls-render".into())
                 .spawn(move || {
+                    catena_bus::os::background_worker("fls-render", nice);
                     while let Ok(job) = jrx.recv() {
                         if rtx.send(render_job(&r, &mut rng, job)).is_err() {
                             break;
