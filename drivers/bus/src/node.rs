@@ -33,6 +33,19 @@ pub enum ClockSource {
     Wall { period: Duration },
 }
 
+impl ClockSource {
+    /// Nice increment for this clock's CPU-bound worker threads
+    /// ([`crate::os::make_background_thread`]): [`crate::os::worker_nice`] in lockstep, where
+    /// every step waits for the main threads in turn; 0 on a wall clock (on a vehicle the
+    /// workers keep their priority).
+    pub fn worker_nice(&self) -> i32 {
+        match self {
+            ClockSource::Lockstep => crate::os::worker_nice(),
+            ClockSource::Wall { .. } => 0,
+        }
+    }
+}
+
 /// How a node joins the bus.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct NodeConfig {

@@ -71,19 +71,29 @@ pub fn clear_shutdown() {
 /// waits. Raising the nice value needs no privilege; the new value is returned, or the OS
 /// error (the thread then runs as before).
 pub fn make_background_thread(increment: i32) -> Result<i32, std::io::Error> {
-    // SAFETY: plain syscalls on the calling thread, no pointers.
+    let target = (thread_nice()? + increment).clamp(-20, 19);
+    // SAFETY: a plain syscall on the calling thread, no pointers.
+    if unsafe { libc::setpriority(libc::PRIO_PROCESS, own_tid(), target) } != 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    Ok(target)
+}
+
+fn own_tid() -> libc::id_t {
+    // SAFETY: gettid takes no arguments and cannot fail.
+    unsafe { libc::syscall(libc::SYS_gettid) as libc::id_t }
+}
+
+/// The calling thread's nice value.
+pub fn thread_nice() -> Result<i32, std::io::Error> {
+    // SAFETY: plain syscalls on the calling thread; errno is the thread's own.
     unsafe {
-        let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
         *libc::__errno_location() = 0;
-        let current = libc::getpriority(libc::PRIO_PROCESS, tid);
-        if current == -1 && *libc::__errno_location() != 0 {
+        let v = libc::getpriority(libc::PRIO_PROCESS, own_tid());
+        if v == -1 && *libc::__errno_location() != 0 {
             return Err(std::io::Error::last_os_error());
         }
-        let target = (current + increment).clamp(-20, 19);
-        if libc::setpriority(libc::PRIO_PROCESS, tid, target) != 0 {
-            return Err(std::io::Error::last_os_error());
-        }
-        Ok(target)
+        Ok(v)
     }
 }
 
@@ -286,11 +296,7 @@ mod tests {
     }
 
     fn own_nice() -> i32 {
-        // SAFETY: plain syscalls on the calling thread.
-        unsafe {
-            let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
-            libc::getpriority(libc::PRIO_PROCESS, tid)
-        }
+        thread_nice().unwrap()
     }
 
     #[test]

@@ -506,10 +506,7 @@ impl Recorder {
         let (tx, rx) = std::sync::mpsc::sync_channel::<Vec<Cmd>>(64);
         let wpath = path.to_path_buf();
         // In lockstep the writer (zstd) is a background worker like the FLS renderer.
-        let nice = match node.config().clock {
-            crate::node::ClockSource::Lockstep => crate::os::worker_nice(),
-            crate::node::ClockSource::Wall { .. } => 0,
-        };
+        let nice = node.config().clock.worker_nice();
         let handle = std::thread::Builder::new()
             .name("mcap-writer".into())
             .spawn(move || {

@@ -143,10 +143,7 @@ pub fn run_node(cfg: &NodeConfig, params: &Params) -> Result<(), NodeError> {
     let threads = params.get_u64("threads", 0)?.min(64) as usize;
     // A lockstep step waits for every main thread in turn: the detector yields to them (on a
     // vehicle, wall clock, it keeps its priority).
-    let nice = match cfg.clock {
-        catena_bus::ClockSource::Lockstep => catena_bus::os::worker_nice(),
-        catena_bus::ClockSource::Wall { .. } => 0,
-    };
+    let nice = cfg.clock.worker_nice();
     // One log line: the whole configuration (60 lines of YAML) would bury a failed run's
     // error on the console; it is there at debug level, on one line.
     tracing::info!(

@@ -188,10 +188,7 @@ pub fn run_node(cfg: &NodeConfig, params: &Params) -> Result<(), SimNodeError> {
         fls_drop: p.fls_drop,
         fls_latency_steps: p.fls_latency_steps,
         // A lockstep step waits for every main thread in turn: the renderer yields to them.
-        fls_worker_nice: match cfg.clock {
-            ClockSource::Lockstep => catena_bus::os::worker_nice(),
-            ClockSource::Wall { .. } => 0,
-        },
+        fls_worker_nice: cfg.clock.worker_nice(),
         ..SimConfig::default()
     };
     tracing::info!(
