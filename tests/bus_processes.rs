@@ -258,6 +258,21 @@ fn wait_for<T>(limit: Duration, mut f: impl FnMut() -> Option<T>) -> T {
     }
 }
 
+/// Waits (up to 20 s) until the run recording `log` has recorded its first steps. A loaded
+/// machine can take more than a second to start a run.
+fn wait_until_stepping(log: &Path) {
+    wait_for(Duration::from_secs(20), || {
+        catena_bus::read_log_info(log)
+            .ok()
+            .filter(|i| {
+                i.topics
+                    .iter()
+                    .any(|t| t.topic == "clock/step" && t.messages > 0)
+            })
+            .map(|_| ())
+    });
+}
+
 fn wait_output(mut c: Child, limit: Duration) -> (Output, Duration) {
     let t0 = Instant::now();
     loop {
@@ -291,7 +306,7 @@ fn killing_a_child_fails_the_run_with_process_lost_and_leaves_no_files() {
         children_of(run_pid, " talker ").first().copied()
     });
     // Let it run a little, then kill the talker hard.
-    std::thread::sleep(Duration::from_millis(500));
+    wait_until_stepping(&dir.join("run").join("log.mcap"));
     assert!(!namespace_files(&ns).is_empty(), "the run has bus files");
     catena_bus::os::send_signal(talker, catena_bus::os::SIGKILL).unwrap();
     let (out, took) = wait_output(run, Duration::from_secs(10));
@@ -385,11 +400,15 @@ fn log_info_reads_a_log_cut_short_by_kill_9_and_the_next_start_cleans_up() {
             .map(|_| ())
     });
     let mut run = run;
+    let kids = children_of(run.id(), "catena");
+    assert_eq!(kids.len(), 3, "{kids:?}");
     run.kill().unwrap(); // SIGKILL
     run.wait().unwrap();
     // The children stop on their own (parent-death signal).
     wait_for(Duration::from_secs(5), || {
-        children_of(run.id(), "catena").is_empty().then_some(())
+        kids.iter()
+            .all(|k| !Path::new(&format!("/proc/{k}")).exists())
+            .then_some(())
     });
     let o = catena().args(["log", "info"]).arg(&log).output().unwrap();
     let text = String::from_utf8_lossy(&o.stdout);
@@ -419,9 +438,15 @@ fn log_info_reads_a_log_cut_short_by_kill_9_and_the_next_start_cleans_up() {
     assert!(count >= 5, "{fls_line}");
 
     // The children, stopped by the parent-death signal, removed the dead launcher's files.
-    wait_for(Duration::from_secs(5), || {
-        namespace_files(&ns_killed).is_empty().then_some(())
-    });
+    let t0 = Instant::now();
+    while !namespace_files(&ns_killed).is_empty() {
+        assert!(
+            t0.elapsed() < Duration::from_secs(5),
+            "files of the killed run left: {:?}",
+            namespace_files(&ns_killed)
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
 
     // Now kill a whole run at once (children frozen first, so none can clean up): its files
     // stay until the next start removes them.
@@ -481,10 +506,8 @@ fn ctrl_c_holds_the_vehicle_stops_the_children_and_closes_the_log() {
         .spawn()
         .unwrap();
     let run_pid = run.id();
-    wait_for(Duration::from_secs(20), || {
-        (children_of(run_pid, " listener ").len() == 1).then_some(())
-    });
-    std::thread::sleep(Duration::from_millis(700));
+    // Interrupted while stepping (an interrupt during the start has no step to hold in).
+    wait_until_stepping(&out.join("log.mcap"));
     catena_bus::os::send_signal(run_pid, catena_bus::os::SIGINT).unwrap();
     let (o, took) = wait_output(run, Duration::from_secs(10));
     let stdout = String::from_utf8_lossy(&o.stdout);
@@ -530,7 +553,7 @@ fn a_frozen_child_is_lost_when_its_heartbeat_stops() {
     let listener = wait_for(Duration::from_secs(20), || {
         children_of(run_pid, " listener ").first().copied()
     });
-    std::thread::sleep(Duration::from_millis(500));
+    wait_until_stepping(&dir.join("run").join("log.mcap"));
     // SIGSTOP freezes every thread, the heartbeat thread too: no exit, just silence.
     catena_bus::os::send_signal(listener, catena_bus::os::SIGSTOP).unwrap();
     let (o, took) = wait_output(run, Duration::from_secs(10));

@@ -29,7 +29,17 @@ pub fn iceoryx_root() -> PathBuf {
 pub struct CleanupReport {
     pub alive_nodes: usize,
     pub dead_nodes_removed: usize,
+    /// Nodes whose state could not be read or whose removal failed (e.g. another process was
+    /// cleaning them at that moment): while there are any, no file is swept.
+    pub unclear_nodes: usize,
     pub files_removed: usize,
+}
+
+impl CleanupReport {
+    /// Whether the cleanup had the last word: no node alive, none unclear (the sweep ran).
+    pub fn swept(&self) -> bool {
+        self.alive_nodes == 0 && self.unclear_nodes == 0
+    }
 }
 
 fn walk(dir: &Path, out: &mut Vec<PathBuf>, depth: usize) {
@@ -135,7 +145,8 @@ pub fn clean_namespace(namespace: &str) -> Result<CleanupReport, BusError> {
         tracing::debug!("namespace {namespace}: listing nodes failed: {e:?}");
         unclear += 1;
     }
-    if report.alive_nodes == 0 && unclear == 0 {
+    report.unclear_nodes = unclear;
+    if report.swept() {
         report.files_removed = remove_files(&namespace_files(namespace));
     }
     Ok(report)

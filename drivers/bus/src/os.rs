@@ -173,6 +173,32 @@ pub fn configure_child(cmd: &mut Command) {
     }
 }
 
+/// The pid of this process's parent now (after the parent dies: the reaper that adopted it).
+pub fn parent_pid() -> u32 {
+    // SAFETY: plain syscall, always succeeds.
+    unsafe { libc::getppid() as u32 }
+}
+
+/// Whether the process `parent`, this process's parent when it started, has died or is dying:
+/// this process was adopted by another, or `parent`'s main thread has exited (a process killed
+/// with SIGKILL loses its main thread first, which fires the children's parent-death signal,
+/// while its other threads may still be exiting and holding its files).
+pub fn parent_exited(parent: u32) -> bool {
+    parent_pid() != parent || main_thread_exited(parent)
+}
+
+/// Whether process `pid`'s main thread has exited (a zombie, or no such process).
+fn main_thread_exited(pid: u32) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        // "pid (comm) state ...": comm may hold spaces and parentheses.
+        Ok(stat) => stat
+            .rsplit_once(')')
+            .and_then(|(_, rest)| rest.split_whitespace().next())
+            .is_some_and(|state| matches!(state, "Z" | "X" | "x")),
+        Err(_) => true,
+    }
+}
+
 /// Sends `signal` to process `pid`. Errors (e.g. the process is gone) are returned, not logged.
 pub fn send_signal(pid: u32, signal: i32) -> std::io::Result<()> {
     // SAFETY: plain syscall.
@@ -293,6 +319,23 @@ mod tests {
         let e = read_text_file(&p).unwrap_err();
         assert_eq!(e.to_string(), "line 2, column 4: not UTF-8 text");
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_process_that_exited_is_told_apart_from_a_running_one() {
+        assert!(!main_thread_exited(std::process::id()));
+        assert!(!parent_exited(parent_pid()));
+        let mut child = Command::new("true").spawn().unwrap();
+        let pid = child.id();
+        // Not reaped yet: a zombie.
+        let t0 = std::time::Instant::now();
+        while !main_thread_exited(pid) {
+            assert!(t0.elapsed().as_secs() < 10, "'true' still running");
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        child.wait().unwrap();
+        assert!(main_thread_exited(pid), "reaped: no such process");
+        assert!(parent_exited(pid), "not our parent");
     }
 
     fn own_nice() -> i32 {

@@ -95,12 +95,9 @@ pub fn run(a: NodeArgs) -> anyhow::Result<ExitCode> {
     );
     let span = tracing::info_span!("node", name = %cfg.name);
     let _enter = span.enter();
+    let parent = os::parent_pid();
     let result = dispatch(&a.name, &cfg, &params);
-    // The node's own files went with it; if it was the last process of the namespace, remove
-    // what iceoryx2 leaves behind (the global management file, stale files of dead peers).
-    if let Err(e) = catena_bus::cleanup::clean_namespace(&cfg.namespace) {
-        tracing::debug!("cleaning namespace '{}': {e}", cfg.namespace);
-    }
+    clean_after(&cfg.namespace, parent);
     match result {
         Ok(()) => Ok(ExitCode::SUCCESS),
         Err(e) if os::shutdown_requested() => {
@@ -114,6 +111,44 @@ pub fn run(a: NodeArgs) -> anyhow::Result<ExitCode> {
         Err(e) => Err(e.context(format!("node '{}'", cfg.name))),
     }
 }
+
+/// After the node's own files went with it: if it was the last process of the namespace,
+/// removes what iceoryx2 leaves behind (the global management file, stale files of dead peers).
+///
+/// A launcher killed outright (SIGKILL) can still look alive for a while: the parent-death
+/// signal comes when its main thread exits, and its node monitors are released only when its
+/// last thread has gone. A child stopped that way
+/// waits for them (up to [`ORPHAN_CLEANUP_WAIT`]), or nobody would remove the run's files before
+/// the next start.
+fn clean_after(namespace: &str, parent_at_start: u32) {
+    let orphaned = || os::parent_exited(parent_at_start);
+    let deadline = std::time::Instant::now() + ORPHAN_CLEANUP_WAIT;
+    loop {
+        match catena_bus::cleanup::clean_namespace(namespace) {
+            // Another process may be removing the same dead nodes (then neither sweeps):
+            // retried too, the files gone is the end.
+            Ok(r)
+                if !r.swept()
+                    && orphaned()
+                    && !catena_bus::cleanup::namespace_files(namespace).is_empty()
+                    && std::time::Instant::now() < deadline =>
+            {
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            Ok(r) => {
+                tracing::debug!("namespace '{namespace}' on exit: {r:?}");
+                return;
+            }
+            Err(e) => {
+                tracing::debug!("cleaning namespace '{namespace}': {e}");
+                return;
+            }
+        }
+    }
+}
+
+/// How long a child whose launcher died waits for the launcher's nodes to be released.
+const ORPHAN_CLEANUP_WAIT: Duration = Duration::from_secs(3);
 
 /// The one place that maps a process kind to its crate.
 fn dispatch(name: &str, cfg: &NodeConfig, params: &Params) -> anyhow::Result<()> {
