@@ -248,14 +248,29 @@ fn children_of(parent: u32, needle: &str) -> Vec<u32> {
 }
 
 fn wait_for<T>(limit: Duration, mut f: impl FnMut() -> Option<T>) -> T {
+    let r = wait_for_or(limit, || f().ok_or(()));
+    r.unwrap_or_else(|()| panic!("timed out"))
+}
+
+/// Polls `f` every 20 ms until it gives `Ok` or `limit` has passed: then its last `Err`.
+fn wait_for_or<T, E>(limit: Duration, mut f: impl FnMut() -> Result<T, E>) -> Result<T, E> {
     let t0 = Instant::now();
     loop {
-        if let Some(v) = f() {
-            return v;
+        match f() {
+            Ok(v) => return Ok(v),
+            Err(e) if t0.elapsed() >= limit => return Err(e),
+            Err(_) => std::thread::sleep(Duration::from_millis(20)),
         }
-        assert!(t0.elapsed() < limit, "timed out");
-        std::thread::sleep(Duration::from_millis(20));
     }
+}
+
+/// Waits (up to 5 s) until none of the processes `pids` exists.
+fn wait_gone(pids: &[u32]) {
+    wait_for(Duration::from_secs(5), || {
+        pids.iter()
+            .all(|k| !Path::new(&format!("/proc/{k}")).exists())
+            .then_some(())
+    });
 }
 
 /// Waits (up to 20 s) until the run recording `log` has recorded its first steps. A loaded
@@ -405,11 +420,7 @@ fn log_info_reads_a_log_cut_short_by_kill_9_and_the_next_start_cleans_up() {
     run.kill().unwrap(); // SIGKILL
     run.wait().unwrap();
     // The children stop on their own (parent-death signal).
-    wait_for(Duration::from_secs(5), || {
-        kids.iter()
-            .all(|k| !Path::new(&format!("/proc/{k}")).exists())
-            .then_some(())
-    });
+    wait_gone(&kids);
     let o = catena().args(["log", "info"]).arg(&log).output().unwrap();
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(
@@ -438,15 +449,15 @@ fn log_info_reads_a_log_cut_short_by_kill_9_and_the_next_start_cleans_up() {
     assert!(count >= 5, "{fls_line}");
 
     // The children, stopped by the parent-death signal, removed the dead launcher's files.
-    let t0 = Instant::now();
-    while !namespace_files(&ns_killed).is_empty() {
-        assert!(
-            t0.elapsed() < Duration::from_secs(5),
-            "files of the killed run left: {:?}",
-            namespace_files(&ns_killed)
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let left = wait_for_or(Duration::from_secs(5), || {
+        let left = namespace_files(&ns_killed);
+        if left.is_empty() {
+            Ok(())
+        } else {
+            Err(left)
+        }
+    });
+    assert!(left.is_ok(), "files of the killed run left: {left:?}");
 
     // Now kill a whole run at once (children frozen first, so none can clean up): its files
     // stay until the next start removes them.
@@ -476,11 +487,7 @@ fn log_info_reads_a_log_cut_short_by_kill_9_and_the_next_start_cleans_up() {
     for k in &kids {
         catena_bus::os::send_signal(*k, catena_bus::os::SIGKILL).unwrap();
     }
-    wait_for(Duration::from_secs(5), || {
-        kids.iter()
-            .all(|k| !Path::new(&format!("/proc/{k}")).exists())
-            .then_some(())
-    });
+    wait_gone(&kids);
     // Its files stay until a start removes them (run alone, this test sees them here; in
     // parallel, another test's run may remove them first).
     let o = diag_run(

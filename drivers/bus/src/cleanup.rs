@@ -152,6 +152,28 @@ pub fn clean_namespace(namespace: &str) -> Result<CleanupReport, BusError> {
     Ok(report)
 }
 
+/// [`clean_namespace`] until the namespace has no file left, every 20 ms for at most `limit`,
+/// while `retry` says the last report is worth another try. Another process may be removing
+/// the same dead nodes at that moment (then neither sweeps), or a dying process may still hold
+/// its nodes. Returns the last report.
+pub fn clean_namespace_retrying(
+    namespace: &str,
+    limit: Duration,
+    retry: impl Fn(&CleanupReport) -> bool,
+) -> Result<CleanupReport, BusError> {
+    let deadline = std::time::Instant::now() + limit;
+    loop {
+        let report = clean_namespace(namespace)?;
+        if namespace_files(namespace).is_empty()
+            || !retry(&report)
+            || std::time::Instant::now() >= deadline
+        {
+            return Ok(report);
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
 /// How many nodes of `namespace` are alive now (read only: nothing is cleaned). Every bus
 /// process has two: its node and its heartbeat thread's.
 pub fn alive_nodes(namespace: &str) -> Result<usize, BusError> {

@@ -117,33 +117,15 @@ pub fn run(a: NodeArgs) -> anyhow::Result<ExitCode> {
 ///
 /// A launcher killed outright (SIGKILL) can still look alive for a while: the parent-death
 /// signal comes when its main thread exits, and its node monitors are released only when its
-/// last thread has gone. A child stopped that way
-/// waits for them (up to [`ORPHAN_CLEANUP_WAIT`]), or nobody would remove the run's files before
-/// the next start.
+/// last thread has gone. A child stopped that way waits for them (up to
+/// [`ORPHAN_CLEANUP_WAIT`]), or nobody would remove the run's files before the next start.
 fn clean_after(namespace: &str, parent_at_start: u32) {
-    let orphaned = || os::parent_exited(parent_at_start);
-    let deadline = std::time::Instant::now() + ORPHAN_CLEANUP_WAIT;
-    loop {
-        match catena_bus::cleanup::clean_namespace(namespace) {
-            // Another process may be removing the same dead nodes (then neither sweeps):
-            // retried too, the files gone is the end.
-            Ok(r)
-                if !r.swept()
-                    && orphaned()
-                    && !catena_bus::cleanup::namespace_files(namespace).is_empty()
-                    && std::time::Instant::now() < deadline =>
-            {
-                std::thread::sleep(Duration::from_millis(20));
-            }
-            Ok(r) => {
-                tracing::debug!("namespace '{namespace}' on exit: {r:?}");
-                return;
-            }
-            Err(e) => {
-                tracing::debug!("cleaning namespace '{namespace}': {e}");
-                return;
-            }
-        }
+    let r = catena_bus::cleanup::clean_namespace_retrying(namespace, ORPHAN_CLEANUP_WAIT, |r| {
+        !r.swept() && os::parent_exited(parent_at_start)
+    });
+    match r {
+        Ok(r) => tracing::debug!("namespace '{namespace}' on exit: {r:?}"),
+        Err(e) => tracing::debug!("cleaning namespace '{namespace}': {e}"),
     }
 }
 

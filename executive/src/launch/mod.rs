@@ -539,20 +539,18 @@ impl Session {
         child::stop_all(&mut self.children, self.cfg.stop_grace);
         // 5. Files of the run. Retried briefly: another run's start may be cleaning the same
         //    dead nodes at this moment (then one of the two cleanups skips them).
-        for attempt in 0..10 {
-            match cleanup::clean_namespace(&self.cfg.namespace) {
-                Ok(r) if r.alive_nodes > 0 && attempt == 9 => tracing::warn!(
-                    "namespace '{}': {} node(s) still alive after stop",
-                    self.cfg.namespace,
-                    r.alive_nodes
-                ),
-                Ok(_) => {}
-                Err(e) => tracing::warn!("cleaning namespace '{}': {e}", self.cfg.namespace),
-            }
-            if cleanup::namespace_files(&self.cfg.namespace).is_empty() {
-                break;
-            }
-            std::thread::sleep(Duration::from_millis(20));
+        match cleanup::clean_namespace_retrying(
+            &self.cfg.namespace,
+            Duration::from_millis(200),
+            |_| true,
+        ) {
+            Ok(r) if r.alive_nodes > 0 => tracing::warn!(
+                "namespace '{}': {} node(s) still alive after stop",
+                self.cfg.namespace,
+                r.alive_nodes
+            ),
+            Ok(_) => {}
+            Err(e) => tracing::warn!("cleaning namespace '{}': {e}", self.cfg.namespace),
         }
         self.report.leftover_files = cleanup::namespace_files(&self.cfg.namespace);
         if !self.report.leftover_files.is_empty() {
