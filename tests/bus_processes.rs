@@ -477,7 +477,9 @@ fn log_info_reads_a_log_cut_short_by_kill_9_and_the_next_start_cleans_up() {
         let k = children_of(run_pid, "catena");
         (k.len() == 3).then_some(k)
     });
-    std::thread::sleep(Duration::from_millis(300));
+    // Killed while stepping: a run killed during its start may leave files of a node being
+    // created, which a start leaves alone for 1 s (it may be a run starting right now).
+    wait_until_stepping(&dir.join("all").join("log.mcap"));
     for k in &kids {
         catena_bus::os::send_signal(*k, catena_bus::os::SIGSTOP).unwrap();
     }
