@@ -297,6 +297,18 @@ pub struct IdentifyConfig {
     pub chain_angle_tolerance_rad: f64,
     /// Verification (mean NCC, see `min_verification`) a chain-supported link must reach.
     pub chain_min_verification: f64,
+    /// A link on edge supported by its chain neighbour needs its middle and the end away from
+    /// that neighbour: its near end lies inside the neighbour's end arc, so it is no evidence
+    /// of its own. With this on, the middle and the near end are enough when the neighbour's
+    /// parts would make a link on their own (`min_parts`, `min_parts_any_side`) and the chain
+    /// goes on beyond the far end (a part of the other neighbour where the dimensions put it;
+    /// without that, a stray echo one pitch past the chain's end link made a false link in
+    /// the closed loop). Seen obliquely, a link on edge often shows only those two parts: 40
+    /// deg off the chain, the link on edge before the crossed link gave its far end in 0 of
+    /// 38 detector cycles, its middle in 15 and its near end in 38 (`catena eval detector
+    /// --heading-deg 40 --parts`). Off by default: better detector figures, a mixed mission
+    /// (the crate README, Known limits).
+    pub chain_near_end: bool,
 }
 
 impl Default for IdentifyConfig {
@@ -317,6 +329,7 @@ impl Default for IdentifyConfig {
             chain_min_neighbour_parts: 2,
             chain_angle_tolerance_rad: 10f64.to_radians(),
             chain_min_verification: 0.55,
+            chain_near_end: false,
         }
     }
 }

@@ -270,18 +270,51 @@ fn refine(
     })
 }
 
-/// The chain neighbour of hypothesis `h` (a link of `pose`): the link of the other pose one
-/// pitch (inner length) away along the axis on either side, with the same orientation. Returns
-/// the number of its parts found where the dimensions put them (the better side) and that side
-/// (+1: towards +X of `h`, -1: towards -X); `None` when neither side shows a part.
-fn chain_neighbour(
+/// Fewest parts of a link of `pose` on its own.
+fn min_parts(pose: crate::templates::LinkPose, cfg: &IdentifyConfig) -> usize {
+    use crate::templates::LinkPose;
+    match pose {
+        LinkPose::Flat => cfg.min_parts.clamp(1, 6),
+        LinkPose::OnEdge => cfg.min_parts_on_edge.clamp(1, 3),
+    }
+}
+
+/// Too few parts in `set` (all of `pose`) for a link on its own: fewer than `min_parts`, or,
+/// below `min_parts_any_side`, a flat link's parts from both sides (the paper's heuristic is
+/// one side's combination: cross-side sets that small are too often parts of neighbouring
+/// links).
+fn is_weak(set: &[View], pose: crate::templates::LinkPose, cfg: &IdentifyConfig) -> bool {
+    use crate::templates::LinkPose;
+    set.len() < min_parts(pose, cfg)
+        || (pose == LinkPose::Flat
+            && set.len() < cfg.min_parts_any_side
+            && set.iter().any(|v| v.part.side() != set[0].part.side()))
+}
+
+/// A hypothesis' chain neighbour (see [`chain_neighbour`]).
+#[derive(Debug, Clone, Copy)]
+struct Neighbour {
+    /// Its parts found where the dimensions put them.
+    parts: usize,
+    /// The side it is on: +1 towards +X of the hypothesis, -1 towards -X.
+    sign: f64,
+    /// Those parts would make a link on their own.
+    alone: bool,
+}
+
+/// The chain neighbour of hypothesis `h` (a link of `pose`) on side `sign` (+1: towards +X of
+/// `h`, -1: towards -X): the link of the other pose one pitch (inner length) away along the
+/// axis, with the same orientation, as the parts found where the dimensions put them; `None`
+/// when no part is there.
+fn neighbour_on(
     h: &Hypothesis,
     pose: crate::templates::LinkPose,
+    sign: f64,
     vs: &[View],
     parts: &[GroupedPart],
     link: &LinkDimensions,
     cfg: &IdentifyConfig,
-) -> Option<(usize, f64)> {
+) -> Option<Neighbour> {
     use crate::templates::LinkPose;
     let other = match pose {
         LinkPose::Flat => LinkPose::OnEdge,
@@ -293,38 +326,52 @@ fn chain_neighbour(
         ..*cfg
     };
     let (s, c) = h.dir.sin_cos();
-    let mut best: Option<(usize, f64)> = None;
-    for sign in [1.0, -1.0] {
-        let guess = Hypothesis {
-            dir: h.dir,
-            centre: [
-                h.centre[0] + sign * pitch * c,
-                h.centre[1] + sign * pitch * s,
-            ],
-        };
-        let set = consistent(&guess, vs, parts, link, &loose, other);
-        let Some(refined) = refine(&set, parts, link, h.dir) else {
-            continue;
-        };
-        // The neighbour's own parts must agree with each other at the normal tolerance, and
-        // its centre must still be about a pitch away.
-        let refined = Hypothesis {
-            dir: if set.len() < 2 { h.dir } else { refined.dir },
-            centre: refined.centre,
-        };
-        let set = consistent(&refined, vs, parts, link, cfg, other);
-        let gap = (refined.centre[0] - h.centre[0]).hypot(refined.centre[1] - h.centre[1]);
-        if set.is_empty()
-            || (gap - pitch).abs() > loose.distance_tolerance * link.outer_width_m
-            || full_turn_diff(refined.dir, h.dir) > cfg.chain_angle_tolerance_rad
-        {
-            continue;
-        }
-        if best.as_ref().is_none_or(|(n, _)| set.len() > *n) {
-            best = Some((set.len(), sign));
-        }
+    let guess = Hypothesis {
+        dir: h.dir,
+        centre: [
+            h.centre[0] + sign * pitch * c,
+            h.centre[1] + sign * pitch * s,
+        ],
+    };
+    let set = consistent(&guess, vs, parts, link, &loose, other);
+    let refined = refine(&set, parts, link, h.dir)?;
+    // The neighbour's own parts must agree with each other at the normal tolerance, and its
+    // centre must still be about a pitch away.
+    let refined = Hypothesis {
+        dir: if set.len() < 2 { h.dir } else { refined.dir },
+        centre: refined.centre,
+    };
+    let set = consistent(&refined, vs, parts, link, cfg, other);
+    let gap = (refined.centre[0] - h.centre[0]).hypot(refined.centre[1] - h.centre[1]);
+    if set.is_empty()
+        || (gap - pitch).abs() > loose.distance_tolerance * link.outer_width_m
+        || full_turn_diff(refined.dir, h.dir) > cfg.chain_angle_tolerance_rad
+    {
+        return None;
     }
-    best
+    Some(Neighbour {
+        parts: set.len(),
+        sign,
+        alone: !is_weak(&set, other, cfg),
+    })
+}
+
+/// The better of the two chain neighbours of `h` (more parts; +X on a tie), see
+/// [`neighbour_on`].
+fn chain_neighbour(
+    h: &Hypothesis,
+    pose: crate::templates::LinkPose,
+    vs: &[View],
+    parts: &[GroupedPart],
+    link: &LinkDimensions,
+    cfg: &IdentifyConfig,
+) -> Option<Neighbour> {
+    let plus = neighbour_on(h, pose, 1.0, vs, parts, link, cfg);
+    let minus = neighbour_on(h, pose, -1.0, vs, parts, link, cfg);
+    match (plus, minus) {
+        (Some(p), Some(m)) => Some(if m.parts > p.parts { m } else { p }),
+        (p, m) => p.or(m),
+    }
 }
 
 /// Identifies links among `parts` (see the module documentation). Deterministic: candidates
@@ -378,10 +425,6 @@ pub fn identify(
             h.dir,
         ));
     };
-    let min_parts = |pose: LinkPose| match pose {
-        LinkPose::Flat => cfg.min_parts.clamp(1, 6),
-        LinkPose::OnEdge => cfg.min_parts_on_edge.clamp(1, 3),
-    };
     // Hypotheses from pairs of parts (among them the paper's same-side sub-combinations),
     // each verified by every part the known dimensions put in place.
     for i in 0..vs.len() {
@@ -398,13 +441,7 @@ pub fn identify(
             if set.len() < 2 {
                 continue;
             }
-            // Below `min_parts_any_side` parts, a flat link must be one side's combination
-            // (the paper's heuristic): cross-side sets that small are too often parts of
-            // neighbouring links.
-            let weak = set.len() < min_parts(pose)
-                || (pose == LinkPose::Flat
-                    && set.len() < cfg.min_parts_any_side
-                    && set.iter().any(|v| v.part.side() != set[0].part.side()));
+            let weak = is_weak(&set, pose, cfg);
             if let Some(h2) = refine(&set, parts, link, h1.dir) {
                 if weak {
                     weak_sets.push((set, h2));
@@ -421,7 +458,12 @@ pub fn identify(
                 continue;
             }
             let pose = set[0].part.pose();
-            let Some((n, sign)) = chain_neighbour(&h, pose, &vs, parts, link, cfg) else {
+            let Some(Neighbour {
+                parts: n,
+                sign,
+                alone,
+            }) = chain_neighbour(&h, pose, &vs, parts, link, cfg)
+            else {
                 continue;
             };
             if n < cfg.chain_min_neighbour_parts {
@@ -430,14 +472,23 @@ pub fn identify(
             // A link on edge interlaces its end with the neighbour's end on that side, where a
             // flat link's end arc looks like the end of a link on edge: that end is no evidence
             // of its own, so the set must be the middle (the top bar, its strongest echo) and
-            // the end away from the neighbour. (Two ends alone: rocks and the rope.)
-            if pose == LinkPose::OnEdge
-                && !(set.iter().any(|v| v.part == PartType::EdgeMiddle)
-                    && set
-                        .iter()
-                        .any(|v| sign * v.part.anchor_link_frame(link)[0] < -1e-9))
-            {
-                continue;
+            // the end away from the neighbour. (Two ends alone: rocks and the rope.) With
+            // `chain_near_end`, the middle and the near end do when the neighbour is a link
+            // alone and the chain goes on beyond the far end (a part of the other neighbour):
+            // one pitch past the end link of a chain, a stray middle echo is no link.
+            if pose == LinkPose::OnEdge {
+                let middle = set.iter().any(|v| v.part == PartType::EdgeMiddle);
+                let far_end = set
+                    .iter()
+                    .any(|v| sign * v.part.anchor_link_frame(link)[0] < -1e-9);
+                let between = || {
+                    cfg.chain_near_end
+                        && alone
+                        && neighbour_on(&h, pose, -sign, &vs, parts, link, cfg).is_some()
+                };
+                if !(middle && (far_end || between())) {
+                    continue;
+                }
             }
             add(set, h, true, &mut cands);
         }
@@ -445,7 +496,7 @@ pub fn identify(
     // Single parts, when allowed.
     for v in &vs {
         let on_edge = v.part.pose() == LinkPose::OnEdge;
-        if min_parts(v.part.pose()) <= 1
+        if min_parts(v.part.pose(), cfg) <= 1
             && (cfg.allow_single_part || (on_edge && cfg.allow_single_on_edge))
         {
             let a = rot(v.dir, v.part.anchor_link_frame(link));
@@ -774,5 +825,56 @@ mod tests {
             part_of(PartType::EdgeUpperEnd, far, phi, noise),
         ];
         assert!(identify(&parts, &l, &IdentifyConfig::default()).is_empty());
+    }
+
+    #[test]
+    fn a_link_on_edge_between_links_needs_only_its_middle_and_near_end() {
+        // Seen obliquely: a flat link with one whole side, of the link on edge beyond it only
+        // the middle and the end inside that flat link's end arc, and one corner of the next
+        // flat link (the chain goes on).
+        let l = link();
+        let pitch = l.outer_length_m - 2.0 * l.bar_diameter_m;
+        let phi: f64 = 0.7;
+        let flat = [2.3, -0.2];
+        let edge = [flat[0] + pitch * phi.cos(), flat[1] + pitch * phi.sin()];
+        let next = [edge[0] + pitch * phi.cos(), edge[1] + pitch * phi.sin()];
+        let mut parts = vec![
+            part_of(PartType::CornerLowerLeft, flat, phi, [0.003, 0.0]),
+            part_of(PartType::StraightLeft, flat, phi, [0.0, -0.002]),
+            part_of(PartType::CornerUpperLeft, flat, phi, [-0.002, 0.003]),
+            part_of(PartType::EdgeMiddle, edge, phi, [0.0, 0.003]),
+            part_of(PartType::EdgeLowerEnd, edge, phi, [-0.003, 0.0]),
+            part_of(PartType::CornerLowerRight, next, phi, [0.002, 0.0]),
+        ];
+        let near = |links: &[IdentifiedLink], c: [f64; 2]| {
+            links
+                .iter()
+                .find(|k| (k.centre_m[0] - c[0]).hypot(k.centre_m[1] - c[1]) < 0.02)
+                .cloned()
+        };
+        let cfg = IdentifyConfig {
+            chain_near_end: true,
+            ..Default::default()
+        };
+        let on = identify(&parts, &l, &cfg);
+        assert_eq!(on.len(), 2, "{on:?}");
+        assert!(
+            near(&on, flat).is_some_and(|k| !k.chain_supported),
+            "{on:?}"
+        );
+        assert!(near(&on, edge).is_some_and(|k| k.chain_supported), "{on:?}");
+        // Off (the default), the link on edge needs its far end.
+        let without = identify(&parts, &l, &IdentifyConfig::default());
+        assert!(near(&without, flat).is_some() && near(&without, edge).is_none());
+        // Past the end of the chain (nothing beyond the far end), the near end is not enough.
+        let end = identify(&parts[..5], &l, &cfg);
+        assert!(
+            near(&end, flat).is_some() && near(&end, edge).is_none(),
+            "{end:?}"
+        );
+        // Nor beside a neighbour that is no link alone (two parts).
+        parts.remove(1);
+        let weak = identify(&parts, &l, &cfg);
+        assert!(near(&weak, edge).is_none(), "{weak:?}");
     }
 }
