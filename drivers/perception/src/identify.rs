@@ -291,7 +291,7 @@ fn is_weak(set: &[View], pose: crate::templates::LinkPose, cfg: &IdentifyConfig)
             && set.iter().any(|v| v.part.side() != set[0].part.side()))
 }
 
-/// A hypothesis' chain neighbour (see [`chain_neighbour`]).
+/// A hypothesis' chain neighbour (see [`neighbour_on`]).
 #[derive(Debug, Clone, Copy)]
 struct Neighbour {
     /// Its parts found where the dimensions put them.
@@ -356,21 +356,22 @@ fn neighbour_on(
     })
 }
 
-/// The better of the two chain neighbours of `h` (more parts; +X on a tie), see
-/// [`neighbour_on`].
-fn chain_neighbour(
+/// The two chain neighbours of `h`, see [`neighbour_on`]: the better one (more parts; +X on
+/// a tie) and the one on the other side; `None` first when neither side shows a part.
+fn chain_neighbours(
     h: &Hypothesis,
     pose: crate::templates::LinkPose,
     vs: &[View],
     parts: &[GroupedPart],
     link: &LinkDimensions,
     cfg: &IdentifyConfig,
-) -> Option<Neighbour> {
+) -> (Option<Neighbour>, Option<Neighbour>) {
     let plus = neighbour_on(h, pose, 1.0, vs, parts, link, cfg);
     let minus = neighbour_on(h, pose, -1.0, vs, parts, link, cfg);
     match (plus, minus) {
-        (Some(p), Some(m)) => Some(if m.parts > p.parts { m } else { p }),
-        (p, m) => p.or(m),
+        (Some(p), Some(m)) if m.parts > p.parts => (Some(m), Some(p)),
+        (None, m) => (m, None),
+        (p, m) => (p, m),
     }
 }
 
@@ -458,11 +459,14 @@ pub fn identify(
                 continue;
             }
             let pose = set[0].part.pose();
-            let Some(Neighbour {
-                parts: n,
-                sign,
-                alone,
-            }) = chain_neighbour(&h, pose, &vs, parts, link, cfg)
+            let (
+                Some(Neighbour {
+                    parts: n,
+                    sign,
+                    alone,
+                }),
+                beyond,
+            ) = chain_neighbours(&h, pose, &vs, parts, link, cfg)
             else {
                 continue;
             };
@@ -481,12 +485,8 @@ pub fn identify(
                 let far_end = set
                     .iter()
                     .any(|v| sign * v.part.anchor_link_frame(link)[0] < -1e-9);
-                let between = || {
-                    cfg.chain_near_end
-                        && alone
-                        && neighbour_on(&h, pose, -sign, &vs, parts, link, cfg).is_some()
-                };
-                if !(middle && (far_end || between())) {
+                let between = cfg.chain_near_end && alone && beyond.is_some();
+                if !(middle && (far_end || between)) {
                     continue;
                 }
             }
