@@ -6,7 +6,9 @@ description: >
   follow the waypoints, all at once. At the last waypoint with no new link in view, back off
   along the chain and turn around (the paper's 45 deg left and right, here swept out to 90 deg);
   go on if that finds links. When it finds none, go back to where the
-  following began and look the other way along the chain; finish when that finds none either.
+  following began and look the other way along the chain (when that look finds nothing and the
+  vehicle arrived facing away from the start, it turns to face it and looks again); finish when
+  that finds none either.
 
 blackboard:
   phase: start
@@ -52,6 +54,15 @@ blackboard:
   # across it, cross-track RMS 0.14 -> 0.21 m. 90 and 2.5 to try it.
   start_face_within_deg: 180.0
   start_approach_m: 0.0
+  # When that look (about the heading it arrived on) finds nothing and the vehicle arrived
+  # farther than this off the chain start, it turns to face the start and looks again (180:
+  # never). Bend seed 5: it reached the stop heading away from the start, 168 deg off it, and
+  # the look about that heading never looked past the start.
+  start_look_again_within_deg: 90.0
+  # ... and approaches links that look saw that gave no waypoint (as start_approach_m).
+  start_look_again_approach_m: 2.5
+  # Written by that GoToChainStart: it turned to face the start.
+  start_turned: false
   new_links: false
   # Written by the looks at the chain start (LookAtTheStart): they found links.
   look_again: false
@@ -109,6 +120,34 @@ subtrees:
               altitude_m: "{altitude_m}"
               approach_m: "{start_approach_m}"
               new_links: "{look_again}"
+          # Nothing about the heading it arrived on. When that heading was more than
+          # start_look_again_within_deg off the start (it came to the stop from the start's
+          # side, facing away), turn there to face the start and look again.
+          - Precondition:
+              if: "!{look_again}"
+              else: success
+              child:
+                Sequence:
+                  children:
+                    - GoToChainStart:
+                        name: face-the-start
+                        altitude_m: "{altitude_m}"
+                        speed_m_s: "{survey_speed_m_s}"
+                        tolerance_m: "{arrival_tolerance_m}"
+                        standoff_m: "{start_standoff_m}"
+                        face_within_deg: "{start_look_again_within_deg}"
+                        turned: "{start_turned}"
+                    - Precondition:
+                        if: "{start_turned}"
+                        else: success
+                        child:
+                          TurnAround:
+                            name: look-again
+                            angle_deg: "{turn_angle_deg}"
+                            step_deg: "{turn_step_deg}"
+                            altitude_m: "{altitude_m}"
+                            approach_m: "{start_look_again_approach_m}"
+                            new_links: "{look_again}"
           - Precondition:
               if: "{look_again}"
               else: success

@@ -17,7 +17,10 @@
 //! `approach_m`): with 90 deg, bend seed 5 went from 5 to 11 of 17 links visited, but bend
 //! seed 6 from 17 to 8 (it turned away from the corner it had just reached, and the northern
 //! stretch beyond it was never looked at again); turning always (0), straight seed 5 visited
-//! 9 of 13 links instead of 12 as well.
+//! 9 of 13 links instead of 12 as well. Output `turned` says whether it turned there, so that
+//! a mission can look about the heading it arrived on first and, only when that finds nothing,
+//! run a second `GoToChainStart` (already at the stop: it only turns) and look again when it
+//! turned (`trees/horizontal.yaml`).
 //!
 //! The way back runs along the chain (`route_gap_m` > 0): through the visited waypoints, from
 //! the one nearest the vehicle to the one nearest the stop, each hop between two of them at most
@@ -102,6 +105,11 @@ pub fn kind(link: Shared) -> LeafKind {
         .with_default(3.0)
         .with_range(0.0, 10.0),
     )
+    .port(PortSpec::output(
+        "turned",
+        PortType::Bool,
+        "true when it turned at the stop to face the first waypoint (it arrived farther than face_within_deg off it)",
+    ))
 }
 
 /// The way back, NED m: the corners of the path through `visited` with the least sum of
@@ -230,6 +238,7 @@ impl Leaf for GoToChainStart {
             .then(|| (first[1] - stop[1]).atan2(first[0] - stop[0]));
         self.route_ned_m = route_back(position, &visited, stop, route_gap_m);
         self.turning = false;
+        ctx.output("turned", false)?;
         self.running(ctx)
     }
 
@@ -261,7 +270,10 @@ impl Leaf for GoToChainStart {
                 if !self.turning && off <= face_within {
                     return Ok(Status::Success);
                 }
-                self.turning = true;
+                if !self.turning {
+                    self.turning = true;
+                    ctx.output("turned", true)?;
+                }
                 if off <= FACE_TOLERANCE_RAD {
                     return Ok(Status::Success);
                 }

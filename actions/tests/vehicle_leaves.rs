@@ -1019,10 +1019,11 @@ fn go_to_chain_start_goes_back_along_a_bent_chain_corner_to_corner() {
         "facing the start: {turns:?}"
     );
     // At the stop already, heading within face_within_deg (90 here) of the start: no turn
-    // (the look-around's sweep covers it); farther off: the turn.
+    // (the look-around's sweep covers it); farther off: the turn. Output `turned` says which,
+    // from the first tick on (it starts true: written false at the start).
     for (yaw, turns) in [(2.2, false), (-2.2, false), (0.5, true), (-1.4, true)] {
         let (mut t2, link2) = tree(
-            "mission: t\nmain:\n  GoToChainStart: { standoff_m: 1.0, face_within_deg: 90.0, speed_m_s: 0.3, tolerance_m: 0.3 }\n",
+            "mission: t\nblackboard: { turned: true }\nmain:\n  GoToChainStart: { standoff_m: 1.0, face_within_deg: 90.0, speed_m_s: 0.3, tolerance_m: 0.3, turned: \"{turned}\" }\n",
         );
         let mut l = link2.borrow_mut();
         l.set_time(1.0);
@@ -1031,11 +1032,20 @@ fn go_to_chain_start_goes_back_along_a_bent_chain_corner_to_corner() {
         drop(l);
         let s = t2.tick(1.0).status;
         let goal = link2.borrow_mut().take_outbox().goal;
+        assert_eq!(
+            t2.blackboard().get("turned"),
+            Some(&Value::Bool(turns)),
+            "heading {yaw}"
+        );
         if turns {
             assert_eq!(s, Status::Running, "heading {yaw}");
             let g = goal.unwrap();
             assert_eq!(g.mode, ControlMode::Pose as u8);
             assert!((g.pose[3].abs() - std::f64::consts::PI).abs() < 1e-9);
+            // Facing the start: success, and it still says it turned.
+            link2.borrow_mut().on_nav(&nav(1.1, 0.0, g.pose[3]));
+            assert_eq!(t2.tick(2.0).status, Status::Success, "heading {yaw}");
+            assert_eq!(t2.blackboard().get("turned"), Some(&Value::Bool(true)));
         } else {
             assert_eq!(s, Status::Success, "heading {yaw}: {goal:?}");
         }

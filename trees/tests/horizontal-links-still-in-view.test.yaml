@@ -17,4 +17,4 @@ mocks:
 expect:
   status: success
   # One turn-around at the end, one back where the following began.
-  ticked: { LinksInView: 2, TurnAround: 2, FollowLinkWaypoints: 4, GoToChainStart: 1 }
+  ticked: { LinksInView: 2, TurnAround: 2, FollowLinkWaypoints: 4, GoToChainStart: 2, look-again: 0 }
