@@ -205,9 +205,39 @@ fn a_sharp_bend_is_followed_through_turn_arounds() {
     // The bent world (17 links, a 70 deg corner), the default seed: every link visited, across
     // the gap of undetected links at the corner too (FollowLinkWaypoints goes by the corner).
     let _g = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    //
+    // The cross-track bound of 0.15 m holds between the turn-arounds. It does not hold for the
+    // whole run: the mission's second look at the chain start (it arrives facing away, the
+    // first look finds nothing, it turns to face the start and looks again) follows a waypoint
+    // it finds there, and the turn-around at the end of that stretch backs off ~0.5 m beside
+    // the chain at the corner. That makes the whole run 0.21 m (0.14 m before the second look,
+    // which visits 17 of 17 links on bend seeds 3, 5 and 7 instead of 15, 5 and 11: README),
+    // so the whole run is held to 0.25 m.
     let (ok, r, dir) = run_mission("bend", &["--world", "harbor-horizontal-bend"]);
     assert!(ok, "{}", summary(&r));
-    assert_followed_the_whole_chain(&r);
+    assert_eq!(r["outcome"], "success", "{}", summary(&r));
+    assert_eq!(
+        u(&r, "false_waypoints"),
+        0,
+        "no false waypoints: {}",
+        summary(&r)
+    );
+    assert_eq!(
+        u(&r, "links_visited"),
+        u(&r, "links_total"),
+        "every link visited: {}",
+        summary(&r)
+    );
+    assert!(
+        f(&r, "cross_track_rms_between_turns_m") <= 0.15,
+        "cross-track between turn-arounds: {}",
+        summary(&r)
+    );
+    assert!(
+        f(&r, "cross_track_rms_m") <= 0.25,
+        "cross-track: {}",
+        summary(&r)
+    );
     let _ = std::fs::remove_dir_all(dir);
 }
 
