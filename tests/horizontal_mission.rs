@@ -206,13 +206,11 @@ fn a_sharp_bend_is_followed_through_turn_arounds() {
     // the gap of undetected links at the corner too (FollowLinkWaypoints goes by the corner).
     let _g = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     //
-    // The cross-track bound of 0.15 m holds between the turn-arounds. It does not hold for the
-    // whole run: the mission's second look at the chain start (it arrives facing away, the
-    // first look finds nothing, it turns to face the start and looks again) follows a waypoint
-    // it finds there, and the turn-around at the end of that stretch backs off ~0.5 m beside
-    // the chain at the corner. That makes the whole run 0.21 m (0.14 m before the second look,
-    // which visits 17 of 17 links on bend seeds 3, 5 and 7 instead of 15, 5 and 11: README),
-    // so the whole run is held to 0.25 m.
+    // Its second look at the chain start (it arrives facing away, the first look finds
+    // nothing, it turns to face the start and looks again) finds the stretch between the start
+    // and the corner, and follows it back to the links visited first. The turn-around there
+    // does not back off (TurnAround: no end of the chain); when it did, it went on past the
+    // corner, 0.5 m beside the chain for 80 s, and the run's cross-track RMS was 0.21 m.
     let (ok, r, dir) = run_mission("bend", &["--world", "harbor-horizontal-bend"]);
     assert!(ok, "{}", summary(&r));
     assert_eq!(r["outcome"], "success", "{}", summary(&r));
@@ -234,7 +232,7 @@ fn a_sharp_bend_is_followed_through_turn_arounds() {
         summary(&r)
     );
     assert!(
-        f(&r, "cross_track_rms_m") <= 0.25,
+        f(&r, "cross_track_rms_m") <= 0.15,
         "cross-track: {}",
         summary(&r)
     );

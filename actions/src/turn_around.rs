@@ -41,6 +41,8 @@
 //! path through the visited waypoints (round a bend, it stays over the chain), and when the
 //! look-around finds new links it comes back the same way to where it began before it
 //! succeeds, so that the following goes on from the end of the chain, not across a bend.
+//! When a stretch of visited waypoints goes on ahead of the last one, the following came back
+//! to links it had followed before: that is no end of the chain, and it sweeps where it stands.
 
 use std::f64::consts::PI;
 
@@ -237,6 +239,35 @@ fn direction_of_visited(visited: &[[f64; 3]], p: [f64; 3]) -> Option<f64> {
     (x.hypot(y) > 0.0).then(|| y.atan2(x))
 }
 
+/// Whether a stretch of visited waypoints goes on ahead of the last one (facing `yaw_rad`):
+/// a visited waypoint ahead within a hop of it, and another one past that, within a hop of it
+/// and going on the same way. The following then came back to links it had followed before,
+/// and the last waypoint is no end of the chain: there is nothing past it to look at, and no
+/// reason to back off. (Bend seed 1: the second look at the start found the stretch between
+/// the start and the bend, followed it to the links visited first, and backed off from there
+/// past the bend, 0.5 m off the chain for 80 s.) A single visited waypoint ahead is not
+/// enough: the first link reached, seen alone, may have unvisited links past it (bend seed 3
+/// found two that way).
+fn followed_on_ahead(visited: &[[f64; 3]], yaw_rad: f64) -> bool {
+    let Some((last, others)) = visited.split_last() else {
+        return false;
+    };
+    let within_hop = |a: [f64; 3], b: [f64; 3]| {
+        (BACKOFF_TOLERANCE_M..=BACKOFF_MAX_HOP_M).contains(&horizontal_distance(a, b))
+    };
+    let facing = (yaw_rad.cos(), yaw_rad.sin());
+    others.iter().any(|a| {
+        let step = (a[0] - last[0], a[1] - last[1]);
+        within_hop(*last, *a)
+            && step.0 * facing.0 + step.1 * facing.1 > 0.0
+            && others.iter().any(|b| {
+                within_hop(*a, *b)
+                    && (b[0] - a[0]) * step.0 + (b[1] - a[1]) * step.1 > 0.0
+                    && horizontal_distance(*last, *b) > horizontal_distance(*last, *a)
+            })
+    })
+}
+
 /// The back-off path and the heading that faces the chain's end from its last point (the
 /// sweep point): `backoff_m` back from the last visited waypoint along the chain of visited
 /// waypoints, when the vehicle at `p` is within [`BACKOFF_NEAR_M`] of that last one.
@@ -265,12 +296,13 @@ fn backoff_path(
     if backoff_m <= 0.0 || horizontal_distance(last, p) > BACKOFF_NEAR_M {
         return None;
     }
+    if followed_on_ahead(visited, yaw_rad) {
+        return None;
+    }
     let mut path = Vec::new();
     let mut at = last;
     let mut left = backoff_m;
-    // Back is behind the vehicle, which faces the end: the first step turns from there (the
-    // chain's visited links can lie ahead too, when it followed back towards links it had
-    // visited before).
+    // Back is behind the vehicle, which faces the end: the first step turns from there.
     let mut dir: (f64, f64) = (-yaw_rad.cos(), -yaw_rad.sin());
     let mut stepped = false;
     let mut passed = vec![false; visited.len()];
@@ -804,13 +836,36 @@ mod tests {
         let (path, _) = backoff_path(&gap, [0.0, 0.0, 14.0], PI, 1.5).unwrap();
         let p = *path.last().unwrap();
         assert!((p[0] - 1.5).abs() < 1e-9, "{path:?}");
-        // Followed back towards links visited before: the visited links ahead (south) do
-        // not count, the way back is where it came from (north).
+        // Followed back towards links visited before (south of it, ahead): no end of the
+        // chain, no back-off. One visited waypoint ahead alone (the first link reached) is
+        // not enough.
+        let lone: Vec<[f64; 3]> = std::iter::once([1.0, 0.0, 15.0])
+            .chain((3..=8).rev().map(|k| [0.5 * k as f64, 0.0, 15.0]))
+            .collect();
+        assert!(backoff_path(&lone, [1.5, 0.0, 14.0], PI, 1.5).is_some());
         let mut back: Vec<[f64; 3]> = (0..=2).map(|k| [0.5 * k as f64, 0.0, 15.0]).collect();
         back.extend((3..=8).rev().map(|k| [0.5 * k as f64, 0.0, 15.0]));
-        let (path, _) = backoff_path(&back, [1.5, 0.0, 14.0], PI, 1.5).unwrap();
+        assert!(backoff_path(&back, [1.5, 0.0, 14.0], PI, 1.5).is_none());
+        // ... and the same round a bend, as in bend seed 1: the links visited first run east
+        // from the bend at (0, 0) and then north; the look at the start found the stretch
+        // south-west of the bend, followed back (heading north-east) to 0.6 m short of it.
+        let mut bend: Vec<[f64; 3]> = (0..=4).map(|k| [0.0, 0.5 * k as f64, 15.0]).collect();
+        bend.extend((1..=3).map(|k| [0.5 * k as f64, 2.0, 15.0]));
+        bend.extend(
+            (1..=4)
+                .rev()
+                .map(|k| [-0.3 * k as f64, -0.3 * k as f64, 15.0]),
+        );
+        let heading = PI / 4.0;
+        assert!(backoff_path(&bend, [-0.3, -0.3, 14.0], heading, 2.0).is_none());
+        // The same stretch followed the other way, out from the bend: its far end is an end,
+        // and the back-off goes back over it and round the bend.
+        bend.truncate(8);
+        bend.extend((1..=4).map(|k| [-0.3 * k as f64, -0.3 * k as f64, 15.0]));
+        let (path, _) = backoff_path(&bend, [-1.2, -1.2, 14.0], heading + PI, 2.0).unwrap();
         let p = *path.last().unwrap();
-        assert!((p[0] - 3.0).abs() < 1e-9 && p[1].abs() < 1e-9, "{path:?}");
+        let round = 2.0 - 4.0 * 0.18f64.sqrt();
+        assert!(p[0].abs() < 1e-9 && (p[1] - round).abs() < 1e-9, "{path:?}");
         // No other visited waypoint within a hop: sweep where it stands.
         let far = [[3.0, 0.0, 15.0], [0.0, 0.0, 15.0]];
         assert!(backoff_path(&far, [0.0, 0.0, 14.0], PI, 1.5).is_none());
