@@ -49,6 +49,7 @@ pub const PARAMS: &[&str] = &[
     "landmark_snap_m",
     "landmark_snap_min_updates",
     "landmark_anchor_m",
+    "map_shift_min_landmarks",
     "publish_period_s",
 ];
 
@@ -99,6 +100,11 @@ pub fn config_from_params(p: &Params) -> Result<(PlannerConfig, NodeSettings), P
         )?)
         .unwrap_or(u32::MAX),
         landmark_anchor_m: p.get_f64("landmark_anchor_m", d.landmark_anchor_m)?,
+        map_shift_min_landmarks: u32::try_from(p.get_u64(
+            "map_shift_min_landmarks",
+            u64::from(d.map_shift_min_landmarks),
+        )?)
+        .unwrap_or(u32::MAX),
     };
     cfg.validate()?;
     let publish_period_s = p.get_f64("publish_period_s", 0.5)?;

@@ -97,6 +97,17 @@ pub struct PlannerConfig {
     /// make two chains of waypoints side by side. 0.2 m by default, as the snap (see the crate
     /// README for what it changed on the simulated runs).
     pub landmark_anchor_m: f64,
+    /// A detection anchored to no landmark moves with the whole landmark map: by the median
+    /// move, between two maps, of the landmarks in both, when there are at least this many of
+    /// them (0 = never). When the filter learns the DVL bias from the links, it also corrects
+    /// the drift that bias put into the survey before the chain was found, and every landmark
+    /// moves by the same decimetres (main world, seed 5: the map moved 0.5 m in 25 s); the
+    /// detections of that first pass, too young for an established landmark to anchor them,
+    /// stayed behind as a second chain of waypoints. The median ignores a landmark that moves
+    /// alone (its own first updates). Off (0) by default: with 3 it did better on the straight
+    /// chain and worse on the bent one, and two end-to-end tests failed with it (see the crate
+    /// README, with the move of only the landmarks nearby, which did worse).
+    pub map_shift_min_landmarks: u32,
 }
 
 /// A cluster within this many pitches of a published waypoint continues the chain: it needs
@@ -134,6 +145,7 @@ impl Default for PlannerConfig {
             // As the snap: under half a pitch, a detection is only ever anchored to its own
             // link's landmark.
             landmark_anchor_m: 0.2,
+            map_shift_min_landmarks: 0,
         }
     }
 }
@@ -455,6 +467,42 @@ pub struct Planner {
     /// The established landmarks of the latest map by identity, `(north, east)` m: the
     /// anchors.
     anchors: BTreeMap<u32, [f64; 2]>,
+    /// Every landmark of the latest map by identity, `(north, east)` m (the common shift,
+    /// [`PlannerConfig::map_shift_min_landmarks`]).
+    map: BTreeMap<u32, [f64; 2]>,
+}
+
+/// The median of `v` (not empty; sorts it).
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// The moves of the landmarks in both `old` and `new`: `(where it was, (north, east) move)`,
+/// m.
+fn landmark_moves(
+    old: &BTreeMap<u32, [f64; 2]>,
+    new: &BTreeMap<u32, [f64; 2]>,
+) -> Vec<([f64; 2], [f64; 2])> {
+    new.iter()
+        .filter_map(|(id, n)| old.get(id).map(|o| (*o, [n[0] - o[0], n[1] - o[1]])))
+        .filter(|(o, d)| o.iter().chain(d).all(|v| v.is_finite()))
+        .collect()
+}
+
+/// The common move of the landmark map: the component-wise median of the landmarks' `moves`,
+/// `(north, east)` m; `None` with fewer than `min` of them (or `min` = 0).
+fn common_move(moves: &[([f64; 2], [f64; 2])], min: u32) -> Option<[f64; 2]> {
+    if min == 0 || moves.len() < min as usize {
+        return None;
+    }
+    let (mut dn, mut de): (Vec<f64>, Vec<f64>) = moves.iter().map(|(_, d)| (d[0], d[1])).unzip();
+    Some([median(&mut dn), median(&mut de)])
 }
 
 /// The anchor of a detection at `p` (NED m): the landmark of `anchors` nearest it within
@@ -490,6 +538,7 @@ impl Planner {
             recomputations: 0,
             landmarks: Vec::new(),
             anchors: BTreeMap::new(),
+            map: BTreeMap::new(),
         })
     }
 
@@ -601,10 +650,18 @@ impl Planner {
     }
 
     /// Handles the navigation filter's landmark map: the waypoints are recomputed when the
-    /// usable landmarks moved (by more than 1 mm), or carried anchored detections, and there
-    /// are detections. Returns whether a recomputation happened.
+    /// usable landmarks moved (by more than 1 mm), or carried detections (anchored ones, or
+    /// free ones with the whole map), and there are detections. Returns whether a
+    /// recomputation happened.
     pub fn on_landmarks(&mut self, m: &LandmarkMap) -> Result<bool, InvalidMessage> {
         m.validate()?;
+        let map: BTreeMap<u32, [f64; 2]> = m
+            .as_slice()
+            .iter()
+            .map(|l| (l.id, l.position_ne_m))
+            .collect();
+        let shifted = self.shift_free(&landmark_moves(&self.map, &map));
+        self.map = map;
         // Established landmarks: the ones waypoints snap to and detections anchor to.
         let established: Vec<(u32, [f64; 2])> = m
             .as_slice()
@@ -612,7 +669,7 @@ impl Planner {
             .filter(|l| l.updates >= self.cfg.landmark_snap_min_updates)
             .map(|l| (l.id, l.position_ne_m))
             .collect();
-        let carried = self.move_anchored(&established);
+        let carried = self.move_anchored(&established) || shifted;
         let mut moved = false;
         if self.cfg.landmark_snap_m > 0.0 {
             moved = established.len() != self.landmarks.len()
@@ -627,6 +684,28 @@ impl Planner {
             return Ok(true);
         }
         Ok(false)
+    }
+
+    /// Moves the detections anchored to no landmark, and the visited waypoints remembered, by
+    /// the common move of the landmark map ([`PlannerConfig::map_shift_min_landmarks`]),
+    /// however small (a slow move adds up). Returns whether it is more than 1 mm.
+    fn shift_free(&mut self, moves: &[([f64; 2], [f64; 2])]) -> bool {
+        let Some(d) = common_move(moves, self.cfg.map_shift_min_landmarks) else {
+            return false;
+        };
+        for det in self
+            .detections
+            .iter_mut()
+            .filter(|det| det.anchor.is_none())
+        {
+            det.position_ned_m[0] += d[0];
+            det.position_ned_m[1] += d[1];
+        }
+        for (p, _) in self.retired_visited.iter_mut() {
+            p[0] += d[0];
+            p[1] += d[1];
+        }
+        d[0].abs() > 1e-3 || d[1].abs() > 1e-3
     }
 
     /// Carries the anchored detections with their landmarks' moves since the previous map,

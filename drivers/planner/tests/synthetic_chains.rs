@@ -948,6 +948,65 @@ fn a_young_landmark_carries_nothing() {
 }
 
 #[test]
+fn free_detections_move_with_the_whole_map_and_not_with_one_landmark() {
+    // Young landmarks (no anchors) at three links; the detections of a fourth link, 1.2 m on,
+    // are anchored to nothing.
+    let young = |ps: &[[f64; 2]]| {
+        let ids: Vec<(u32, [f64; 2])> =
+            ps.iter().enumerate().map(|(k, &p)| (k as u32, p)).collect();
+        let mut m = landmark_map_with_ids(&ids);
+        for l in m.landmarks.iter_mut().take(ps.len()) {
+            l.updates = 1;
+        }
+        m
+    };
+    let run = |min: u32, maps: &[Vec<[f64; 2]>]| {
+        let mut planner = Planner::new(PlannerConfig {
+            landmark_snap_m: 0.0,
+            map_shift_min_landmarks: min,
+            ..PlannerConfig::default()
+        })
+        .expect("config");
+        planner.on_landmarks(&young(&maps[0])).expect("valid");
+        feed(&mut planner, &[[11.44, 5.0, SEABED_Z]; 8], 0);
+        for m in &maps[1..] {
+            planner.on_landmarks(&young(m)).expect("valid");
+        }
+        sorted_waypoints(&planner)
+    };
+    let first = vec![[10.0, 5.0], [10.48, 5.0], [10.96, 5.0]];
+    // A learnt DVL bias moves the map by (-0.3, +0.4) m in two steps; one landmark also
+    // moves by itself (its own first updates): the median move is the map's.
+    let half = vec![[9.85, 5.2], [10.33, 5.2], [11.31, 5.0]];
+    let moved = vec![[9.7, 5.4], [10.18, 5.4], [11.46, 5.0]];
+    let w = run(3, &[first.clone(), half.clone(), moved.clone()]);
+    assert_eq!(w.len(), 1, "{w:?}");
+    assert!(
+        (w[0][0] - 11.14).abs() < 1e-9 && (w[0][1] - 5.4).abs() < 1e-9,
+        "{w:?}"
+    );
+    // Off: the detections stay where they were placed.
+    let off = run(0, &[first.clone(), half, moved]);
+    assert!(
+        (off[0][0] - 11.44).abs() < 1e-9 && (off[0][1] - 5.0).abs() < 1e-9,
+        "{off:?}"
+    );
+    // One landmark moving alone is no move of the map.
+    let alone = run(
+        3,
+        &[first.clone(), vec![[10.0, 5.0], [10.48, 5.0], [11.5, 5.3]]],
+    );
+    assert!((alone[0][0] - 11.44).abs() < 1e-9 && (alone[0][1] - 5.0).abs() < 1e-9);
+    // Fewer landmarks in both maps than map_shift_min_landmarks: no move either.
+    let two = run(3, &[first[..2].to_vec(), vec![[9.7, 5.4], [10.18, 5.4]]]);
+    assert!((two[0][0] - 11.44).abs() < 1e-9, "{two:?}");
+    // The whole map: landmarks 2.5 m away move it too.
+    let far = vec![[14.0, 5.0], [14.48, 5.0], [14.96, 5.0]];
+    let distant = run(3, &[far, vec![[13.7, 5.4], [14.18, 5.4], [14.66, 5.4]]]);
+    assert!((distant[0][0] - 11.14).abs() < 1e-9, "{distant:?}");
+}
+
+#[test]
 fn a_snap_or_anchor_radius_of_half_a_pitch_or_more_is_refused() {
     let snap = Planner::new(PlannerConfig {
         landmark_snap_m: 0.24,
