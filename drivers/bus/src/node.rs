@@ -713,7 +713,7 @@ impl BusNode {
             if now >= deadline {
                 return Ok(StepWait::Timeout);
             }
-            let wait = (deadline - now).min(Duration::from_millis(100));
+            let wait = listener_wait(deadline - now);
             if let Err(e) = ports.clock_listener.timed_wait(|_| {}, wait) {
                 tracing::debug!("clock listener wait: {e:?}");
                 std::thread::sleep(Duration::from_millis(1));
@@ -996,6 +996,16 @@ pub(crate) fn spin_duration() -> Duration {
 
 const DEFAULT_SPIN_US: u64 = 0;
 
+/// How long a lockstep participant blocks on the clock event with `remaining` left before its
+/// deadline: at most 100 ms (to look at the shutdown flag), at least 1 ms. iceoryx2 0.10's
+/// `Listener::timed_wait` on the unix-datagram event sets the wait as `SO_RCVTIMEO`, whose
+/// microseconds truncate a wait under 1 us to 0, and a zero receive timeout blocks for ever:
+/// a navigator caught with a few hundred nanoseconds left hung through its SIGTERM (CI,
+/// `nodes_stopped_together_print_no_warnings`, 2026-12-24).
+fn listener_wait(remaining: Duration) -> Duration {
+    remaining.clamp(Duration::from_millis(1), Duration::from_millis(100))
+}
+
 pub(crate) fn create_iox_node(config: &Config, name: &str) -> Result<Node<ipc::Service>, BusError> {
     let node_name = NodeName::new(name).map_err(|e| BusError::InvalidName {
         what: "node name",
@@ -1085,6 +1095,19 @@ pub(crate) fn open_event(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_clock_wait_is_never_under_a_millisecond_nor_over_100() {
+        for (left, want) in [
+            (Duration::ZERO, Duration::from_millis(1)),
+            (Duration::from_nanos(300), Duration::from_millis(1)),
+            (Duration::from_micros(999), Duration::from_millis(1)),
+            (Duration::from_millis(40), Duration::from_millis(40)),
+            (Duration::from_secs(5), Duration::from_millis(100)),
+        ] {
+            assert_eq!(listener_wait(left), want, "{left:?} left");
+        }
+    }
 
     #[test]
     fn names_are_checked() {
