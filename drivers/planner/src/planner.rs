@@ -483,25 +483,25 @@ fn median(v: &mut [f64]) -> f64 {
     }
 }
 
-/// The moves of the landmarks in both `old` and `new`: `(where it was, (north, east) move)`,
-/// m.
-fn landmark_moves(
+/// The common move of the landmark map from `old` to `new`: the component-wise median of the
+/// moves of the landmarks in both, `(north, east)` m; `None` with fewer than `min` of them (or
+/// `min` = 0).
+fn common_move(
     old: &BTreeMap<u32, [f64; 2]>,
     new: &BTreeMap<u32, [f64; 2]>,
-) -> Vec<([f64; 2], [f64; 2])> {
-    new.iter()
-        .filter_map(|(id, n)| old.get(id).map(|o| (*o, [n[0] - o[0], n[1] - o[1]])))
-        .filter(|(o, d)| o.iter().chain(d).all(|v| v.is_finite()))
-        .collect()
-}
-
-/// The common move of the landmark map: the component-wise median of the landmarks' `moves`,
-/// `(north, east)` m; `None` with fewer than `min` of them (or `min` = 0).
-fn common_move(moves: &[([f64; 2], [f64; 2])], min: u32) -> Option<[f64; 2]> {
-    if min == 0 || moves.len() < min as usize {
+    min: u32,
+) -> Option<[f64; 2]> {
+    if min == 0 {
         return None;
     }
-    let (mut dn, mut de): (Vec<f64>, Vec<f64>) = moves.iter().map(|(_, d)| (d[0], d[1])).unzip();
+    let (mut dn, mut de): (Vec<f64>, Vec<f64>) = new
+        .iter()
+        .filter_map(|(id, n)| old.get(id).map(|o| (n[0] - o[0], n[1] - o[1])))
+        .filter(|(a, b)| a.is_finite() && b.is_finite())
+        .unzip();
+    if dn.len() < min as usize {
+        return None;
+    }
     Some([median(&mut dn), median(&mut de)])
 }
 
@@ -660,7 +660,10 @@ impl Planner {
             .iter()
             .map(|l| (l.id, l.position_ne_m))
             .collect();
-        let shifted = self.shift_free(&landmark_moves(&self.map, &map));
+        let shifted = match common_move(&self.map, &map, self.cfg.map_shift_min_landmarks) {
+            Some(d) => self.shift_free(d),
+            None => false,
+        };
         self.map = map;
         // Established landmarks: the ones waypoints snap to and detections anchor to.
         let established: Vec<(u32, [f64; 2])> = m
@@ -687,12 +690,10 @@ impl Planner {
     }
 
     /// Moves the detections anchored to no landmark, and the visited waypoints remembered, by
-    /// the common move of the landmark map ([`PlannerConfig::map_shift_min_landmarks`]),
-    /// however small (a slow move adds up). Returns whether it is more than 1 mm.
-    fn shift_free(&mut self, moves: &[([f64; 2], [f64; 2])]) -> bool {
-        let Some(d) = common_move(moves, self.cfg.map_shift_min_landmarks) else {
-            return false;
-        };
+    /// the common move `d` (`(north, east)` m) of the landmark map
+    /// ([`PlannerConfig::map_shift_min_landmarks`]), however small (a slow move adds up).
+    /// Returns whether it is more than 1 mm.
+    fn shift_free(&mut self, d: [f64; 2]) -> bool {
         for det in self
             .detections
             .iter_mut()
